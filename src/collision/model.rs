@@ -1,0 +1,424 @@
+//! The collision geometry of a robot: bodies, the allowed-collision matrix, the environment.
+
+use crate::error::ensure_finite;
+use crate::kinematics::{DhConvention, Frame, Robot, MAX_DOF};
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A point fixed in DH frame `frame` (0 = base, i = after link i), at `offset` in that frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FramePoint {
+    pub frame: usize,
+    pub offset: [f64; 3],
+}
+
+/// A rigid body of the arm: capsules of one radius along segments between frame points.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Body {
+    pub name: String,
+    pub segments: Vec<[FramePoint; 2]>,
+    pub radius: f64,
+    /// Bodies resting on the ground (the base column, the first link) are not checked
+    /// against it.
+    pub ground_exempt: bool,
+}
+
+/// Shape of an environment obstacle (metres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ObstacleShape {
+    Sphere {
+        radius: f64,
+    },
+    /// An oriented box with half extents along its own axes.
+    Box {
+        half_extents: [f64; 3],
+    },
+    /// A capsule from `a` to `b` in the obstacle frame.
+    Capsule {
+        a: [f64; 3],
+        b: [f64; 3],
+        radius: f64,
+    },
+}
+
+/// An obstacle placed by a pose (rotation row-major + translation) in the base frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Obstacle {
+    pub name: String,
+    pub shape: ObstacleShape,
+    pub rotation: [f64; 9],
+    pub translation: [f64; 3],
+}
+
+impl Obstacle {
+    /// Validates the shape: positive finite sizes, a proper rotation, a non-degenerate capsule.
+    pub fn new(
+        name: impl Into<String>,
+        shape: ObstacleShape,
+        rotation: Matrix3<f64>,
+        translation: Vector3<f64>,
+    ) -> Result<Self> {
+        let name = name.into();
+        let what = format!("obstacle {name:?}");
+        ensure_finite(&what, rotation.as_slice())?;
+        ensure_finite(&what, translation.as_slice())?;
+        let bad = |r: String| Err(Error::invalid(what.clone(), r));
+        match &shape {
+            ObstacleShape::Sphere { radius } => {
+                if !(radius.is_finite() && *radius > 0.0) {
+                    return bad(format!("sphere radius must be finite and > 0, got {radius}"));
+                }
+            }
+            ObstacleShape::Box { half_extents } => {
+                if half_extents.iter().any(|h| !(h.is_finite() && *h > 0.0)) {
+                    return bad(format!("box half extents must be finite and > 0, got {half_extents:?}"));
+                }
+            }
+            ObstacleShape::Capsule { a, b, radius } => {
+                ensure_finite(&what, a)?;
+                ensure_finite(&what, b)?;
+                if !(radius.is_finite() && *radius > 0.0) {
+                    return bad(format!("capsule radius must be finite and > 0, got {radius}"));
+                }
+            }
+        }
+        let orth = (rotation.transpose() * rotation - Matrix3::identity()).abs().max();
+        if orth > 1e-9 || rotation.determinant() < 0.0 {
+            return bad("rotation is not a proper rotation matrix".into());
+        }
+        let mut rot = [0.0; 9];
+        for r in 0..3 {
+            for c in 0..3 {
+                rot[3 * r + c] = rotation[(r, c)];
+            }
+        }
+        Ok(Obstacle {
+            name,
+            shape,
+            rotation: rot,
+            translation: [translation[0], translation[1], translation[2]],
+        })
+    }
+}
+
+/// What the collision checker knows about one robot. Derived pair lists are rebuilt by
+/// every mutating method, so queries never see stale state.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CollisionModel {
+    pub(crate) dof: usize,
+    pub(crate) bodies: Vec<Body>,
+    /// Allowed body pairs (i < j): never checked.
+    pub(crate) allowed: Vec<(usize, usize)>,
+    /// Ground plane height (z, base frame), `None` = no ground.
+    pub(crate) ground: Option<f64>,
+    pub(crate) obstacles: Vec<Obstacle>,
+    #[serde(skip)]
+    pub(crate) derived: Derived,
+}
+
+/// Flat lists used by the hot path.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Derived {
+    /// (body, segment end a, end b, radius)
+    pub segs: Vec<(usize, FramePoint, FramePoint, f64)>,
+    /// segment index pairs to check against each other
+    pub seg_pairs: Vec<(usize, usize)>,
+    /// segment indices checked against the ground
+    pub ground_segs: Vec<usize>,
+}
+
+fn fp(frame: usize, x: f64, y: f64, z: f64) -> FramePoint {
+    FramePoint { frame, offset: [x, y, z] }
+}
+
+impl CollisionModel {
+    /// No bodies, no ground: nothing ever collides.
+    pub fn empty(dof: usize) -> Self {
+        CollisionModel {
+            dof,
+            bodies: Vec::new(),
+            allowed: Vec::new(),
+            ground: None,
+            obstacles: Vec::new(),
+            derived: Derived::default(),
+        }
+    }
+
+    /// The design's geometry for `paper-arm`: base column (0,0,0)→(0,0,0.030) r 0.012,
+    /// upper arm O1→O2 r 0.008, forearm O2→O3 r 0.006; ground z = 0; adjacent pairs allowed.
+    pub fn paper_arm() -> Self {
+        let bodies = vec![
+            Body {
+                name: "base".into(),
+                segments: vec![[fp(0, 0.0, 0.0, 0.0), fp(1, 0.0, 0.0, 0.0)]],
+                radius: 0.012,
+                ground_exempt: true,
+            },
+            Body {
+                name: "upper_arm".into(),
+                segments: vec![[fp(1, 0.0, 0.0, 0.0), fp(2, 0.0, 0.0, 0.0)]],
+                radius: 0.008,
+                ground_exempt: false,
+            },
+            Body {
+                name: "forearm".into(),
+                segments: vec![[fp(2, 0.0, 0.0, 0.0), fp(3, 0.0, 0.0, 0.0)]],
+                radius: 0.006,
+                ground_exempt: false,
+            },
+        ];
+        let mut m = CollisionModel {
+            dof: 3,
+            bodies,
+            allowed: vec![(0, 1), (1, 2)],
+            ground: Some(0.0),
+            obstacles: Vec::new(),
+            derived: Derived::default(),
+        };
+        m.rebuild();
+        m
+    }
+
+    /// Capsules along every DH link with the given per-link radii (a link with both d and a
+    /// gets its L-shaped pair of capsules). The first link is exempt from the ground; allowed
+    /// pairs are the adjacent ones (links joined through geometry-less links count as
+    /// adjacent) plus, like MoveIt's "Default" rule, pairs already touching at the home pose
+    /// (zero clamped into the limits) — those are modelling artefacts of capsule geometry.
+    pub fn uniform(robot: &Robot, radii: &[f64]) -> Self {
+        let n = robot.dof();
+        let mut bodies = Vec::with_capacity(n);
+        for (i, row) in robot.dh().iter().enumerate() {
+            // Link i+1 runs from origin of frame i to origin of frame i+1 through a corner.
+            let corner = match robot.convention() {
+                DhConvention::Standard => fp(i, 0.0, 0.0, row.d),
+                DhConvention::Modified => fp(i, row.a, 0.0, 0.0),
+            };
+            let start = fp(i, 0.0, 0.0, 0.0);
+            let end = fp(i + 1, 0.0, 0.0, 0.0);
+            let mut segments = Vec::new();
+            let (l1, l2) = match robot.convention() {
+                DhConvention::Standard => (row.d.abs(), row.a.abs()),
+                DhConvention::Modified => (row.a.abs(), row.d.abs()),
+            };
+            if l1 > 1e-12 {
+                segments.push([start, corner]);
+            }
+            if l2 > 1e-12 {
+                segments.push([corner, end]);
+            }
+            bodies.push(Body {
+                name: format!("link{}", i + 1),
+                segments,
+                radius: radii.get(i).copied().unwrap_or(0.0),
+                ground_exempt: i == 0,
+            });
+        }
+        let mut m = CollisionModel {
+            dof: n,
+            bodies,
+            allowed: Vec::new(),
+            ground: Some(0.0),
+            obstacles: Vec::new(),
+            derived: Derived::default(),
+        };
+        // Adjacent through empty links.
+        for i in 0..n {
+            for j in i + 1..n {
+                if (i + 1..j).all(|k| m.bodies[k].segments.is_empty()) {
+                    m.allowed.push((i, j));
+                }
+            }
+        }
+        m.rebuild();
+        let home: Vec<f64> = robot.limits().iter().map(|l| 0.0f64.clamp(l[0], l[1])).collect();
+        let mut frames = [Frame::identity(); MAX_DOF + 1];
+        robot.frames(&home, &mut frames[..n + 1]);
+        let mut touching = Vec::new();
+        for &(a, b) in &m.derived.seg_pairs {
+            let (ba, bb) = (m.derived.segs[a].0, m.derived.segs[b].0);
+            if super::query::seg_pair_clearance(&m.derived.segs[a], &m.derived.segs[b], &frames) < 0.0 {
+                touching.push((ba.min(bb), ba.max(bb)));
+            }
+        }
+        m.allowed.extend(touching);
+        m.allowed.sort_unstable();
+        m.allowed.dedup();
+        m.rebuild();
+        m
+    }
+
+    /// The default model for a robot built from a DH table: zero-radius link segments,
+    /// ground on (see [`CollisionModel::uniform`]).
+    pub fn default_for(robot: &Robot) -> Self {
+        Self::uniform(robot, &vec![0.0; robot.dof()])
+    }
+
+    pub(crate) fn check_dof(&self, dof: usize) -> Result<()> {
+        if self.dof != dof {
+            return Err(Error::shape(
+                "collision model",
+                format!("a model for {dof} joints"),
+                format!("a model for {} joints", self.dof),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    pub fn ground(&self) -> Option<f64> {
+        self.ground
+    }
+    /// Allowed (never checked) body pairs, `i < j`.
+    pub fn allowed_pairs(&self) -> &[(usize, usize)] {
+        &self.allowed
+    }
+    /// Checked body pairs, `i < j`.
+    pub fn checked_pairs(&self) -> Vec<(usize, usize)> {
+        let n = self.bodies.len();
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                if !self.allowed.contains(&(i, j))
+                    && !self.bodies[i].segments.is_empty()
+                    && !self.bodies[j].segments.is_empty()
+                {
+                    v.push((i, j));
+                }
+            }
+        }
+        v
+    }
+
+    /// Index of a body by name.
+    pub fn body_index(&self, name: &str) -> Result<usize> {
+        self.bodies.iter().position(|b| b.name == name).ok_or_else(|| {
+            let names: Vec<&str> = self.bodies.iter().map(|b| b.name.as_str()).collect();
+            Error::invalid("body", format!("unknown body {name:?}; bodies: {}", names.join(", ")))
+        })
+    }
+
+    /// Sets the capsule radius of a body (finite, ≥ 0).
+    pub fn set_radius(&mut self, body: usize, radius: f64) -> Result<()> {
+        self.check_body(body)?;
+        if !(radius.is_finite() && radius >= 0.0) {
+            return Err(Error::invalid(
+                format!("radius of body {:?}", self.bodies[body].name),
+                format!("must be finite and >= 0, got {radius}"),
+            ));
+        }
+        self.bodies[body].radius = radius;
+        self.rebuild();
+        Ok(())
+    }
+
+    fn check_body(&self, i: usize) -> Result<()> {
+        if i >= self.bodies.len() {
+            return Err(Error::invalid(
+                "body",
+                format!("index {i} out of range (the model has {} bodies)", self.bodies.len()),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Lets bodies `a` and `b` touch (the pair is no longer checked).
+    pub fn allow(&mut self, a: usize, b: usize) -> Result<()> {
+        self.check_body(a)?;
+        self.check_body(b)?;
+        if a == b {
+            return Err(Error::invalid("allow", "a body is never checked against itself"));
+        }
+        let p = (a.min(b), a.max(b));
+        if !self.allowed.contains(&p) {
+            self.allowed.push(p);
+            self.allowed.sort_unstable();
+        }
+        self.rebuild();
+        Ok(())
+    }
+
+    /// Makes the pair `a`–`b` checked again.
+    pub fn forbid(&mut self, a: usize, b: usize) -> Result<()> {
+        self.check_body(a)?;
+        self.check_body(b)?;
+        let p = (a.min(b), a.max(b));
+        self.allowed.retain(|&x| x != p);
+        self.rebuild();
+        Ok(())
+    }
+
+    /// Turns the ground plane on at height `z` (base frame), or off with `None`.
+    pub fn set_ground(&mut self, z: Option<f64>) -> Result<()> {
+        if let Some(z) = z {
+            ensure_finite("ground height", &[z])?;
+        }
+        self.ground = z;
+        self.rebuild();
+        Ok(())
+    }
+
+    /// Adds an obstacle; returns its index.
+    pub fn add_obstacle(&mut self, o: Obstacle) -> usize {
+        self.obstacles.push(o);
+        self.obstacles.len() - 1
+    }
+
+    /// Removes every obstacle.
+    pub fn clear_obstacles(&mut self) {
+        self.obstacles.clear();
+    }
+
+    /// Recomputes the flat pair lists from bodies, allowed pairs and ground.
+    pub(crate) fn rebuild(&mut self) {
+        let mut d = Derived::default();
+        for (bi, b) in self.bodies.iter().enumerate() {
+            for s in &b.segments {
+                d.segs.push((bi, s[0], s[1], b.radius));
+            }
+        }
+        for a in 0..d.segs.len() {
+            for b in a + 1..d.segs.len() {
+                let (ba, bb) = (d.segs[a].0, d.segs[b].0);
+                if ba != bb && !self.allowed.contains(&(ba.min(bb), ba.max(bb))) {
+                    d.seg_pairs.push((a, b));
+                }
+            }
+            if self.ground.is_some() && !self.bodies[d.segs[a].0].ground_exempt {
+                d.ground_segs.push(a);
+            }
+        }
+        self.derived = d;
+    }
+
+    /// Restores derived state after deserialisation and checks every body's frames.
+    pub fn validated(mut self, dof: usize) -> Result<Self> {
+        self.check_dof(dof)?;
+        for b in &self.bodies {
+            if !(b.radius.is_finite() && b.radius >= 0.0) {
+                return Err(Error::invalid(
+                    format!("radius of body {:?}", b.name),
+                    format!("must be finite and >= 0, got {}", b.radius),
+                ));
+            }
+            for s in &b.segments {
+                for p in s {
+                    if p.frame > dof {
+                        return Err(Error::invalid(
+                            format!("body {:?}", b.name),
+                            format!("frame {} > dof {dof}", p.frame),
+                        ));
+                    }
+                    ensure_finite(&format!("body {:?}", b.name), &p.offset)?;
+                }
+            }
+        }
+        self.rebuild();
+        Ok(self)
+    }
+}

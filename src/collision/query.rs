@@ -1,0 +1,229 @@
+//! Clearance and collision queries. The hot path works on flat pair lists built by
+//! [`CollisionModel::rebuild`](super::CollisionModel) and stack-allocated frames.
+
+use super::model::{FramePoint, ObstacleShape};
+use super::CollisionModel;
+use crate::kinematics::{check_batch, Frame, Robot, MAX_DOF};
+use crate::Result;
+use nalgebra::Vector3;
+use parry3d_f64::math::{Matrix as PMat3, Pose, Rot3, Vector as PVec};
+use parry3d_f64::query;
+use parry3d_f64::shape::{Ball, Capsule, Cuboid, Segment};
+use rayon::prelude::*;
+
+#[inline(always)]
+fn to_p(v: &Vector3<f64>) -> PVec {
+    PVec::new(v[0], v[1], v[2])
+}
+
+#[inline(always)]
+fn world(frames: &[Frame], p: &FramePoint) -> Vector3<f64> {
+    let f = &frames[p.frame];
+    if p.offset == [0.0; 3] {
+        f.pos
+    } else {
+        f.apply(&Vector3::from(p.offset))
+    }
+}
+
+/// Distance between segments `a0–a1` and `b0–b1` (metres), computed by parry.
+#[inline]
+pub fn segment_distance(a0: &Vector3<f64>, a1: &Vector3<f64>, b0: &Vector3<f64>, b1: &Vector3<f64>) -> f64 {
+    let s1 = Segment::new(to_p(a0), to_p(a1));
+    let s2 = Segment::new(to_p(b0), to_p(b1));
+    query::details::distance_segment_segment(&Pose::IDENTITY, &s1, &s2)
+}
+
+type Seg = (usize, FramePoint, FramePoint, f64);
+
+#[inline]
+pub(crate) fn seg_pair_clearance(a: &Seg, b: &Seg, frames: &[Frame]) -> f64 {
+    let d = segment_distance(
+        &world(frames, &a.1),
+        &world(frames, &a.2),
+        &world(frames, &b.1),
+        &world(frames, &b.2),
+    );
+    d - a.3 - b.3
+}
+
+/// Which checked pair is the closest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClosestPair {
+    /// Nothing is checked (no bodies, no ground, no obstacles).
+    None,
+    /// Two bodies of the arm (indices into `CollisionModel::bodies`).
+    Bodies(usize, usize),
+    /// A body and the ground plane.
+    Ground(usize),
+    /// A body and an obstacle (indices into bodies and obstacles).
+    Obstacle(usize, usize),
+}
+
+/// The smallest signed clearance (m; negative = penetration depth) and the pair it is on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact {
+    pub clearance: f64,
+    pub pair: ClosestPair,
+}
+
+fn obstacle_clearance(model: &CollisionModel, k: usize, a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> f64 {
+    let o = &model.obstacles[k];
+    let m = o.rotation;
+    let rot = Rot3::from_mat3(&PMat3::from_cols(
+        PVec::new(m[0], m[3], m[6]),
+        PVec::new(m[1], m[4], m[7]),
+        PVec::new(m[2], m[5], m[8]),
+    ));
+    let pose = Pose::from_parts(PVec::new(o.translation[0], o.translation[1], o.translation[2]), rot);
+    let cap = Capsule::new(to_p(a), to_p(b), r);
+    // A large prediction distance makes parry always report the signed distance.
+    let c = match &o.shape {
+        ObstacleShape::Sphere { radius } => {
+            query::contact(&Pose::IDENTITY, &cap, &pose, &Ball::new(*radius), 1e9)
+        }
+        ObstacleShape::Box { half_extents } => query::contact(
+            &Pose::IDENTITY,
+            &cap,
+            &pose,
+            &Cuboid::new(PVec::new(half_extents[0], half_extents[1], half_extents[2])),
+            1e9,
+        ),
+        ObstacleShape::Capsule { a: oa, b: ob, radius } => {
+            let oa = pose * PVec::new(oa[0], oa[1], oa[2]);
+            let ob = pose * PVec::new(ob[0], ob[1], ob[2]);
+            let d = query::details::distance_segment_segment(
+                &Pose::IDENTITY,
+                &Segment::new(to_p(a), to_p(b)),
+                &Segment::new(oa, ob),
+            );
+            return d - r - radius;
+        }
+    };
+    match c {
+        Ok(Some(c)) => c.dist,
+        // parry supports every pair used here; treat the impossible case as touching.
+        _ => 0.0,
+    }
+}
+
+impl CollisionModel {
+    /// Walks every checked pair at `frames`; `visit` gets (clearance, pair) and returns
+    /// `true` to stop early.
+    fn walk(&self, frames: &[Frame], mut visit: impl FnMut(f64, ClosestPair) -> bool) {
+        let d = &self.derived;
+        for &(a, b) in &d.seg_pairs {
+            let c = seg_pair_clearance(&d.segs[a], &d.segs[b], frames);
+            if visit(c, ClosestPair::Bodies(d.segs[a].0, d.segs[b].0)) {
+                return;
+            }
+        }
+        if let Some(z0) = self.ground {
+            for &s in &d.ground_segs {
+                let seg = &d.segs[s];
+                let za = world(frames, &seg.1)[2];
+                let zb = world(frames, &seg.2)[2];
+                if visit(za.min(zb) - seg.3 - z0, ClosestPair::Ground(seg.0)) {
+                    return;
+                }
+            }
+        }
+        for k in 0..self.obstacles.len() {
+            for seg in &d.segs {
+                let c = obstacle_clearance(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3);
+                if visit(c, ClosestPair::Obstacle(seg.0, k)) {
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Smallest signed clearance at the given frames and which pair it is on.
+    pub fn contact_at(&self, frames: &[Frame]) -> Contact {
+        let mut best = Contact { clearance: f64::INFINITY, pair: ClosestPair::None };
+        self.walk(frames, |c, p| {
+            if c < best.clearance {
+                best = Contact { clearance: c, pair: p };
+            }
+            false
+        });
+        best
+    }
+
+    /// Whether any checked pair penetrates (clearance < 0), stopping at the first.
+    pub fn collides_at(&self, frames: &[Frame]) -> bool {
+        let mut hit = false;
+        self.walk(frames, |c, _| {
+            hit = c < 0.0;
+            hit
+        });
+        hit
+    }
+}
+
+impl Robot {
+    #[inline]
+    fn with_frames<T>(&self, q: &[f64], f: impl FnOnce(&[Frame]) -> T) -> T {
+        let n = self.dof();
+        let mut frames = [Frame::identity(); MAX_DOF + 1];
+        self.frames(q, &mut frames[..n + 1]);
+        f(&frames[..n + 1])
+    }
+
+    /// Signed clearance of configuration `q` (m): minimum over checked pairs, `+inf` if
+    /// nothing is checked. `q.len()` must equal `dof` (use [`Robot::check_q`] first).
+    #[inline]
+    pub fn clearance(&self, q: &[f64]) -> f64 {
+        self.with_frames(q, |f| self.collision.contact_at(f).clearance)
+    }
+
+    /// Smallest clearance and the pair it is on.
+    pub fn contact(&self, q: &[f64]) -> Contact {
+        self.with_frames(q, |f| self.collision.contact_at(f))
+    }
+
+    /// Whether `q` collides (self, ground or obstacle).
+    #[inline]
+    pub fn in_collision(&self, q: &[f64]) -> bool {
+        self.with_frames(q, |f| self.collision.collides_at(f))
+    }
+
+    /// Human-readable names of a pair.
+    pub fn pair_names(&self, p: ClosestPair) -> (String, String) {
+        let b = |i: usize| self.collision.bodies[i].name.clone();
+        match p {
+            ClosestPair::None => (String::new(), String::new()),
+            ClosestPair::Bodies(i, j) => (b(i), b(j)),
+            ClosestPair::Ground(i) => (b(i), "ground".into()),
+            ClosestPair::Obstacle(i, k) => (b(i), self.collision.obstacles[k].name.clone()),
+        }
+    }
+}
+
+/// Collision flags of a batch `q` (N×dof), in parallel chunks.
+pub fn in_collision_batch(robot: &Robot, q: &[f64]) -> Result<Vec<bool>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let mut out = vec![false; n];
+    let chunk = crate::kinematics::PAR_CHUNK;
+    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
+        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
+            *o = robot.in_collision(qi);
+        }
+    });
+    Ok(out)
+}
+
+/// Signed clearances of a batch `q` (N×dof), in parallel chunks.
+pub fn clearance_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let mut out = vec![0.0; n];
+    let chunk = crate::kinematics::PAR_CHUNK;
+    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
+        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
+            *o = robot.clearance(qi);
+        }
+    });
+    Ok(out)
+}

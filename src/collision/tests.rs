@@ -1,0 +1,230 @@
+use super::*;
+use crate::kinematics::{preset, Robot};
+use crate::rng::{stream, uniform};
+use nalgebra::{Matrix3, Vector3};
+
+type V = Vector3<f64>;
+
+/// Independent closed form: the minimum of |P(s) − Q(t)| over the unit square is either the
+/// interior stationary point (when it lies inside) or on one of the four edges, where it is
+/// a point–segment distance.
+fn ref_point_seg(p: &V, a: &V, b: &V) -> f64 {
+    let d = b - a;
+    let l2 = d.norm_squared();
+    let t = if l2 == 0.0 { 0.0 } else { ((p - a).dot(&d) / l2).clamp(0.0, 1.0) };
+    (p - (a + d * t)).norm()
+}
+
+fn ref_seg_seg(a0: &V, a1: &V, b0: &V, b1: &V) -> f64 {
+    let mut best = ref_point_seg(a0, b0, b1)
+        .min(ref_point_seg(a1, b0, b1))
+        .min(ref_point_seg(b0, a0, a1))
+        .min(ref_point_seg(b1, a0, a1));
+    let (u, v, w) = (a1 - a0, b1 - b0, a0 - b0);
+    let (a, b, c, d, e) = (u.dot(&u), u.dot(&v), v.dot(&v), u.dot(&w), v.dot(&w));
+    let den = a * c - b * b;
+    if den > 1e-14 * a * c {
+        let s = (b * e - c * d) / den;
+        let t = (a * e - b * d) / den;
+        if (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t) {
+            best = best.min(((a0 + u * s) - (b0 + v * t)).norm());
+        }
+    }
+    best
+}
+
+#[test]
+fn capsule_pair_cases_match_closed_form() {
+    let v = |x, y, z| V::new(x, y, z);
+    let r = (0.01, 0.02);
+    let cases = [
+        // separated, skew
+        (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 1.0, 0.3), v(0.5, 2.0, -0.7), 1.09f64.sqrt() - 0.03),
+        // touching: distance exactly r1 + r2
+        (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 0.03, -1.0), v(0.5, 0.03, 1.0), 0.0),
+        // overlapping: crossing at distance 0.01 < 0.03
+        (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 0.01, -1.0), v(0.5, 0.01, 1.0), 0.01 - 0.03),
+        // parallel, offset 0.5, overlapping in x
+        (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.2, 0.5, 0.0), v(1.4, 0.5, 0.0), 0.5 - 0.03),
+        // parallel, disjoint in x: endpoint to endpoint
+        (
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(2.0, 0.5, 0.0),
+            v(3.0, 0.5, 0.0),
+            (1.0f64 + 0.25).sqrt() - 0.03,
+        ),
+        // crossing (intersecting segments)
+        (v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.0, -1.0, 0.0), v(0.0, 1.0, 0.0), -0.03),
+        // collinear, overlapping
+        (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 0.0, 0.0), v(2.0, 0.0, 0.0), -0.03),
+    ];
+    for (i, (a0, a1, b0, b1, expect)) in cases.iter().enumerate() {
+        let got = segment_distance(a0, a1, b0, b1) - r.0 - r.1;
+        let reference = ref_seg_seg(a0, a1, b0, b1) - r.0 - r.1;
+        assert!((got - expect).abs() < 1e-12, "case {i}: {got} vs {expect}");
+        assert!((got - reference).abs() < 1e-12, "case {i}: {got} vs ref {reference}");
+    }
+    // Random segments against the reference.
+    let mut rng = stream(3, 0, 0);
+    for _ in 0..20_000 {
+        let mut p = || {
+            V::new(uniform(&mut rng, -1.0, 1.0), uniform(&mut rng, -1.0, 1.0), uniform(&mut rng, -1.0, 1.0))
+        };
+        let (a0, a1, b0, b1) = (p(), p(), p(), p());
+        let (g, r) = (segment_distance(&a0, &a1, &b0, &b1), ref_seg_seg(&a0, &a1, &b0, &b1));
+        assert!((g - r).abs() < 1e-12, "{g} vs {r}");
+    }
+}
+
+/// The design's paper-arm geometry written out directly.
+fn reference_clearance(q: &[f64]) -> f64 {
+    let (d1, a2, a3) = (0.030, 0.060, 0.090);
+    let (c1, s1) = (q[0].cos(), q[0].sin());
+    let o0 = V::zeros();
+    let o1 = V::new(0.0, 0.0, d1);
+    let lift = |r: f64, h: f64| V::new(r * c1, r * s1, d1 + h);
+    let o2 = lift(a2 * q[1].cos(), a2 * q[1].sin());
+    let o3 = lift(a2 * q[1].cos() + a3 * (q[1] + q[2]).cos(), a2 * q[1].sin() + a3 * (q[1] + q[2]).sin());
+    let base_forearm = ref_seg_seg(&o0, &o1, &o2, &o3) - 0.012 - 0.006;
+    let ground_upper = o1[2].min(o2[2]) - 0.008;
+    let ground_fore = o2[2].min(o3[2]) - 0.006;
+    base_forearm.min(ground_upper).min(ground_fore)
+}
+
+#[test]
+fn paper_arm_matches_reference_model_on_100k() {
+    let robot = preset("paper-arm").unwrap();
+    let mut collide = 0;
+    for i in 0..100_000u64 {
+        let mut r = stream(21, i, 0);
+        let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+        let c = robot.clearance(&q);
+        let rc = reference_clearance(&q);
+        assert!((c - rc).abs() < 1e-12, "q {q:?}: {c} vs {rc}");
+        assert_eq!(robot.in_collision(&q), rc < 0.0);
+        collide += (rc < 0.0) as usize;
+    }
+    let frac = collide as f64 / 1e5;
+    eprintln!("paper-arm colliding fraction of the joint box: {frac:.4}");
+    assert!((0.35..0.65).contains(&frac), "fraction {frac}");
+}
+
+#[test]
+fn paper_arm_pairs_are_the_designs() {
+    let robot = preset("paper-arm").unwrap();
+    let m = robot.collision();
+    assert_eq!(m.checked_pairs(), vec![(0, 2)]);
+    assert_eq!(m.allowed_pairs(), &[(0, 1), (1, 2)]);
+    // Adjacent bodies overlap at every joint, yet are never reported.
+    let mut free = robot.clone();
+    free.collision_mut().set_ground(None).unwrap();
+    for i in 0..10_000u64 {
+        let mut r = stream(4, i, 0);
+        let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+        let c = free.contact(&q);
+        assert_eq!(c.pair, ClosestPair::Bodies(0, 2));
+    }
+    // Elbow below the shoulder, forearm folded back up through the base column.
+    let q = [0.0, -2.3, 2.79];
+    assert!(free.in_collision(&q), "clearance {}", free.clearance(&q));
+    assert_eq!(free.pair_names(free.contact(&q).pair), ("base".into(), "forearm".into()));
+    // Hanging down hits the ground.
+    let c = robot.contact(&[0.0, -1.5, 0.0]);
+    assert!(c.clearance < 0.0 && matches!(c.pair, ClosestPair::Ground(_)));
+}
+
+#[test]
+fn obstacles_sphere_box_capsule() {
+    let mut robot = preset("paper-arm").unwrap();
+    robot.collision_mut().set_ground(None).unwrap();
+    // Arm stretched along +x at z = 0.03: forearm (0.06..0.15, 0, 0.03), r 0.006.
+    let q = [0.0, 0.0, 0.0];
+    let base = robot.clearance(&q);
+    let sphere = Obstacle::new(
+        "ball",
+        ObstacleShape::Sphere { radius: 0.01 },
+        Matrix3::identity(),
+        V::new(0.1, 0.0, 0.08),
+    )
+    .unwrap();
+    robot.collision_mut().add_obstacle(sphere);
+    let c = robot.contact(&q);
+    assert!((c.clearance - (0.05 - 0.01 - 0.006)).abs() < 1e-9, "{c:?} (self {base})");
+    assert_eq!(c.pair, ClosestPair::Obstacle(2, 0));
+    robot.collision_mut().clear_obstacles();
+    // A box the forearm passes through.
+    let bx = Obstacle::new(
+        "box",
+        ObstacleShape::Box { half_extents: [0.01, 0.05, 0.05] },
+        Matrix3::identity(),
+        V::new(0.12, 0.0, 0.03),
+    )
+    .unwrap();
+    robot.collision_mut().add_obstacle(bx);
+    assert!(robot.in_collision(&q));
+    assert!(robot.clearance(&q) < -0.005);
+    robot.collision_mut().clear_obstacles();
+    let cap = Obstacle::new(
+        "rod",
+        ObstacleShape::Capsule { a: [0.0, -1.0, 0.0], b: [0.0, 1.0, 0.0], radius: 0.004 },
+        Matrix3::identity(),
+        V::new(0.1, 0.0, 0.05),
+    )
+    .unwrap();
+    robot.collision_mut().add_obstacle(cap);
+    assert!((robot.clearance(&q) - (0.02 - 0.004 - 0.006)).abs() < 1e-12);
+}
+
+#[test]
+fn bad_geometry_is_rejected() {
+    let id = Matrix3::identity();
+    let o = V::zeros();
+    assert!(Obstacle::new("s", ObstacleShape::Sphere { radius: -1.0 }, id, o).is_err());
+    assert!(Obstacle::new("s", ObstacleShape::Sphere { radius: f64::NAN }, id, o).is_err());
+    assert!(Obstacle::new("b", ObstacleShape::Box { half_extents: [0.1, 0.0, 0.1] }, id, o).is_err());
+    assert!(Obstacle::new(
+        "c",
+        ObstacleShape::Capsule { a: [0.0; 3], b: [1.0, 0.0, 0.0], radius: 0.0 },
+        id,
+        o
+    )
+    .is_err());
+    assert!(Obstacle::new("s", ObstacleShape::Sphere { radius: 1.0 }, id * 2.0, o).is_err());
+    let mut robot = preset("paper-arm").unwrap();
+    let e = robot.collision_mut().set_radius(1, -0.01).unwrap_err();
+    assert!(e.to_string().contains("upper_arm"), "{e}");
+    assert!(robot.collision_mut().set_radius(1, f64::NAN).is_err());
+    assert!(robot.collision_mut().allow(0, 7).is_err());
+    let e = robot.collision().body_index("elbow").unwrap_err();
+    assert!(e.to_string().contains("base, upper_arm, forearm"), "{e}");
+}
+
+#[test]
+fn presets_are_free_at_home_and_batches_are_thread_independent() {
+    for name in ["puma560", "ur5", "panda"] {
+        let robot = preset(name).unwrap();
+        let home: Vec<f64> = robot.limits().iter().map(|l| 0.0f64.clamp(l[0], l[1])).collect();
+        let c = robot.contact(&home);
+        // Pairs touching at home were allowed; the ground may still be reached by a link.
+        assert!(!matches!(c.pair, ClosestPair::Bodies(..)) || c.clearance >= 0.0, "{name}: {c:?}");
+    }
+    let robot: Robot = preset("panda").unwrap();
+    let q: Vec<f64> = (0..30_000u64)
+        .flat_map(|i| {
+            let mut r = stream(8, i, 0);
+            robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect::<Vec<_>>()
+        })
+        .collect();
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| clearance_batch(&robot, &q).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a, b);
+    let flags = in_collision_batch(&robot, &q).unwrap();
+    assert!(flags.iter().zip(&a).all(|(f, c)| *f == (*c < 0.0)));
+}

@@ -1,0 +1,85 @@
+//! A rigid transform (rotation matrix + translation), the one pose type of the kinematics.
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+
+/// A rigid transform `x ↦ R·x + t` (metres). Rotation stored as a 3×3 matrix: composing
+/// DH link transforms this way is cheaper than quaternions and exact to rounding.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub rot: Matrix3<f64>,
+    pub pos: Vector3<f64>,
+}
+
+impl Default for Frame {
+    fn default() -> Self {
+        Self::identity()
+    }
+}
+
+impl Frame {
+    /// The identity transform.
+    pub fn identity() -> Self {
+        Frame { rot: Matrix3::identity(), pos: Vector3::zeros() }
+    }
+
+    /// A pure translation.
+    pub fn translation(x: f64, y: f64, z: f64) -> Self {
+        Frame { rot: Matrix3::identity(), pos: Vector3::new(x, y, z) }
+    }
+
+    /// `self ∘ other`: first `other`, then `self`.
+    #[inline(always)]
+    pub fn mul(&self, other: &Frame) -> Frame {
+        Frame { rot: self.rot * other.rot, pos: self.rot * other.pos + self.pos }
+    }
+
+    /// Applies the transform to a point.
+    #[inline(always)]
+    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rot * p + self.pos
+    }
+
+    /// The homogeneous 4×4 matrix.
+    pub fn to_matrix(&self) -> Matrix4<f64> {
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.rot);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.pos);
+        m
+    }
+
+    /// Writes the homogeneous matrix row-major into `out` (16 values).
+    pub fn write_row_major(&self, out: &mut [f64]) {
+        for r in 0..3 {
+            for c in 0..3 {
+                out[4 * r + c] = self.rot[(r, c)];
+            }
+            out[4 * r + 3] = self.pos[r];
+        }
+        out[12..16].copy_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+    }
+
+    /// Reads a row-major homogeneous matrix; checks that the bottom row is (0,0,0,1) and
+    /// the rotation orthonormal with determinant +1 (to 1e-9).
+    pub fn from_row_major(what: &str, m: &[f64]) -> crate::Result<Frame> {
+        if m.len() != 16 {
+            return Err(crate::Error::shape(what, "(4, 4)", format!("{} values", m.len())));
+        }
+        crate::error::ensure_finite(what, m)?;
+        let bottom = [m[12], m[13], m[14], m[15]];
+        if bottom != [0.0, 0.0, 0.0, 1.0] {
+            return Err(crate::Error::invalid(
+                what,
+                format!("bottom row must be [0, 0, 0, 1], got {bottom:?}"),
+            ));
+        }
+        let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+        let err = (rot.transpose() * rot - Matrix3::identity()).abs().max();
+        if err > 1e-9 || rot.determinant() < 0.0 {
+            return Err(crate::Error::invalid(
+                what,
+                "rotation block is not a proper rotation (orthonormal, det +1)",
+            ));
+        }
+        Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })
+    }
+}

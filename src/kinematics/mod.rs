@@ -1,0 +1,21 @@
+//! Kinematics: DH tables (standard and modified), presets, forward kinematics, the
+//! geometric Jacobian, analytic IK of `paper-arm`, numeric IK and differential kinematics.
+//!
+//! Units are metres and radians; batches are row-major `(N, dof)` slices.
+
+mod batch;
+mod dh;
+mod frame;
+mod ik;
+mod presets;
+mod robot;
+
+pub use batch::{analytic_ik_batch, check_batch, fk_batch, jacobian_batch, position_batch, PAR_CHUNK};
+pub use dh::{DhConvention, DhRow};
+pub use frame::Frame;
+pub use ik::{dls_position, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
+pub use presets::{preset, PRESETS};
+pub use robot::{wrap_angle, Robot, MAX_DOF};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,334 @@
+use super::*;
+use crate::rng::{stream, uniform};
+use approx::assert_abs_diff_eq;
+use nalgebra::{Matrix3, Vector3};
+use std::f64::consts::PI;
+
+fn random_q(robot: &Robot, seed: u64, i: u64) -> Vec<f64> {
+    let mut r = stream(seed, i, 0);
+    robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect()
+}
+
+/// Hand-derived FK of paper-arm: planar 2R in the plane of q1, lifted by d1.
+fn paper_fk(q: &[f64]) -> Vector3<f64> {
+    let (d1, a2, a3) = (0.030, 0.060, 0.090);
+    let r = a2 * q[1].cos() + a3 * (q[1] + q[2]).cos();
+    let h = a2 * q[1].sin() + a3 * (q[1] + q[2]).sin();
+    Vector3::new(r * q[0].cos(), r * q[0].sin(), d1 + h)
+}
+
+#[test]
+fn paper_arm_fk_matches_closed_form() {
+    let robot = preset("paper-arm").unwrap();
+    for i in 0..10_000 {
+        let q = random_q(&robot, 1, i);
+        let p = robot.position(&q);
+        let f = robot.fk(&q);
+        let e = paper_fk(&q);
+        assert!((p - e).norm() < 1e-12, "q {q:?}: {p} vs {e}");
+        assert!((f.pos - e).norm() < 1e-12);
+    }
+    // Joint origins of the design: O1 = (0,0,d1) for every configuration.
+    let mut o = [Vector3::zeros(); 4];
+    robot.joint_origins(&[0.3, -0.2, 0.5], &mut o);
+    assert_abs_diff_eq!(o[1], Vector3::new(0.0, 0.0, 0.030), epsilon = 1e-15);
+}
+
+#[test]
+fn known_poses_of_presets() {
+    let cases: [(&str, [f64; 3]); 3] = [
+        ("panda", [0.088, 0.0, 0.926]),
+        ("ur5", [-0.81725, -0.19145, -0.005491]),
+        ("puma560", [0.4521, -0.15005, 0.4318]),
+    ];
+    for (name, p) in cases {
+        let r = preset(name).unwrap();
+        let q = vec![0.0; r.dof()];
+        let got = r.position(&q);
+        assert!((got - Vector3::from(p)).norm() < 1e-9, "{name}: {got}");
+    }
+    // Panda at its home pose points the flange down: z axis of the tool = -z.
+    let panda = preset("panda").unwrap();
+    let f = panda.fk(&[0.0; 7]);
+    assert_abs_diff_eq!(f.rot.column(2).into_owned(), Vector3::new(0.0, 0.0, -1.0), epsilon = 1e-12);
+}
+
+fn random_table(seed: u64, n: usize) -> Vec<DhRow> {
+    let mut r = stream(seed, 99, 0);
+    (0..n)
+        .map(|_| DhRow {
+            theta_offset: uniform(&mut r, -PI, PI),
+            d: uniform(&mut r, -0.5, 0.5),
+            a: uniform(&mut r, -0.5, 0.5),
+            alpha: uniform(&mut r, -PI, PI),
+        })
+        .collect()
+}
+
+fn rot_x(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+}
+
+#[test]
+fn standard_table_equals_its_modified_twin() {
+    for seed in 0..20 {
+        let n = 2 + (seed as usize % 6);
+        let std_rows = random_table(seed, n);
+        // Standard Π Rz Tz Tx Rx regrouped: modified row i = (θi, di, a_{i-1}, α_{i-1}),
+        // and the last Tx(a_n)Rx(α_n) becomes the tool.
+        let mut mod_rows = Vec::new();
+        for i in 0..n {
+            let (a, alpha) = if i == 0 { (0.0, 0.0) } else { (std_rows[i - 1].a, std_rows[i - 1].alpha) };
+            mod_rows.push(DhRow { theta_offset: std_rows[i].theta_offset, d: std_rows[i].d, a, alpha });
+        }
+        let last = std_rows[n - 1];
+        let tool = Frame { rot: rot_x(last.alpha), pos: Vector3::new(last.a, 0.0, 0.0) };
+        let rs = Robot::new("s", DhConvention::Standard, std_rows, None, None, None).unwrap();
+        let rm = Robot::new("m", DhConvention::Modified, mod_rows, None, None, Some(tool)).unwrap();
+        for i in 0..50 {
+            let q = random_q(&rs, seed, i);
+            let (fs, fm) = (rs.fk(&q), rm.fk(&q));
+            assert!((fs.pos - fm.pos).norm() < 1e-12);
+            assert!((fs.rot - fm.rot).abs().max() < 1e-12);
+            // The Jacobians agree too (same physical joint axes).
+            let mut js = vec![0.0; 6 * n];
+            let mut jm = vec![0.0; 6 * n];
+            rs.jacobian(&q, &mut js);
+            rm.jacobian(&q, &mut jm);
+            for k in 0..6 * n {
+                assert!((js[k] - jm[k]).abs() < 1e-12);
+            }
+        }
+    }
+}
+
+fn vee_skew(m: &Matrix3<f64>) -> Vector3<f64> {
+    Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) * 0.5
+}
+
+#[test]
+fn jacobian_matches_central_differences_for_every_preset() {
+    let h = 1e-6;
+    for name in PRESETS {
+        let robot = preset(name).unwrap();
+        let n = robot.dof();
+        for i in 0..30 {
+            let q = random_q(&robot, 7, i);
+            let mut j = vec![0.0; 6 * n];
+            let f0 = robot.jacobian(&q, &mut j);
+            for k in 0..n {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[k] += h;
+                qm[k] -= h;
+                let (fp, fm) = (robot.fk(&qp), robot.fk(&qm));
+                let dp = (fp.pos - fm.pos) / (2.0 * h);
+                let w = vee_skew(&((fp.rot - fm.rot) / (2.0 * h) * f0.rot.transpose()));
+                for r in 0..3 {
+                    assert!((j[r * n + k] - dp[r]).abs() < 1e-7, "{name} lin r{r} k{k}");
+                    assert!((j[(r + 3) * n + k] - w[r]).abs() < 1e-7, "{name} ang r{r} k{k}");
+                }
+            }
+            // Position Jacobian equals the linear rows.
+            let mut jp = vec![0.0; 3 * n];
+            robot.position_jacobian(&q, &mut jp);
+            assert!(jp.iter().zip(&j[..3 * n]).all(|(a, b)| (a - b).abs() < 1e-15));
+        }
+    }
+}
+
+fn angle_dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| wrap_angle(x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn analytic_ik_round_trip_100k() {
+    let robot = preset("paper-arm").unwrap();
+    let mut worst = 0.0f64;
+    let mut total_branches = 0usize;
+    for i in 0..100_000 {
+        let q = random_q(&robot, 11, i);
+        let x = robot.position(&q);
+        let mut out = [0.0; 12];
+        let n = paper_arm_ik(&robot, &x, &mut out);
+        total_branches += n;
+        assert!(n >= 1, "no branch for {q:?}");
+        let mut found = false;
+        for b in 0..4 {
+            let s = &out[3 * b..3 * b + 3];
+            if s[0].is_nan() {
+                continue;
+            }
+            let e = (robot.position(s) - x).norm();
+            worst = worst.max(e);
+            assert!(e < 1e-9, "branch {b} error {e}");
+            robot.check_limits(s).unwrap();
+            found |= angle_dist(s, &q) < 1e-6;
+        }
+        assert!(found, "generating q {q:?} not among branches {out:?}");
+    }
+    eprintln!("analytic IK: worst error {worst:e} m, mean branches {}", total_branches as f64 / 1e5);
+}
+
+#[test]
+fn analytic_ik_singular_cases() {
+    let robot = preset("paper-arm").unwrap();
+    let mut out = [0.0; 12];
+    // Unreachable: beyond the reach.
+    assert_eq!(paper_arm_ik(&robot, &Vector3::new(0.2, 0.0, 0.03), &mut out), 0);
+    assert!(out.iter().all(|v| v.is_nan()));
+    // On the workspace boundary (arm stretched): elbow ± coincide, one per shoulder.
+    let n = paper_arm_ik(&robot, &Vector3::new(0.15, 0.0, 0.03), &mut out);
+    // Front (q1 = 0, q2 = 0) and back (q1 = q2 = π) shoulders, one elbow each.
+    assert_eq!(n, 2, "{out:?}");
+    assert!(out[3].is_nan() && out[9].is_nan());
+    // On the z axis q1 is free; the branches still reach the target.
+    let x = Vector3::new(0.0, 0.0, 0.03 + 0.1);
+    let n = paper_arm_ik(&robot, &x, &mut out);
+    assert!(n >= 2);
+    for b in 0..4 {
+        if !out[3 * b].is_nan() {
+            assert!((robot.position(&out[3 * b..3 * b + 3]) - x).norm() < 1e-12);
+        }
+    }
+    // Inner boundary (|a2 − a3| = 0.03): fully folded needs q3 = ±π, outside the ±160° limit.
+    assert_eq!(paper_arm_ik(&robot, &Vector3::new(0.03, 0.0, 0.03), &mut out), 0);
+}
+
+#[test]
+fn joint_velocities_solve_eq24_and_stay_bounded() {
+    let robot = preset("paper-arm").unwrap();
+    for i in 0..200 {
+        let q = random_q(&robot, 3, i);
+        let mut j = vec![0.0; 18];
+        robot.jacobian(&q, &mut j);
+        let xdot = [0.01, -0.02, 0.005];
+        let qd = joint_velocities(&robot, &q, &xdot).unwrap();
+        // Away from singularities J·q̇ reproduces ξ̇.
+        let jm = nalgebra::DMatrix::from_row_slice(3, 3, &j[..9]);
+        let smin = jm.singular_values().min();
+        if smin > 0.02 * robot.reach() {
+            for r in 0..3 {
+                let v: f64 = (0..3).map(|k| j[r * 3 + k] * qd[k]).sum();
+                assert!((v - xdot[r]).abs() < 1e-12);
+            }
+        }
+    }
+    // Stretched arm (singular): bounded, finite velocities.
+    let qd = joint_velocities(&robot, &[0.0, 0.0, 0.0], &[0.1, 0.0, 0.0]).unwrap();
+    assert!(qd.iter().all(|v| v.is_finite() && v.abs() < 1e4), "{qd:?}");
+    assert!(joint_velocities(&robot, &[0.0; 3], &[0.0; 4]).is_err());
+    assert!(joint_velocities(&robot, &[f64::NAN, 0.0, 0.0], &[0.0; 3]).is_err());
+}
+
+#[test]
+fn dls_reaches_targets_from_nearby_starts() {
+    let robot = preset("panda").unwrap();
+    for i in 0..50 {
+        // Interior configurations, so the clamped steps do not stall at a limit.
+        let mut r = stream(5, i, 0);
+        let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0] + 0.3, l[1] - 0.3)).collect();
+        let x = robot.position(&q);
+        let mut q0: Vec<f64> = q.iter().map(|v| v + 0.1).collect();
+        let e = dls_position(&robot, &x, &mut q0, 100, 1e-12);
+        assert!(e < 1e-9, "error {e}");
+    }
+}
+
+#[test]
+fn validation_errors_name_the_problem() {
+    let row = DhRow { theta_offset: 0.0, d: 0.0, a: 0.1, alpha: 0.0 };
+    let e = Robot::new("x", DhConvention::Standard, vec![], None, None, None).unwrap_err();
+    assert!(e.to_string().contains("dh"), "{e}");
+    let bad = DhRow { d: f64::NAN, ..row };
+    let e = Robot::new("x", DhConvention::Standard, vec![row, bad], None, None, None).unwrap_err();
+    assert!(matches!(e, crate::Error::NonFinite { .. }) && e.to_string().contains("row 1"), "{e}");
+    let e =
+        Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[1.0, -1.0]]), None, None).unwrap_err();
+    assert!(e.to_string().contains("min 1 > max -1"), "{e}");
+    let e = Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[0.0, 1.0]; 2]), None, None)
+        .unwrap_err();
+    assert!(matches!(e, crate::Error::Shape { .. }), "{e}");
+    let e = preset("kuka").unwrap_err();
+    assert!(e.to_string().contains("paper-arm, puma560, ur5, panda"), "{e}");
+    let r = preset("paper-arm").unwrap();
+    assert!(matches!(
+        r.check_limits(&[0.0, 0.0, 3.0]).unwrap_err(),
+        crate::Error::JointLimit { joint: 2, .. }
+    ));
+    assert!(matches!(r.check_q(&[0.0, 0.0]).unwrap_err(), crate::Error::Shape { .. }));
+    assert!(fk_batch(&r, &[0.0; 4]).is_err());
+    assert!(analytic_ik_batch(&preset("ur5").unwrap(), &[0.1, 0.0, 0.0]).is_err());
+    assert!("weird".parse::<DhConvention>().is_err());
+}
+
+#[test]
+fn batches_equal_single_calls_and_are_thread_independent() {
+    let robot = preset("ur5").unwrap();
+    let n = 5000;
+    let q: Vec<f64> = (0..n).flat_map(|i| random_q(&robot, 2, i as u64)).collect();
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| position_batch(&robot, &q).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a, b);
+    for i in (0..n).step_by(97) {
+        let p = robot.position(&q[6 * i..6 * i + 6]);
+        assert!((p - Vector3::new(a[3 * i], a[3 * i + 1], a[3 * i + 2])).norm() == 0.0);
+    }
+    let poses = fk_batch(&robot, &q).unwrap();
+    let f = robot.fk(&q[..6]);
+    assert!((poses[3] - f.pos[0]).abs() < 1e-15 && poses[15] == 1.0);
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn ik_round_trip(q1 in -PI..PI, q2 in -PI..PI, q3 in -2.79..2.79f64) {
+            let robot = preset("paper-arm").unwrap();
+            let x = robot.position(&[q1, q2, q3]);
+            let mut out = [0.0; 12];
+            let n = paper_arm_ik(&robot, &x, &mut out);
+            prop_assert!(n >= 1);
+            for b in 0..4 {
+                if !out[3*b].is_nan() {
+                    prop_assert!((robot.position(&out[3*b..3*b+3]) - x).norm() < 1e-9);
+                }
+            }
+        }
+
+        #[test]
+        fn fk_is_rigid(q in proptest::collection::vec(-PI..PI, 6)) {
+            let robot = preset("puma560").unwrap();
+            let f = robot.fk(&q);
+            prop_assert!((f.rot.transpose() * f.rot - Matrix3::identity()).abs().max() < 1e-12);
+            prop_assert!((f.rot.determinant() - 1.0).abs() < 1e-12);
+        }
+
+        #[test]
+        fn non_finite_q_is_rejected(i in 0usize..3, v in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY)]) {
+            let robot = preset("paper-arm").unwrap();
+            let mut q = vec![0.1; 6];
+            q[i] = v;
+            let e = position_batch(&robot, &q).unwrap_err();
+            let is_nonfinite = matches!(e, crate::Error::NonFinite { index, .. } if index == i);
+            prop_assert!(is_nonfinite);
+        }
+
+        #[test]
+        fn bad_limits_are_rejected(lo in -3.0..3.0f64, gap in 0.001..2.0f64) {
+            let row = DhRow { theta_offset: 0.0, d: 0.0, a: 0.1, alpha: 0.0 };
+            let r = Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[lo + gap, lo]]), None, None);
+            prop_assert!(r.is_err());
+        }
+    }
+}

@@ -1,0 +1,10 @@
+#![doc = include_str!("../README.md")]
+#![allow(clippy::too_many_arguments)]
+
+pub mod collision;
+pub mod error;
+pub mod kinematics;
+pub mod rng;
+
+pub use error::{Error, Result};
+pub use kinematics::{preset, Robot};
