@@ -2,9 +2,14 @@
 #![allow(clippy::too_many_arguments)]
 
 pub mod collision;
+pub mod dataset;
 pub mod error;
+pub mod io;
 pub mod kinematics;
 pub mod rng;
 
 pub use error::{Error, Result};
 pub use kinematics::{preset, Robot};
+
+#[cfg(feature = "python")]
+mod python;

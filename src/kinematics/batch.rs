@@ -14,7 +14,7 @@ pub const PAR_CHUNK: usize = 2048;
 /// Checks a row-major batch of `width` columns: length multiple of width, finite values.
 /// Returns the number of rows.
 pub fn check_batch(what: &str, data: &[f64], width: usize) -> Result<usize> {
-    if width == 0 || data.len() % width != 0 {
+    if width == 0 || !data.len().is_multiple_of(width) {
         return Err(Error::shape(what, format!("(N, {width})"), format!("{} values", data.len())));
     }
     ensure_finite(what, data)?;

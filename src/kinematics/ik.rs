@@ -36,7 +36,7 @@ pub fn paper_arm_ik(robot: &Robot, x: &Vector3<f64>, out: &mut [f64; 12]) -> usi
         let c3 = c3.clamp(-1.0, 1.0);
         let q3p = c3.acos();
         for (e, q3) in [q3p, -q3p].into_iter().enumerate() {
-            if e == 1 && q3p == 0.0 || e == 1 && q3p == std::f64::consts::PI {
+            if e == 1 && (q3p == 0.0 || q3p == std::f64::consts::PI) {
                 continue; // elbow ± coincide at the boundary
             }
             let (s3, c3) = q3.sin_cos();

@@ -1,0 +1,63 @@
+"""Command line of the Python package: ``python -m ganpso_rs <command>``.
+
+Commands:
+  demo        forward/inverse kinematics and collision checks of paper-arm, as a table
+"""
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def demo(args) -> int:
+    import ganpso_rs as gp
+
+    robot = gp.Robot.preset("paper-arm")
+    rng = np.random.default_rng(args.seed)
+    lim = robot.joint_limits
+    q = rng.uniform(lim[:, 0], lim[:, 1], size=(args.n, 3))
+    t0 = time.perf_counter()
+    x = robot.position(q)
+    t_fk = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    branches = robot.analytic_ik(x)
+    t_ik = time.perf_counter() - t0
+    coll = robot.in_collision(q)
+    present = ~np.isnan(branches[..., 0])
+    flat = branches[present]
+    err = np.linalg.norm(robot.position(flat) - np.repeat(x[:, None], 4, axis=1)[present], axis=1)
+    free_branches = (~robot.in_collision(flat)).astype(float)
+    per_target = np.zeros(present.shape)
+    per_target[present] = free_branches
+    rows = [
+        ("configurations", f"{args.n}"),
+        ("colliding fraction of the joint box", f"{coll.mean():.3f}"),
+        ("FK throughput", f"{args.n / t_fk / 1e6:.1f} M configs/s"),
+        ("analytic IK throughput", f"{args.n / t_ik / 1e6:.1f} M targets/s"),
+        ("mean branches per target", f"{present.sum(1).mean():.2f}"),
+        ("mean collision-free branches per target", f"{per_target.sum(1).mean():.2f}"),
+        ("IK round-trip max error", f"{err.max() * 1e3:.2e} mm"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    print(f"| {'paper-arm'.ljust(w)} | value |")
+    print(f"|{'-' * (w + 2)}|-------|")
+    for k, v in rows:
+        print(f"| {k.ljust(w)} | {v} |")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m ganpso_rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("demo", help="kinematics and collision table of paper-arm")
+    d.add_argument("--n", type=int, default=200_000)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(fn=demo)
+    args = p.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
