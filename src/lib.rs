@@ -4,9 +4,13 @@
 pub mod collision;
 pub mod dataset;
 pub mod error;
+pub mod gan;
 pub mod io;
 pub mod kinematics;
+pub mod nn;
+pub mod pso;
 pub mod rng;
+pub mod solver;
 
 pub use error::{Error, Result};
 pub use kinematics::{preset, Robot};

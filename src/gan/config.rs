@@ -1,0 +1,169 @@
+//! Training configuration (defaults from the paper's Table 2 and Algorithm 1).
+
+use crate::pso::RefineConfig;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Which recipe trains the generator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Plain conditional GAN (Algorithm 1).
+    #[serde(rename = "gan")]
+    Gan,
+    /// GAN-PSO (eqs. 37–39): the discriminator sees the refined W(G(z)) and the generator is
+    /// pulled towards it.
+    #[serde(rename = "gan-pso")]
+    GanPso,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "gan" => Ok(Mode::Gan),
+            "gan-pso" => Ok(Mode::GanPso),
+            _ => Err(Error::Config {
+                key: "mode".into(),
+                reason: format!("unknown mode {s:?}; valid: \"gan\", \"gan-pso\""),
+            }),
+        }
+    }
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Gan => "gan",
+            Mode::GanPso => "gan-pso",
+        }
+    }
+}
+
+/// Everything that defines a training run. Same config (incl. seed) → same model.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Passes over the training set (paper: 5 000).
+    pub epochs: usize,
+    /// Minibatch size m of Algorithm 1.
+    pub batch_size: usize,
+    pub seed: u64,
+    /// Hidden widths of G and D (paper Table 2: 3 layers of 2⁶).
+    pub hidden: Vec<usize>,
+    /// LeakyReLU slope (paper: 0.1).
+    pub leaky_slope: f64,
+    /// Adam learning rate of the generator.
+    pub lr: f64,
+    /// Adam learning rate of the discriminator (None = `lr`).
+    pub lr_d: Option<f64>,
+    /// Adam β1 (0.5 is the usual GAN choice).
+    pub beta1: f64,
+    /// Dimension of the noise z.
+    pub noise_dim: usize,
+    /// Discriminator steps k per generator step.
+    pub d_steps: usize,
+    pub mode: Mode,
+    /// Weight of the adversarial (non-saturating, eq. 33) generator loss.
+    pub adv_weight: f64,
+    /// Weight of the FK-consistency loss ‖FK(G(x,z)) − x‖² / reach² (0 = the paper's recipe).
+    pub fk_weight: f64,
+    /// Weight of the pull towards W(G(z)) in gan-pso mode (squared wrapped angle, rad²).
+    pub pull_weight: f64,
+    /// In gan-pso mode, whether the discriminator's fake samples are W(G(z)) (eq. 37) or G(z).
+    pub d_sees_refined: bool,
+    /// Fraction of each generator minibatch refined by the swarm in gan-pso mode (1 = all).
+    pub refine_fraction: f64,
+    /// Refinement W used in training (and by default in `solve`).
+    pub refine: RefineConfig,
+    /// Fraction of the dataset held out for validation.
+    pub val_fraction: f64,
+    /// Validation targets evaluated per epoch (raw generator error), at most the held-out set.
+    pub val_samples: usize,
+    /// Global gradient-norm clip per step (0 = off).
+    pub grad_clip: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 5000,
+            batch_size: 64,
+            seed: 0,
+            hidden: vec![64, 64, 64],
+            leaky_slope: 0.1,
+            lr: 1e-3,
+            lr_d: None,
+            beta1: 0.5,
+            noise_dim: 3,
+            d_steps: 1,
+            mode: Mode::GanPso,
+            adv_weight: 1.0,
+            fk_weight: 0.0,
+            pull_weight: 10.0,
+            d_sees_refined: true,
+            refine_fraction: 1.0,
+            refine: RefineConfig::default(),
+            val_fraction: 0.1,
+            val_samples: 500,
+            grad_clip: 10.0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks every field; the error names the key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
+        if self.epochs == 0 {
+            return bad("epochs", "must be >= 1".into());
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be >= 1".into());
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad("hidden", format!("needs at least one layer and no width 0, got {:?}", self.hidden));
+        }
+        if self.noise_dim == 0 {
+            return bad("noise_dim", "must be >= 1".into());
+        }
+        if self.d_steps == 0 {
+            return bad("d_steps", "must be >= 1".into());
+        }
+        let pos = |key: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::Config { key: key.into(), reason: format!("must be finite and > 0, got {v}") })
+            }
+        };
+        let nonneg = |key: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::Config { key: key.into(), reason: format!("must be finite and >= 0, got {v}") })
+            }
+        };
+        pos("lr", self.lr)?;
+        if let Some(l) = self.lr_d {
+            pos("lr_d", l)?;
+        }
+        nonneg("leaky_slope", self.leaky_slope)?;
+        if !(0.0..1.0).contains(&self.beta1) {
+            return bad("beta1", format!("must be in [0, 1), got {}", self.beta1));
+        }
+        nonneg("adv_weight", self.adv_weight)?;
+        nonneg("fk_weight", self.fk_weight)?;
+        nonneg("pull_weight", self.pull_weight)?;
+        nonneg("grad_clip", self.grad_clip)?;
+        if self.adv_weight + self.fk_weight + self.pull_weight == 0.0 {
+            return bad("adv_weight", "all generator loss weights are 0".into());
+        }
+        if !(0.0..=1.0).contains(&self.refine_fraction) {
+            return bad("refine_fraction", format!("must be in [0, 1], got {}", self.refine_fraction));
+        }
+        if !(0.0..0.9).contains(&self.val_fraction) {
+            return bad("val_fraction", format!("must be in [0, 0.9), got {}", self.val_fraction));
+        }
+        self.refine.validate().map_err(|e| Error::Config { key: "refine".into(), reason: e.to_string() })
+    }
+}

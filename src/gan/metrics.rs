@@ -1,0 +1,186 @@
+//! Evaluation metrics, defined once and used by tests, benches, the CLI and Python.
+
+use crate::kinematics::{paper_arm_ik, wrap_angle, Robot};
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Position-error statistics in metres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    pub count: usize,
+    pub mean: f64,
+    pub median: f64,
+    pub p95: f64,
+    pub max: f64,
+    /// Root mean square error.
+    pub rmse: f64,
+}
+
+/// Statistics of a list of errors (NaN entries are skipped).
+pub fn error_stats(errors: &[f64]) -> ErrorStats {
+    let mut v: Vec<f64> = errors.iter().copied().filter(|e| !e.is_nan()).collect();
+    if v.is_empty() {
+        return ErrorStats {
+            count: 0,
+            mean: f64::NAN,
+            median: f64::NAN,
+            p95: f64::NAN,
+            max: f64::NAN,
+            rmse: f64::NAN,
+        };
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    let q = |p: f64| {
+        let pos = p * (n - 1) as f64;
+        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    };
+    ErrorStats {
+        count: n,
+        mean: v.iter().sum::<f64>() / n as f64,
+        median: q(0.5),
+        p95: q(0.95),
+        max: v[n - 1],
+        rmse: (v.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt(),
+    }
+}
+
+/// GRMSE % = 100 · RMSE(e) / reach (the paper's GMSE/GRMSE figure).
+pub fn grmse_percent(errors: &[f64], reach: f64) -> f64 {
+    100.0 * error_stats(errors).rmse / reach
+}
+
+/// Position errors (m) of configurations `q` (N·k×dof) against targets `x` (N×3), k per target.
+pub fn position_errors(robot: &Robot, x: &[f64], q: &[f64]) -> Result<Vec<f64>> {
+    let d = robot.dof();
+    let (n, nq) = (x.len() / 3, q.len() / d);
+    if n == 0 || nq % n != 0 {
+        return Err(Error::shape("q", format!("a multiple of {n} rows"), format!("{nq} rows")));
+    }
+    let k = nq / n;
+    Ok(q.chunks_exact(d)
+        .enumerate()
+        .map(|(i, qi)| {
+            if qi[0].is_nan() {
+                return f64::NAN;
+            }
+            let t = &x[3 * (i / k)..3 * (i / k) + 3];
+            (robot.position(qi) - Vector3::new(t[0], t[1], t[2])).norm()
+        })
+        .collect())
+}
+
+/// Fraction of (non-NaN) configurations that collide.
+pub fn collision_rate(robot: &Robot, q: &[f64]) -> f64 {
+    let d = robot.dof();
+    let (mut hit, mut n) = (0usize, 0usize);
+    for qi in q.chunks_exact(d).filter(|r| !r[0].is_nan()) {
+        n += 1;
+        hit += robot.in_collision(qi) as usize;
+    }
+    if n == 0 {
+        f64::NAN
+    } else {
+        hit as f64 / n as f64
+    }
+}
+
+/// Paper Fig. 7: distance (m) between the centroid of FK(q) and the centroid of the targets.
+pub fn centroid_gap(robot: &Robot, x: &[f64], q: &[f64]) -> f64 {
+    let d = robot.dof();
+    let mut cq = Vector3::zeros();
+    let mut nq = 0.0;
+    for qi in q.chunks_exact(d).filter(|r| !r[0].is_nan()) {
+        cq += robot.position(qi);
+        nq += 1.0;
+    }
+    let mut cx = Vector3::zeros();
+    for t in x.chunks_exact(3) {
+        cx += Vector3::new(t[0], t[1], t[2]);
+    }
+    (cq / nq - cx / (x.len() / 3) as f64).norm()
+}
+
+/// Joint distance used to decide that two configurations are the same solution: the
+/// largest wrapped per-joint difference (rad).
+pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| wrap_angle(x - y).abs()).fold(0.0, f64::max)
+}
+
+/// Branch coverage of a `paper-arm`-structured robot: for each target, the share of its
+/// collision-free analytic branches that at least one of the k returned solutions lands on
+/// (joint distance < `tol_q` rad and position error < `tol_x` m); mean over the targets that
+/// have at least one collision-free branch. `q` is N·k×dof (NaN rows = no solution).
+pub fn branch_coverage(robot: &Robot, x: &[f64], q: &[f64], tol_q: f64, tol_x: f64) -> Result<f64> {
+    if !robot.is_paper_arm_structure() {
+        return Err(Error::invalid("branch_coverage", "defined only for paper-arm-structured robots"));
+    }
+    let d = 3;
+    let n = x.len() / 3;
+    let k = q.len() / d / n.max(1);
+    let (mut sum, mut counted) = (0.0, 0usize);
+    let mut br = [0.0; 12];
+    for i in 0..n {
+        let t = Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]);
+        paper_arm_ik(robot, &t, &mut br);
+        let free: Vec<&[f64]> =
+            br.chunks_exact(3).filter(|b| !b[0].is_nan() && !robot.in_collision(b)).collect();
+        if free.is_empty() {
+            continue;
+        }
+        let sols = &q[i * k * d..(i + 1) * k * d];
+        let hit = free
+            .iter()
+            .filter(|b| {
+                sols.chunks_exact(d).any(|s| {
+                    !s[0].is_nan() && joint_distance(s, b) < tol_q && (robot.position(s) - t).norm() < tol_x
+                })
+            })
+            .count();
+        sum += hit as f64 / free.len() as f64;
+        counted += 1;
+    }
+    Ok(if counted == 0 { f64::NAN } else { sum / counted as f64 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::preset;
+
+    #[test]
+    fn stats_and_grmse() {
+        let s = error_stats(&[1.0, 2.0, 3.0, 4.0, f64::NAN]);
+        assert_eq!(s.count, 4);
+        assert!((s.mean - 2.5).abs() < 1e-12 && (s.median - 2.5).abs() < 1e-12 && s.max == 4.0);
+        assert!((s.rmse - (7.5f64).sqrt()).abs() < 1e-12);
+        assert!((grmse_percent(&[0.0015, 0.0015], 0.15) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn coverage_of_analytic_solutions_is_one_and_of_one_branch_is_less() {
+        let robot = preset("paper-arm").unwrap();
+        let ds = crate::dataset::Dataset::generate(&robot, 300, 1, true).unwrap();
+        let mut all = Vec::new();
+        let mut one = Vec::new();
+        let mut br = [0.0; 12];
+        for t in ds.x.chunks_exact(3) {
+            paper_arm_ik(&robot, &Vector3::new(t[0], t[1], t[2]), &mut br);
+            all.extend_from_slice(&br);
+            let first = br.chunks_exact(3).find(|b| !b[0].is_nan() && !robot.in_collision(b)).unwrap();
+            for _ in 0..4 {
+                one.extend_from_slice(first);
+            }
+        }
+        let c_all = branch_coverage(&robot, &ds.x, &all, 0.1, 1e-3).unwrap();
+        let c_one = branch_coverage(&robot, &ds.x, &one, 0.1, 1e-3).unwrap();
+        assert!((c_all - 1.0).abs() < 1e-12, "{c_all}");
+        assert!(c_one < 0.8 && c_one >= 0.25, "{c_one}");
+        assert_eq!(collision_rate(&robot, &ds.q), 0.0);
+        assert!(centroid_gap(&robot, &ds.x, &ds.q) < 1e-12);
+        let e = position_errors(&robot, &ds.x, &ds.q).unwrap();
+        assert!(e.iter().all(|v| *v < 1e-12));
+    }
+}

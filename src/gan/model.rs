@@ -1,0 +1,150 @@
+//! The trained IK model: conditional generator G(x, z) → q (and its discriminator), the
+//! robot it belongs to, its config and training history.
+
+use super::config::TrainConfig;
+use crate::kinematics::Robot;
+use crate::nn::{Activation, Float, Init, Mlp, Workspace1};
+use crate::rng::{normal, stream, Rng};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Per-epoch training record.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct History {
+    pub d_loss: Vec<f64>,
+    pub g_loss: Vec<f64>,
+    /// Mean position error (m) of the raw generator on the validation targets.
+    pub val_error: Vec<f64>,
+    /// Median of the same (m).
+    pub val_error_median: Vec<f64>,
+    /// Mean position error (m) of the refined W(G(z)) samples (gan-pso mode; NaN otherwise).
+    pub refined_error: Vec<f64>,
+    /// Seconds since the start of training at the end of each epoch.
+    pub time: Vec<f64>,
+}
+
+/// Stream tags, so the noise of predict, training and validation never overlap.
+pub(crate) const TAG_PREDICT: u64 = 0x9E01;
+
+/// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
+#[inline]
+pub fn encode_q(q: &[f64], out: &mut [Float]) {
+    for (j, &v) in q.iter().enumerate() {
+        let (s, c) = v.sin_cos();
+        out[2 * j] = c as Float;
+        out[2 * j + 1] = s as Float;
+    }
+}
+
+/// Joint angles from raw (cos, sin) pairs, clamped into the joint limits.
+#[inline]
+pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
+    for (j, l) in limits.iter().enumerate() {
+        let a = (raw[2 * j + 1] as f64).atan2(raw[2 * j] as f64);
+        out[j] = a.clamp(l[0], l[1]);
+    }
+}
+
+/// A generator with its robot; what `train` returns and `solve` uses.
+#[derive(Clone, Debug)]
+pub struct IkModel {
+    pub robot: Robot,
+    pub config: TrainConfig,
+    pub generator: Mlp<Float>,
+    pub discriminator: Mlp<Float>,
+    pub history: History,
+}
+
+impl IkModel {
+    /// Fresh, untrained networks for `robot` (G: [3 + noise, hidden.., 2·dof], D: [3 + 2·dof,
+    /// hidden.., 1]).
+    pub fn new(robot: &Robot, config: &TrainConfig) -> Result<Self> {
+        config.validate()?;
+        let d = robot.dof();
+        let act = Activation::LeakyRelu(config.leaky_slope);
+        let mut gs = vec![3 + config.noise_dim];
+        gs.extend(&config.hidden);
+        gs.push(2 * d);
+        let mut ds = vec![3 + 2 * d];
+        ds.extend(&config.hidden);
+        ds.push(1);
+        let mut rg: Rng = stream(config.seed, 0, 0x6E4);
+        let mut rd: Rng = stream(config.seed, 0, 0xD15);
+        Ok(IkModel {
+            robot: robot.clone(),
+            config: config.clone(),
+            generator: Mlp::new(&gs, act, Activation::Identity, Init::He, &mut rg)?,
+            discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
+            history: History::default(),
+        })
+    }
+
+    pub fn dof(&self) -> usize {
+        self.robot.dof()
+    }
+
+    pub fn noise_dim(&self) -> usize {
+        self.config.noise_dim
+    }
+
+    /// Scale that maps positions to the network's input (1 / reach).
+    pub fn x_scale(&self) -> f64 {
+        1.0 / self.robot.reach()
+    }
+
+    /// Fills one generator input row: normalised target, then noise from `r`.
+    pub(crate) fn fill_input(&self, x: &[f64], r: &mut Rng, row: &mut [Float]) {
+        let s = self.x_scale();
+        for k in 0..3 {
+            row[k] = (x[k] * s) as Float;
+        }
+        for v in row[3..].iter_mut() {
+            *v = normal(r) as Float;
+        }
+    }
+
+    /// Raw generator samples: `n_samples` per target of `x` (N×3) → N×n_samples×dof, sample
+    /// s of target i uses the noise stream (seed, i, s). Thread-count independent.
+    pub fn predict(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        let n = crate::kinematics::check_batch("x", x, 3)?;
+        if n_samples == 0 {
+            return Err(Error::invalid("n_samples", "must be >= 1"));
+        }
+        let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
+        let rows = n * n_samples;
+        let mut input = vec![0.0 as Float; rows * din];
+        for i in 0..n {
+            for s in 0..n_samples {
+                let mut r = stream(seed ^ TAG_PREDICT, i as u64, s as u64);
+                let row = i * n_samples + s;
+                self.fill_input(&x[3 * i..3 * i + 3], &mut r, &mut input[row * din..(row + 1) * din]);
+            }
+        }
+        let mut raw = vec![0.0 as Float; rows * dout];
+        self.generator.predict_batch(&input, rows, &mut raw);
+        let mut out = vec![0.0; rows * d];
+        let lim = self.robot.limits();
+        for (o, r) in out.chunks_exact_mut(d).zip(raw.chunks_exact(dout)) {
+            decode_q(r, lim, o);
+        }
+        Ok(out)
+    }
+
+    /// One generator sample for one target without allocation beyond `ws` (latency path).
+    pub fn predict_one(
+        &self,
+        x: &[f64; 3],
+        z: &[Float],
+        ws: &mut Workspace1<Float>,
+        input: &mut [Float],
+        out: &mut [f64],
+    ) {
+        let s = self.x_scale();
+        for k in 0..3 {
+            input[k] = (x[k] * s) as Float;
+        }
+        input[3..].copy_from_slice(z);
+        let raw = self.generator.forward_one(input, ws);
+        decode_q(raw, self.robot.limits(), out);
+    }
+}

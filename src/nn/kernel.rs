@@ -1,0 +1,399 @@
+//! Dense matmul kernels: `C[m×n] = start + A[m×k]·B[k×n]`, then an activation on store.
+//!
+//! A is strided (`rsa`, `csa`), so `dW = Xᵀ·dZ` reads X in place; B and C are row-major with
+//! leading dimensions `ldb`, `ldc`. Every C element is summed in one fixed order that depends
+//! only on its column (columns below `n` rounded down to 8: one multiply-add chain over
+//! p = 0..k; the last `n mod 8` columns: eight interleaved partial sums, so a narrow output
+//! layer is not latency-bound), never on the row blocking. So a row's result depends neither
+//! on the batch size nor on its position in it: forward_one, forward and predict_batch agree
+//! bit for bit. On x86-64 with AVX2+FMA (detected at run time) every multiply-add is fused;
+//! elsewhere it is a separate multiply and add (results then differ in the last bits).
+
+use super::scalar::Scalar;
+
+/// Initial value of C before the products are added.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Start<'a, T> {
+    Zero,
+    /// Row vector (length n) broadcast to every row.
+    Bias(&'a [T]),
+    /// C's current contents (`C += A·B`).
+    Accumulate,
+}
+
+/// Element-wise activation applied when C is stored.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Act<T> {
+    Identity,
+    Leaky(T),
+    Tanh,
+}
+
+impl<T: Scalar> Act<T> {
+    /// Applies the activation in place.
+    #[inline(always)]
+    pub(crate) fn apply_slice(self, v: &mut [T]) {
+        match self {
+            Act::Identity => {}
+            Act::Leaky(s) => {
+                // A select, not a branch: signs are random, a branch mispredicts.
+                for x in v.iter_mut() {
+                    *x = if *x < T::ZERO { *x * s } else { *x };
+                }
+            }
+            Act::Tanh => {
+                for x in v.iter_mut() {
+                    *x = x.tanh();
+                }
+            }
+        }
+    }
+}
+
+/// One product `C = act(start + A·B)`; C is passed separately.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MatMul<'a, T> {
+    pub m: usize,
+    pub k: usize,
+    pub n: usize,
+    pub a: &'a [T],
+    pub rsa: usize,
+    pub csa: usize,
+    pub b: &'a [T],
+    pub ldb: usize,
+    pub start: Start<'a, T>,
+    pub act: Act<T>,
+}
+
+/// Which implementation runs a product.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Path {
+    /// Hand kernel, AVX2+FMA when the CPU has it.
+    Auto,
+    /// Hand kernel without SIMD target features (unfused multiply-add); tests only here.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Portable,
+    /// `matrixmultiply::{s,d}gemm`, then a bias/activation pass.
+    Gemm,
+}
+
+impl<T: Scalar> MatMul<'_, T> {
+    fn check(&self, c: &[T], ldc: usize) {
+        let (m, k, n) = (self.m, self.k, self.n);
+        if m == 0 || n == 0 {
+            return;
+        }
+        assert!(ldc >= n && (m - 1) * ldc + n <= c.len(), "matmul: C too small");
+        if k > 0 {
+            let last_a = (m - 1) * self.rsa + (k - 1) * self.csa;
+            assert!(last_a < self.a.len(), "matmul: A too small");
+            assert!(self.ldb >= n && (k - 1) * self.ldb + n <= self.b.len(), "matmul: B too small");
+        }
+        if let Start::Bias(b) = self.start {
+            assert!(b.len() >= n, "matmul: bias too short");
+        }
+    }
+
+    /// Runs the product into `c` (row-major, leading dimension `ldc`).
+    pub(crate) fn run_with(&self, path: Path, c: &mut [T], ldc: usize) {
+        self.check(c, ldc);
+        if self.m == 0 || self.n == 0 {
+            return;
+        }
+        if path == Path::Gemm {
+            return self.run_gemm(c, ldc);
+        }
+        let raw = Raw {
+            m: self.m,
+            k: self.k,
+            n: self.n,
+            a: self.a.as_ptr(),
+            rsa: self.rsa,
+            csa: self.csa,
+            b: self.b.as_ptr(),
+            ldb: self.ldb,
+            bias: match self.start {
+                Start::Bias(b) => b.as_ptr(),
+                _ => std::ptr::null(),
+            },
+            accumulate: matches!(self.start, Start::Accumulate),
+            c: c.as_mut_ptr(),
+            ldc,
+            act: self.act,
+        };
+        // SAFETY: `check` proved every index the kernels touch is in bounds.
+        unsafe {
+            #[cfg(target_arch = "x86_64")]
+            if path == Path::Auto && has_avx2_fma() {
+                return run_avx2(&raw);
+            }
+            run_portable(&raw)
+        }
+    }
+
+    fn run_gemm(&self, c: &mut [T], ldc: usize) {
+        let (m, k, n) = (self.m, self.k, self.n);
+        let beta = match self.start {
+            Start::Zero => T::ZERO,
+            Start::Accumulate => T::ONE,
+            Start::Bias(b) => {
+                for i in 0..m {
+                    c[i * ldc..i * ldc + n].copy_from_slice(&b[..n]);
+                }
+                T::ONE
+            }
+        };
+        if k == 0 {
+            if beta == T::ZERO {
+                for i in 0..m {
+                    c[i * ldc..i * ldc + n].fill(T::ZERO);
+                }
+            }
+        } else {
+            // SAFETY: bounds checked in `check`; C rows do not alias (ldc ≥ n).
+            unsafe {
+                T::gemm_raw(
+                    m,
+                    k,
+                    n,
+                    T::ONE,
+                    self.a.as_ptr(),
+                    self.rsa as isize,
+                    self.csa as isize,
+                    self.b.as_ptr(),
+                    self.ldb as isize,
+                    1,
+                    beta,
+                    c.as_mut_ptr(),
+                    ldc as isize,
+                    1,
+                );
+            }
+        }
+        for i in 0..m {
+            self.act.apply_slice(&mut c[i * ldc..i * ldc + n]);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// Bounds-checked product as raw pointers.
+struct Raw<T> {
+    m: usize,
+    k: usize,
+    n: usize,
+    a: *const T,
+    rsa: usize,
+    csa: usize,
+    b: *const T,
+    ldb: usize,
+    bias: *const T,
+    accumulate: bool,
+    c: *mut T,
+    ldc: usize,
+    act: Act<T>,
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_avx2<T: Scalar>(r: &Raw<T>) {
+    // 8 ymm accumulators either way: 4 rows × 2 ymm, or 1 row × 8 ymm. (6 rows × 2 ymm
+    // measured 15% slower at 64×64×64: register pressure.)
+    unsafe {
+        if T::IS_F32 {
+            run::<T, true, 4, 16, 64>(r)
+        } else {
+            run::<T, true, 4, 8, 32>(r)
+        }
+    }
+}
+
+unsafe fn run_portable<T: Scalar>(r: &Raw<T>) {
+    // Sized for 16 SSE registers.
+    unsafe {
+        if T::IS_F32 {
+            run::<T, false, 4, 8, 32>(r)
+        } else {
+            run::<T, false, 4, 4, 16>(r)
+        }
+    }
+}
+
+/// Rows in blocks of RB (CB columns wide), leftover rows one at a time (C1 wide).
+#[inline(always)]
+unsafe fn run<T: Scalar, const FMA: bool, const RB: usize, const CB: usize, const C1: usize>(r: &Raw<T>) {
+    let mut i = 0;
+    unsafe {
+        while i + RB <= r.m {
+            row_block::<T, RB, CB, FMA>(r, i);
+            i += RB;
+        }
+        while i < r.m {
+            row_block::<T, 1, C1, FMA>(r, i);
+            i += 1;
+        }
+    }
+}
+
+/// Columns `[0, n8)` (`n8 = n` rounded down to a multiple of 8) in wide blocks (CW, then one
+/// each of 32, 16, 8), all R rows together; the last `n - n8` columns row by row in narrow
+/// split-k blocks of 4, 2, 1. Whatever R and CW are, a column is summed by the wide scheme iff
+/// it lies below n8, so results do not depend on the row blocking.
+#[inline(always)]
+unsafe fn row_block<T: Scalar, const R: usize, const CW: usize, const FMA: bool>(r: &Raw<T>, i0: usize) {
+    let n8 = r.n / 8 * 8;
+    let mut j = 0;
+    unsafe {
+        while j + CW <= n8 {
+            block::<T, R, CW, FMA>(r, i0, j);
+            j += CW;
+        }
+        if CW > 32 && j + 32 <= n8 {
+            block::<T, R, 32, FMA>(r, i0, j);
+            j += 32;
+        }
+        if CW > 16 && j + 16 <= n8 {
+            block::<T, R, 16, FMA>(r, i0, j);
+            j += 16;
+        }
+        if CW > 8 && j + 8 <= n8 {
+            block::<T, R, 8, FMA>(r, i0, j);
+        }
+        if n8 < r.n {
+            for i in i0..i0 + R {
+                let mut j = n8;
+                if j + 4 <= r.n {
+                    narrow::<T, 4, FMA>(r, i, j);
+                    j += 4;
+                }
+                if j + 2 <= r.n {
+                    narrow::<T, 2, FMA>(r, i, j);
+                    j += 2;
+                }
+                if j < r.n {
+                    narrow::<T, 1, FMA>(r, i, j);
+                }
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn madd<T: Scalar, const FMA: bool>(a: T, b: T, c: T) -> T {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        c + a * b
+    }
+}
+
+/// Start value of the C block at (i0, j0), R×C.
+#[inline(always)]
+unsafe fn start_block<T: Scalar, const R: usize, const C: usize>(
+    r: &Raw<T>,
+    i0: usize,
+    j0: usize,
+) -> [[T; C]; R] {
+    let mut acc = [[T::ZERO; C]; R];
+    unsafe {
+        if !r.bias.is_null() {
+            let bv: [T; C] = std::ptr::read_unaligned(r.bias.add(j0) as *const [T; C]);
+            acc = [bv; R];
+        } else if r.accumulate {
+            for (i, row) in acc.iter_mut().enumerate() {
+                *row = std::ptr::read_unaligned(r.c.add((i0 + i) * r.ldc + j0) as *const [T; C]);
+            }
+        }
+    }
+    acc
+}
+
+/// Applies the activation to an R×C block in registers and stores it at (i0, j0).
+#[inline(always)]
+unsafe fn store_block<T: Scalar, const R: usize, const C: usize>(
+    r: &Raw<T>,
+    i0: usize,
+    j0: usize,
+    mut acc: [[T; C]; R],
+) {
+    for (i, row) in acc.iter_mut().enumerate() {
+        r.act.apply_slice(row);
+        unsafe {
+            std::ptr::write_unaligned(r.c.add((i0 + i) * r.ldc + j0) as *mut [T; C], *row);
+        }
+    }
+}
+
+/// An R×C block of C held in registers for the whole k loop: one multiply-add chain per
+/// element, in p order.
+#[inline(always)]
+unsafe fn block<T: Scalar, const R: usize, const C: usize, const FMA: bool>(
+    r: &Raw<T>,
+    i0: usize,
+    j0: usize,
+) {
+    unsafe {
+        let mut acc = start_block::<T, R, C>(r, i0, j0);
+        let a0 = r.a.add(i0 * r.rsa);
+        let b0 = r.b.add(j0);
+        for p in 0..r.k {
+            let bv: [T; C] = std::ptr::read_unaligned(b0.add(p * r.ldb) as *const [T; C]);
+            let ap = a0.add(p * r.csa);
+            #[allow(clippy::needless_range_loop)]
+            for i in 0..R {
+                let av = *ap.add(i * r.rsa);
+                for j in 0..C {
+                    acc[i][j] = madd::<T, FMA>(av, bv[j], acc[i][j]);
+                }
+            }
+        }
+        store_block(r, i0, j0, acc);
+    }
+}
+
+/// Partial sums of a narrow block: 8 chains (p mod 8) so one row is not latency-bound.
+const SPLIT: usize = 8;
+
+/// One row × C (< 8) columns: element = start + Σ_s (Σ_{p ≡ s mod 8} a·b), the eight partial
+/// sums added as a fixed balanced tree.
+#[inline(always)]
+unsafe fn narrow<T: Scalar, const C: usize, const FMA: bool>(r: &Raw<T>, i: usize, j0: usize) {
+    unsafe {
+        let mut acc = [[T::ZERO; C]; SPLIT];
+        acc[0] = start_block::<T, 1, C>(r, i, j0)[0];
+        let ar = r.a.add(i * r.rsa);
+        let b0 = r.b.add(j0);
+        let mut p = 0;
+        while p + SPLIT <= r.k {
+            #[allow(clippy::needless_range_loop)]
+            for s in 0..SPLIT {
+                let av = *ar.add((p + s) * r.csa);
+                let bv: [T; C] = std::ptr::read_unaligned(b0.add((p + s) * r.ldb) as *const [T; C]);
+                for j in 0..C {
+                    acc[s][j] = madd::<T, FMA>(av, bv[j], acc[s][j]);
+                }
+            }
+            p += SPLIT;
+        }
+        #[allow(clippy::needless_range_loop)]
+        for s in 0..r.k - p {
+            let av = *ar.add((p + s) * r.csa);
+            let bv: [T; C] = std::ptr::read_unaligned(b0.add((p + s) * r.ldb) as *const [T; C]);
+            for j in 0..C {
+                acc[s][j] = madd::<T, FMA>(av, bv[j], acc[s][j]);
+            }
+        }
+        let mut out = [T::ZERO; C];
+        for j in 0..C {
+            let a = (acc[0][j] + acc[1][j]) + (acc[2][j] + acc[3][j]);
+            let b = (acc[4][j] + acc[5][j]) + (acc[6][j] + acc[7][j]);
+            out[j] = a + b;
+        }
+        store_block::<T, 1, C>(r, i, j0, [out]);
+    }
+}

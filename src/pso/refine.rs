@@ -1,0 +1,186 @@
+//! Joint-space refinement W(G(z)) of the paper (eq. 37): for a target `x`, a swarm seeded
+//! around a generator sample minimises position error + a collision penalty from the signed
+//! clearance (joint limits are the swarm's box); a damped least-squares polish with the
+//! Jacobian then takes the best particle to machine precision.
+
+use super::{minimize_seq, Bounds, PerParticle, PsoConfig};
+use crate::kinematics::{dls_position, Robot};
+use crate::rng::{normal, stream};
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the refinement W.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefineConfig {
+    /// The swarm (paper: 50 or 100 particles, c_p = 0.5, c_g = 0.9).
+    pub pso: PsoConfig,
+    /// Standard deviation (rad) of the particles seeded around the generator sample.
+    pub spread: f64,
+    /// Weight of the collision penalty `max(0, margin − clearance)` (both over the reach).
+    pub collision_weight: f64,
+    /// Clearance (m) the swarm aims to keep, so the polish does not slide into contact.
+    pub margin: f64,
+    /// Swarm stops once its best cost (position error / reach + penalty) is below this.
+    pub accept: f64,
+    /// Damped least-squares iterations after the swarm (0 = no polish).
+    pub polish_iters: usize,
+    /// Polish stops at this position error (m).
+    pub polish_tol: f64,
+    /// Try the polish alone first; the swarm runs only when the polished sample is not exact
+    /// (error > `exact_tol`) or collides. Cuts the cost when the generator is already close.
+    pub polish_first: bool,
+    /// Position error (m) below which a polished sample counts as exact.
+    pub exact_tol: f64,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        RefineConfig {
+            pso: PsoConfig { particles: 50, iterations: 30, velocity_clamp: 0.05, ..PsoConfig::default() },
+            spread: 0.05,
+            collision_weight: 10.0,
+            margin: 5e-4,
+            accept: 0.02,
+            polish_iters: 30,
+            polish_tol: 1e-13,
+            polish_first: true,
+            exact_tol: 1e-9,
+        }
+    }
+}
+
+impl RefineConfig {
+    pub fn validate(&self) -> Result<()> {
+        self.pso.validate()?;
+        let nonneg = |what: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    format!("RefineConfig.{what}"),
+                    format!("must be finite and >= 0, got {v}"),
+                ))
+            }
+        };
+        nonneg("spread", self.spread)?;
+        nonneg("collision_weight", self.collision_weight)?;
+        nonneg("margin", self.margin)?;
+        nonneg("accept", self.accept)?;
+        nonneg("polish_tol", self.polish_tol)?;
+        nonneg("exact_tol", self.exact_tol)
+    }
+}
+
+/// One refined configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refined {
+    pub q: Vec<f64>,
+    /// Position error (m) after refinement.
+    pub error: f64,
+    /// Signed clearance (m); negative = the configuration collides.
+    pub clearance: f64,
+    /// Objective evaluations the swarm used.
+    pub evaluations: usize,
+}
+
+/// The joint limits as a PSO box.
+pub fn joint_box(robot: &Robot) -> Bounds {
+    let (lo, hi): (Vec<f64>, Vec<f64>) = robot.limits().iter().map(|l| (l[0], l[1])).unzip();
+    Bounds::new(lo, hi).expect("robot limits are validated")
+}
+
+/// Cost of `q` for target `x`: position error and collision penalty, both over the reach.
+#[inline]
+pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -> f64 {
+    let e = (robot.position(q) - x).norm();
+    let mut c = e / robot.reach();
+    if cfg.collision_weight > 0.0 {
+        let cl = robot.clearance(q);
+        if cl < cfg.margin {
+            c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
+        }
+    }
+    c
+}
+
+/// Refines one sample `q0` towards target `x`. `swarm` selects the random streams (with
+/// `cfg.pso.seed`), so the result depends only on (seed, swarm) — not on threads.
+pub fn refine_one(
+    robot: &Robot,
+    bounds: &Bounds,
+    x: &Vector3<f64>,
+    q0: &[f64],
+    cfg: &RefineConfig,
+    swarm: u64,
+) -> Refined {
+    let d = robot.dof();
+    let p = cfg.pso.particles;
+    let mut init = Vec::with_capacity(p * d);
+    init.extend_from_slice(q0);
+    bounds.clamp(&mut init[..d]);
+    if cfg.polish_first && cfg.polish_iters > 0 {
+        let mut q = init[..d].to_vec();
+        let error = dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol);
+        let clearance = robot.clearance(&q);
+        if error <= cfg.exact_tol && clearance >= 0.0 {
+            return Refined { q, error, clearance, evaluations: 0 };
+        }
+        if p > 1 {
+            // The polished point joins the swarm as its second particle.
+            init.extend_from_slice(&q);
+        }
+    }
+    let mut r = stream(cfg.pso.seed ^ 0x5EED_0F_5EED, swarm, 1);
+    while init.len() < p * d {
+        for j in 0..d {
+            init.push(q0[j] + cfg.spread * normal(&mut r));
+        }
+    }
+    let mut pso = cfg.pso.clone();
+    pso.target_cost = Some(cfg.accept);
+    let obj = PerParticle(|q: &[f64]| ik_cost(robot, x, q, cfg));
+    let (mut q, evals) = match minimize_seq(&obj, bounds, &pso, Some(&init), swarm) {
+        Ok(res) => (res.best_x, res.evaluations),
+        // The objective cannot fail and the config is validated: keep the seed.
+        Err(_) => (init[..d].to_vec(), 0),
+    };
+    let error = if cfg.polish_iters > 0 {
+        dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol)
+    } else {
+        (robot.position(&q) - x).norm()
+    };
+    let clearance = robot.clearance(&q);
+    Refined { q, error, clearance, evaluations: evals }
+}
+
+/// Refines many samples in parallel: row i of `q0` (N×dof) towards target `targets[i / per]`
+/// (`targets` M×3, `per = N / M` samples per target). Deterministic for a given seed.
+pub fn refine_many(robot: &Robot, targets: &[f64], q0: &[f64], cfg: &RefineConfig) -> Result<Vec<Refined>> {
+    cfg.validate()?;
+    let d = robot.dof();
+    let n = q0.len() / d;
+    let m = targets.len() / 3;
+    if m == 0 || n % m != 0 {
+        return Err(Error::shape("refine samples", format!("a multiple of {m} rows"), format!("{n} rows")));
+    }
+    let per = n / m;
+    let bounds = joint_box(robot);
+    Ok((0..n)
+        .into_par_iter()
+        .with_min_len(4)
+        .map(|i| {
+            let t = &targets[3 * (i / per)..3 * (i / per) + 3];
+            refine_one(
+                robot,
+                &bounds,
+                &Vector3::new(t[0], t[1], t[2]),
+                &q0[i * d..(i + 1) * d],
+                cfg,
+                i as u64,
+            )
+        })
+        .collect())
+}

@@ -1,0 +1,303 @@
+//! The swarm loop: one sequential core shared by the single- and many-swarm entry points.
+
+use rand::Rng as _; // next_u64
+use rayon::prelude::*;
+
+use super::{BatchObjective, Bounds, PsoConfig, PsoResult};
+use crate::error::{ensure_finite, Error, Result};
+use crate::rng::{stream, uniform, Rng};
+
+/// One swarm of a [`minimize_many`] batch: its objective, box and optional k×d seed positions.
+/// The box and seeds are borrowed, so thousands of swarms can share one joint-limit box.
+#[derive(Clone, Debug)]
+pub struct Problem<'a, O> {
+    pub objective: O,
+    pub bounds: &'a Bounds,
+    pub init: Option<&'a [f64]>,
+}
+
+impl<'a, O> Problem<'a, O> {
+    /// A problem without seed positions.
+    pub fn new(objective: O, bounds: &'a Bounds) -> Self {
+        Problem { objective, bounds, init: None }
+    }
+
+    /// Sets k×d seed positions (row-major) for the first k particles.
+    pub fn with_init(mut self, init: &'a [f64]) -> Self {
+        self.init = Some(init);
+        self
+    }
+}
+
+/// Minimises `obj` over `bounds` with one swarm (random streams of swarm index 0).
+///
+/// `init`: optional k×d seed positions (row-major, k ≤ particles) for the first k particles,
+/// clamped into the box; the rest start uniform in the box. Parallelism comes from the
+/// objective's [`BatchObjective::evaluate`] (e.g. [`PerParticle`](super::PerParticle)); the
+/// update step itself is sequential, which is cheaper than rayon dispatch at swarm sizes.
+pub fn minimize(
+    obj: &dyn BatchObjective,
+    bounds: &Bounds,
+    cfg: &PsoConfig,
+    init: Option<&[f64]>,
+) -> Result<PsoResult> {
+    run(obj, bounds, cfg, init, 0, Eval::Parallel, &mut Workspace::default())
+}
+
+/// Like [`minimize`] but never touches rayon: scores with [`BatchObjective::evaluate_seq`] and
+/// draws from the streams of `swarm_index`. `minimize_seq(.., 0)` equals `minimize(..)` for
+/// objectives whose two entry points agree.
+pub fn minimize_seq(
+    obj: &dyn BatchObjective,
+    bounds: &Bounds,
+    cfg: &PsoConfig,
+    init: Option<&[f64]>,
+    swarm_index: u64,
+) -> Result<PsoResult> {
+    run(obj, bounds, cfg, init, swarm_index, Eval::Sequential, &mut Workspace::default())
+}
+
+/// Runs one independent swarm per problem, in parallel over swarms (each swarm sequential,
+/// as [`minimize_seq`] with `swarm_index = i`). Results are in problem order; on failure the
+/// error of the lowest-index failing swarm is returned.
+pub fn minimize_many<O: BatchObjective>(
+    problems: &[Problem<'_, O>],
+    cfg: &PsoConfig,
+) -> Result<Vec<PsoResult>> {
+    cfg.validate()?;
+    let results: Vec<Result<PsoResult>> = problems
+        .par_iter()
+        .enumerate()
+        .map_init(Workspace::default, |ws, (i, p)| {
+            run(&p.objective, p.bounds, cfg, p.init, i as u64, Eval::Sequential, ws)
+        })
+        .collect();
+    results.into_iter().collect()
+}
+
+/// Like [`minimize_many`], but swarm `i`'s problem is built on demand by `make(i)` on the
+/// worker that runs it, so no problem list is materialised. An `Err` from `make` counts as
+/// that swarm's failure.
+pub fn minimize_many_with<'a, O, F>(n_swarms: usize, cfg: &PsoConfig, make: F) -> Result<Vec<PsoResult>>
+where
+    O: BatchObjective,
+    F: Fn(usize) -> Result<Problem<'a, O>> + Sync,
+{
+    cfg.validate()?;
+    let results: Vec<Result<PsoResult>> = (0..n_swarms)
+        .into_par_iter()
+        .map_init(Workspace::default, |ws, i| {
+            let p = make(i)?;
+            run(&p.objective, p.bounds, cfg, p.init, i as u64, Eval::Sequential, ws)
+        })
+        .collect();
+    results.into_iter().collect()
+}
+
+/// Which objective entry point a run calls.
+#[derive(Clone, Copy)]
+enum Eval {
+    Parallel,
+    Sequential,
+}
+
+/// Swarm buffers, reused across the swarms a worker runs (P = particles, d = dims).
+#[derive(Default)]
+struct Workspace {
+    x: Vec<f64>,          // P×d positions
+    v: Vec<f64>,          // P×d velocities
+    pbest_x: Vec<f64>,    // P×d personal bests
+    pbest_cost: Vec<f64>, // P
+    cost: Vec<f64>,       // P, current costs
+    g: Vec<f64>,          // d, global best of the previous iteration
+    vmax: Vec<f64>,       // d, velocity limit
+    rngs: Vec<Rng>,       // P, one stream per particle
+}
+
+/// Constants of the update rule.
+struct Motion<'a> {
+    lo: &'a [f64],
+    hi: &'a [f64],
+    vmax: &'a [f64],
+    w: f64,
+    cp: f64, // c_p·2^-32 and c_g·2^-32: the scale of the 32-bit draws is folded in (exact)
+    cg: f64,
+}
+
+impl Motion<'_> {
+    /// One swarm update (eqs. 35–36) with absorbing walls. `x`, `v`, `pbest`: P×d; `g`: d.
+    /// Particle `i` draws one 64-bit number per dimension, in dimension order, from `rngs[i]`.
+    fn step_swarm(&self, x: &mut [f64], v: &mut [f64], pbest: &[f64], g: &[f64], rngs: &mut [Rng], d: usize) {
+        let rows =
+            x.chunks_exact_mut(d).zip(v.chunks_exact_mut(d)).zip(pbest.chunks_exact(d)).zip(rngs.iter_mut());
+        for (((xi, vi), pi), rng) in rows {
+            let mut r = rng.clone(); // local copy: keeps the state in registers
+            let dims = xi
+                .iter_mut()
+                .zip(vi.iter_mut())
+                .zip(pi.iter().zip(g))
+                .zip(self.lo.iter().zip(self.hi))
+                .zip(self.vmax);
+            for ((((xj, vj), (pj, gj)), (lo, hi)), vm) in dims {
+                let (rp, rg) = draw_pair(&mut r);
+                let vel = self.w * *vj + self.cp * rp * (pj - *xj) + self.cg * rg * (gj - *xj);
+                let vel = clamp(vel, -vm, *vm);
+                let pos = *xj + vel;
+                let wall = clamp(pos, *lo, *hi);
+                *xj = wall;
+                *vj = if wall == pos { vel } else { 0.0 };
+            }
+            *rng = r;
+        }
+    }
+}
+
+/// 2^-32: turns a 32-bit draw into a uniform in [0, 1).
+const TO_UNIT: f64 = 1.0 / 4_294_967_296.0;
+
+/// `r_p, r_g` (times 2^32) from one 64-bit draw: 32 bits each is ample for the PSO
+/// coefficients and halves the generator work of two `uniform` calls.
+#[inline(always)]
+fn draw_pair(rng: &mut Rng) -> (f64, f64) {
+    let u = rng.next_u64();
+    ((u >> 32) as f64, (u as u32) as f64)
+}
+
+/// `v` clamped to `[lo, hi]` (lo ≤ hi guaranteed by the caller, so no check as in f64::clamp).
+#[inline(always)]
+fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
+/// Number k of seed rows in `init` (k×d, k ≤ p, finite).
+fn seed_rows(init: Option<&[f64]>, d: usize, p: usize) -> Result<usize> {
+    let Some(s) = init else { return Ok(0) };
+    if s.len() % d != 0 || s.len() / d > p {
+        return Err(Error::shape(
+            "PSO init",
+            format!("k×{d} values with k <= {p} particles"),
+            format!("{} values", s.len()),
+        ));
+    }
+    ensure_finite("PSO init", s)?;
+    Ok(s.len() / d)
+}
+
+/// Index of the lowest cost; ties go to the lowest index.
+#[inline]
+fn argmin(c: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &v) in c.iter().enumerate().skip(1) {
+        if v < c[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Scores `x` (P×d) into `out` (P): unwritten entries and NaN become +inf.
+fn score(obj: &dyn BatchObjective, mode: Eval, x: &[f64], d: usize, out: &mut [f64]) -> Result<()> {
+    out.fill(f64::NAN);
+    match mode {
+        Eval::Parallel => obj.evaluate(x, d, out)?,
+        Eval::Sequential => obj.evaluate_seq(x, d, out)?,
+    }
+    for c in out.iter_mut() {
+        if c.is_nan() {
+            *c = f64::INFINITY;
+        }
+    }
+    Ok(())
+}
+
+/// The swarm loop shared by every entry point.
+fn run(
+    obj: &dyn BatchObjective,
+    bounds: &Bounds,
+    cfg: &PsoConfig,
+    init: Option<&[f64]>,
+    swarm: u64,
+    mode: Eval,
+    ws: &mut Workspace,
+) -> Result<PsoResult> {
+    cfg.validate()?;
+    let (d, p) = (bounds.dim(), cfg.particles);
+    let k = seed_rows(init, d, p)?;
+    let (lo, hi) = (bounds.lower(), bounds.upper());
+    let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = ws;
+
+    vmax.clear();
+    vmax.extend(lo.iter().zip(hi).map(|(l, h)| cfg.velocity_clamp * (h - l)));
+    rngs.clear();
+    rngs.extend((0..p as u64).map(|i| stream(cfg.seed, swarm, i)));
+    for buf in [&mut *x, &mut *v, &mut *pbest_x] {
+        buf.clear();
+        buf.resize(p * d, 0.0);
+    }
+    cost.clear();
+    cost.resize(p, 0.0);
+    g.clear();
+    g.resize(d, 0.0);
+
+    // Start: seeds (clamped) or uniform positions; velocities uniform in ±vmax.
+    let rows = x.chunks_exact_mut(d).zip(v.chunks_exact_mut(d)).zip(rngs.iter_mut());
+    for (i, ((xi, vi), rng)) in rows.enumerate() {
+        if i < k {
+            xi.copy_from_slice(&init.unwrap_or_default()[i * d..(i + 1) * d]);
+            bounds.clamp(xi);
+        } else {
+            for ((xj, l), h) in xi.iter_mut().zip(lo).zip(hi) {
+                *xj = uniform(rng, *l, *h).min(*h); // min: guard against rounding past hi
+            }
+        }
+        for (vj, vm) in vi.iter_mut().zip(vmax.iter()) {
+            *vj = uniform(rng, -vm, *vm);
+        }
+    }
+    score(obj, mode, x, d, cost)?;
+    pbest_x.copy_from_slice(x);
+    pbest_cost.clear();
+    pbest_cost.extend_from_slice(cost);
+    let mut gi = argmin(pbest_cost);
+
+    let mut history = Vec::with_capacity(cfg.iterations + 1);
+    history.push(pbest_cost[gi]);
+    let hit_target = |best: f64| cfg.target_cost.is_some_and(|t| best <= t);
+    let mut converged = hit_target(pbest_cost[gi]);
+    let motion = Motion { lo, hi, vmax, w: cfg.inertia, cp: cfg.c_p * TO_UNIT, cg: cfg.c_g * TO_UNIT };
+
+    let mut done = 0;
+    while !converged && done < cfg.iterations {
+        g.copy_from_slice(&pbest_x[gi * d..(gi + 1) * d]);
+        motion.step_swarm(x, v, pbest_x, g, rngs, d);
+        score(obj, mode, x, d, cost)?;
+        for (i, (&c, pc)) in cost.iter().zip(pbest_cost.iter_mut()).enumerate() {
+            if c < *pc {
+                *pc = c;
+                pbest_x[i * d..(i + 1) * d].copy_from_slice(&x[i * d..(i + 1) * d]);
+            }
+        }
+        gi = argmin(pbest_cost);
+        done += 1;
+        let best = pbest_cost[gi];
+        history.push(best);
+        // NaN (inf − inf) compares false, so an all-infinite swarm never "converges".
+        let stalled = cfg.tol > 0.0 && done >= cfg.patience && history[done - cfg.patience] - best < cfg.tol;
+        converged = hit_target(best) || stalled;
+    }
+
+    Ok(PsoResult {
+        best_x: pbest_x[gi * d..(gi + 1) * d].to_vec(),
+        best_cost: pbest_cost[gi],
+        iterations: done,
+        evaluations: (done + 1) * p,
+        history,
+        converged,
+    })
+}
