@@ -82,6 +82,9 @@ pub struct Solutions {
     pub evaluations: usize,
 }
 
+/// Wide-swarm restarts tried when no generator sample refined to a valid solution.
+const FALLBACK_TRIES: usize = 4;
+
 struct Cand {
     q: Vec<f64>,
     error: f64,
@@ -205,6 +208,35 @@ fn solve_one(
         }
         if cfg.refine == Refine::Pso && cands.len() >= k {
             break;
+        }
+    }
+    // Fallback when no sample refined to a valid solution: global swarms (one particle at a
+    // generator sample, the rest uniform over the joint box) — slower, but a reachable target
+    // should not be reported unsolved.
+    if cfg.refine == Refine::Pso && cands.is_empty() {
+        let mut wide = rc.clone();
+        wide.spread = std::f64::consts::PI;
+        wide.polish_first = false;
+        wide.accept = wide.accept.min(1e-4);
+        wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
+        wide.pso.iterations = wide.pso.iterations.max(100);
+        wide.pso.seed = cfg.seed ^ 0xFA11;
+        for s in 0..FALLBACK_TRIES {
+            let mut r = stream(cfg.seed ^ 0x501E, i as u64, s as u64);
+            for v in z.iter_mut() {
+                *v = normal(&mut r) as Float;
+            }
+            for kk in 0..3 {
+                input[kk] = (xa[kk] * scale) as Float;
+            }
+            input[3..].copy_from_slice(z);
+            decode_q(model.generator.forward_one(input, ws), model.robot.limits(), &mut q);
+            let rf = refine_one(&model.robot, bounds, &target, &q, &wide, (i * FALLBACK_TRIES + s) as u64);
+            evals += rf.evaluations;
+            if rf.error <= cfg.tol && rf.clearance >= 0.0 {
+                cands.push(Cand { q: rf.q, error: rf.error, collision: false });
+                break;
+            }
         }
     }
     // Valid first, then by error; ties by order of discovery (stable sort).

@@ -1,11 +1,13 @@
 //! The conditional GAN of the paper: generator G(x, z) → q, discriminator D(x, q) → logit,
 //! the training loop (Algorithm 1 and the GAN-PSO variant), metrics and model files.
 
+mod checkpoint;
 mod config;
 mod metrics;
 mod model;
 mod train;
 
+pub use checkpoint::{load, save, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, TrainConfig};
 pub use metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, grmse_percent, joint_distance,
@@ -13,3 +15,6 @@ pub use metrics::{
 };
 pub use model::{decode_q, encode_q, History, IkModel};
 pub use train::{raw_errors, split_for_training, train, train_from, EpochReport, TrainState};
+
+#[cfg(test)]
+mod tests;

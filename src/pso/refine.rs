@@ -17,7 +17,8 @@ use serde::{Deserialize, Serialize};
 pub struct RefineConfig {
     /// The swarm (paper: 50 or 100 particles, c_p = 0.5, c_g = 0.9).
     pub pso: PsoConfig,
-    /// Standard deviation (rad) of the particles seeded around the generator sample.
+    /// Standard deviation (rad) of the particles seeded around the generator sample; at π or
+    /// more the other particles start uniform over the joint box (a global search).
     pub spread: f64,
     /// Weight of the collision penalty `max(0, margin − clearance)` (both over the reach).
     pub collision_weight: f64,
@@ -134,7 +135,7 @@ pub fn refine_one(
         }
     }
     let mut r = stream(cfg.pso.seed ^ 0x5EED_0F_5EED, swarm, 1);
-    while init.len() < p * d {
+    while init.len() < p * d && cfg.spread < std::f64::consts::PI {
         for j in 0..d {
             init.push(q0[j] + cfg.spread * normal(&mut r));
         }

@@ -1,0 +1,150 @@
+//! Model files: one `.safetensors` file holding the generator and discriminator weights (and,
+//! for checkpoints, the Adam state) with JSON metadata (format, robot, config, history,
+//! epoch). Written atomically; corrupt, truncated or foreign files are [`Error::File`].
+
+use super::config::TrainConfig;
+use super::model::{History, IkModel};
+use super::train::TrainState;
+use crate::kinematics::{Robot, RobotSpec};
+use crate::nn::{Activation, Adam, Float, Mlp, Tensor};
+use crate::{Error, Result};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Written into every file; loading checks it.
+pub const FORMAT_NAME: &str = "ganpso_rs-model";
+/// Bumped whenever the layout changes incompatibly.
+pub const FORMAT_VERSION: u32 = 1;
+
+fn f32_bytes(v: &[Float]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn tensors_of(prefix: &str, m: &Mlp<Float>, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
+    for (name, shape, data) in m.tensors() {
+        out.push((format!("{prefix}.{name}"), shape, f32_bytes(&data)));
+    }
+}
+
+/// Saves `model` (and optionally the training state, for `--resume`) to `path`.
+pub fn save(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<()> {
+    let mut t: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    tensors_of("generator", &model.generator, &mut t);
+    tensors_of("discriminator", &model.discriminator, &mut t);
+    let mut meta = HashMap::new();
+    meta.insert("format".to_string(), FORMAT_NAME.to_string());
+    meta.insert("version".to_string(), FORMAT_VERSION.to_string());
+    let js = |v: serde_json::Result<String>| {
+        v.map_err(|e| Error::file(path, format!("cannot encode metadata: {e}")))
+    };
+    meta.insert("robot".to_string(), js(serde_json::to_string(&model.robot.spec()))?);
+    meta.insert("config".to_string(), js(serde_json::to_string(&model.config))?);
+    meta.insert("history".to_string(), js(serde_json::to_string(&model.history))?);
+    if let Some(s) = state {
+        meta.insert("epoch".to_string(), s.epoch.to_string());
+        for (tag, opt) in [("opt_g", &s.opt_g), ("opt_d", &s.opt_d)] {
+            let (steps, m, v) = opt.state();
+            meta.insert(format!("{tag}.steps"), steps.to_string());
+            t.push((format!("{tag}.m"), vec![m.len()], f32_bytes(m)));
+            t.push((format!("{tag}.v"), vec![v.len()], f32_bytes(v)));
+        }
+    }
+    let views: Vec<(String, TensorView<'_>)> = t
+        .iter()
+        .map(|(n, s, d)| TensorView::new(Dtype::F32, s.clone(), d).map(|v| (n.clone(), v)))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| Error::file(path, format!("cannot build tensor: {e}")))?;
+    let bytes = safetensors::serialize(views, Some(meta))
+        .map_err(|e| Error::file(path, format!("cannot serialise: {e}")))?;
+    crate::io::atomic_write(path, |f| {
+        use std::io::Write;
+        f.write_all(&bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+    })
+}
+
+fn read_tensors(st: &SafeTensors<'_>, prefix: &str, path: &Path) -> Result<Vec<Tensor<Float>>> {
+    let mut out = Vec::new();
+    for (name, view) in st.tensors() {
+        if let Some(rest) = name.strip_prefix(&format!("{prefix}.")) {
+            out.push((rest.to_string(), view.shape().to_vec(), f32_of(&view, &name, path)?));
+        }
+    }
+    Ok(out)
+}
+
+fn f32_of(view: &TensorView<'_>, name: &str, path: &Path) -> Result<Vec<Float>> {
+    if view.dtype() != Dtype::F32 {
+        return Err(Error::file(path, format!("tensor {name:?} has dtype {:?}, expected F32", view.dtype())));
+    }
+    Ok(view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+}
+
+/// Loads a model file; also returns the training state when the file is a checkpoint.
+pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
+    let bytes = crate::io::read(path)?;
+    let (_, header) = SafeTensors::read_metadata(&bytes)
+        .map_err(|e| Error::file(path, format!("not a ganpso_rs model file (safetensors header: {e})")))?;
+    let meta = header
+        .metadata()
+        .clone()
+        .ok_or_else(|| Error::file(path, "no metadata: not a ganpso_rs model file"))?;
+    let get = |k: &str| meta.get(k).ok_or_else(|| Error::file(path, format!("metadata lacks {k:?}")));
+    if get("format")? != FORMAT_NAME {
+        return Err(Error::file(path, format!("format {:?} is not {FORMAT_NAME:?}", get("format")?)));
+    }
+    let version: u32 = get("version")?.parse().map_err(|_| Error::file(path, "bad format version"))?;
+    if version != FORMAT_VERSION {
+        return Err(Error::file(
+            path,
+            format!("format version {version}, this build reads {FORMAT_VERSION}"),
+        ));
+    }
+    let st =
+        SafeTensors::deserialize(&bytes).map_err(|e| Error::file(path, format!("corrupt tensors: {e}")))?;
+    let bad_json =
+        |what: &str, e: serde_json::Error| Error::file(path, format!("corrupt {what} metadata: {e}"));
+    let spec: RobotSpec = serde_json::from_str(get("robot")?).map_err(|e| bad_json("robot", e))?;
+    let config: TrainConfig = serde_json::from_str(get("config")?).map_err(|e| bad_json("config", e))?;
+    let history: History = serde_json::from_str(get("history")?).map_err(|e| bad_json("history", e))?;
+    let robot = Robot::from_spec(&spec).map_err(|e| Error::file(path, format!("robot metadata: {e}")))?;
+    config.validate().map_err(|e| Error::file(path, format!("config metadata: {e}")))?;
+    let template = IkModel::new(&robot, &config)?;
+    let act = Activation::LeakyRelu(config.leaky_slope);
+    let wrap = |e: Error| Error::file(path, e.to_string());
+    let generator = Mlp::from_tensors(
+        template.generator.sizes(),
+        act,
+        Activation::Identity,
+        &read_tensors(&st, "generator", path)?,
+    )
+    .map_err(wrap)?;
+    let discriminator = Mlp::from_tensors(
+        template.discriminator.sizes(),
+        act,
+        Activation::Identity,
+        &read_tensors(&st, "discriminator", path)?,
+    )
+    .map_err(wrap)?;
+    let model = IkModel { robot, config, generator, discriminator, history };
+    let state = match meta.get("epoch") {
+        None => None,
+        Some(e) => {
+            let epoch: usize = e.parse().map_err(|_| Error::file(path, "bad epoch"))?;
+            let opt = |tag: &str, lr: f64| -> Result<Adam<Float>> {
+                let steps: u64 =
+                    get(&format!("{tag}.steps"))?.parse().map_err(|_| Error::file(path, "bad steps"))?;
+                let m = st.tensor(&format!("{tag}.m")).map_err(|e| Error::file(path, e.to_string()))?;
+                let v = st.tensor(&format!("{tag}.v")).map_err(|e| Error::file(path, e.to_string()))?;
+                let mut a = Adam::with_params(lr, model.config.beta1, 0.999, 1e-8);
+                a.set_state(steps, &f32_of(&m, tag, path)?, &f32_of(&v, tag, path)?).map_err(wrap)?;
+                Ok(a)
+            };
+            let lr = model.config.lr;
+            let opt_g = opt("opt_g", lr)?;
+            let opt_d = opt("opt_d", model.config.lr_d.unwrap_or(lr))?;
+            Some(TrainState { epoch, opt_g, opt_d })
+        }
+    };
+    Ok((model, state))
+}

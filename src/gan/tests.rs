@@ -1,0 +1,202 @@
+use super::*;
+use crate::dataset::Dataset;
+use crate::kinematics::preset;
+use crate::solver::{solve, Refine, SolveConfig};
+use std::sync::OnceLock;
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("ganpso_gan_{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn data() -> &'static Dataset {
+    static D: OnceLock<Dataset> = OnceLock::new();
+    D.get_or_init(|| Dataset::generate(&preset("paper-arm").unwrap(), 7200, 0, true).unwrap())
+}
+
+fn quick_cfg(epochs: usize, mode: Mode) -> TrainConfig {
+    TrainConfig { epochs, mode, ..TrainConfig::default() }
+}
+
+/// A short GAN-PSO training shared by several tests.
+fn trained() -> &'static IkModel {
+    static M: OnceLock<IkModel> = OnceLock::new();
+    M.get_or_init(|| {
+        train(&preset("paper-arm").unwrap(), data(), &quick_cfg(30, Mode::GanPso), &mut |_| true).unwrap()
+    })
+}
+
+#[test]
+fn training_cuts_the_validation_error_by_a_large_factor() {
+    let robot = preset("paper-arm").unwrap();
+    let cfg = quick_cfg(30, Mode::GanPso);
+    let untrained = IkModel::new(&robot, &cfg).unwrap();
+    let (_, val) = split_for_training(data(), &cfg).unwrap();
+    let e0 = raw_errors(&untrained, &val.x[..1500], 1).unwrap();
+    let e0 = e0.iter().sum::<f64>() / e0.len() as f64;
+    let m = trained();
+    let e1 = raw_errors(m, &val.x[..1500], 1).unwrap();
+    let e1 = e1.iter().sum::<f64>() / e1.len() as f64;
+    eprintln!("untrained {:.2} mm → trained {:.2} mm", e0 * 1e3, e1 * 1e3);
+    assert!(e1 < e0 / 3.0, "untrained {e0}, trained {e1}");
+    assert_eq!(m.history.val_error.len(), 30);
+    assert!(m.history.refined_error.iter().all(|e| e.is_finite()));
+}
+
+#[test]
+fn same_seed_same_weights_on_one_and_two_threads() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1500);
+    let cfg = quick_cfg(3, Mode::GanPso);
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| train(&robot, &small, &cfg, &mut |_| true).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.generator.params(), b.generator.params());
+    assert_eq!(a.discriminator.params(), b.discriminator.params());
+    let c = train(&robot, &small, &TrainConfig { seed: 1, ..cfg }, &mut |_| true).unwrap();
+    assert_ne!(a.generator.params(), c.generator.params());
+}
+
+#[test]
+fn resumed_training_equals_uninterrupted() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = quick_cfg(4, Mode::GanPso);
+    let full = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    let mut model = IkModel::new(&robot, &cfg).unwrap();
+    let mut state = TrainState {
+        epoch: 0,
+        opt_g: crate::nn::Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
+        opt_d: crate::nn::Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
+    };
+    train_from(&mut model, &mut state, &small, 2, &mut |_| true).unwrap();
+    let p = tmp("ckpt.safetensors");
+    save(&model, Some(&state), &p).unwrap();
+    let (mut back, st) = load(&p).unwrap();
+    let mut st = st.expect("checkpoint has state");
+    assert_eq!(st.epoch, 2);
+    train_from(&mut back, &mut st, &small, 4, &mut |_| true).unwrap();
+    assert_eq!(back.generator.params(), full.generator.params());
+    assert_eq!(back.history.val_error, full.history.val_error);
+}
+
+#[test]
+fn model_files_round_trip_bit_exactly_and_reject_garbage() {
+    let m = trained();
+    let p = tmp("model.safetensors");
+    save(m, None, &p).unwrap();
+    let (back, state) = load(&p).unwrap();
+    assert!(state.is_none());
+    let x = &data().x[..300];
+    assert_eq!(m.predict(x, 4, 7).unwrap(), back.predict(x, 4, 7).unwrap());
+    assert_eq!(back.history, m.history);
+    assert_eq!(back.robot.name(), "paper-arm");
+    let bytes = std::fs::read(&p).unwrap();
+    let bad = tmp("bad.safetensors");
+    for (what, b) in [
+        ("truncated", bytes[..bytes.len() - 100].to_vec()),
+        ("garbage", b"\x08\x00\x00\x00\x00\x00\x00\x00{}".to_vec()),
+        ("empty", vec![]),
+    ] {
+        std::fs::write(&bad, &b).unwrap();
+        let e = load(&bad).unwrap_err();
+        assert!(matches!(e, crate::Error::File { .. }), "{what}: {e}");
+    }
+    // A valid safetensors file that is not ours.
+    let v = safetensors::tensor::TensorView::new(safetensors::tensor::Dtype::F32, vec![1], &[0, 0, 0, 0])
+        .unwrap();
+    std::fs::write(&bad, safetensors::serialize([("w", v)], None).unwrap()).unwrap();
+    assert!(load(&bad).unwrap_err().to_string().contains("metadata"));
+    assert!(matches!(load(&tmp("missing.safetensors")).unwrap_err(), crate::Error::Io { .. }));
+}
+
+#[test]
+fn solver_returns_distinct_exact_collision_free_solutions() {
+    let m = trained();
+    let robot = &m.robot;
+    let test = Dataset::generate(robot, 200, 77, true).unwrap();
+    let sol = solve(m, &test.x, &SolveConfig { n_solutions: 8, ..Default::default() }).unwrap();
+    let (k, d) = (8, 3);
+    for i in 0..200 {
+        assert!(sol.reachable[i], "target {i} unsolved");
+        let mut prev = -1.0;
+        for s in 0..k {
+            let r = i * k + s;
+            let q = &sol.q[r * d..(r + 1) * d];
+            if q[0].is_nan() {
+                assert!(!sol.valid[r]);
+                continue;
+            }
+            assert!(sol.valid[r] && sol.error[r] <= 1e-6 && !robot.in_collision(q));
+            assert!(sol.error[r] >= prev);
+            prev = sol.error[r];
+            for t in 0..s {
+                let o = &sol.q[(i * k + t) * d..(i * k + t + 1) * d];
+                if !o[0].is_nan() {
+                    assert!(joint_distance(q, o) >= 0.1);
+                }
+            }
+        }
+    }
+    // Unreachable target → reported, NaN target → error.
+    let far = solve(m, &[1.0, 0.0, 0.0, test.x[0], test.x[1], test.x[2]], &SolveConfig::default()).unwrap();
+    assert!(!far.reachable[0] && far.reachable[1]);
+    assert!(far.q[..24].iter().all(|v| v.is_nan()));
+    assert!(solve(m, &[f64::NAN, 0.0, 0.0], &SolveConfig::default()).is_err());
+    // Determinism of solve across threads.
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| solve(m, &test.x, &SolveConfig::default()).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(
+        a.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        b.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    let raw = solve(m, &test.x[..30], &SolveConfig { refine: Refine::None, ..Default::default() }).unwrap();
+    assert!(raw.error.iter().filter(|e| !e.is_nan()).all(|e| *e > 0.0));
+}
+
+#[test]
+fn bad_configs_and_foreign_data_are_typed_errors() {
+    let robot = preset("paper-arm").unwrap();
+    let checks: [(TrainConfig, &str); 6] = [
+        (TrainConfig { epochs: 0, ..Default::default() }, "epochs"),
+        (TrainConfig { batch_size: 0, ..Default::default() }, "batch_size"),
+        (TrainConfig { hidden: vec![64, 0], ..Default::default() }, "hidden"),
+        (TrainConfig { lr: f64::NAN, ..Default::default() }, "lr"),
+        (TrainConfig { noise_dim: 0, ..Default::default() }, "noise_dim"),
+        (TrainConfig { refine_fraction: 2.0, ..Default::default() }, "refine_fraction"),
+    ];
+    for (cfg, key) in checks {
+        let e = train(&robot, data(), &cfg, &mut |_| true).unwrap_err();
+        assert!(matches!(&e, crate::Error::Config { key: k, .. } if k == key), "{key}: {e}");
+    }
+    let panda = preset("panda").unwrap();
+    let e = train(&panda, data(), &quick_cfg(1, Mode::Gan), &mut |_| true).unwrap_err();
+    assert!(e.to_string().contains("paper-arm"), "{e}");
+    assert!("gann".parse::<Mode>().is_err());
+}
+
+#[test]
+fn trains_on_a_redundant_arm() {
+    let panda = preset("panda").unwrap();
+    let ds = Dataset::generate(&panda, 3000, 2, true).unwrap();
+    let cfg = TrainConfig { epochs: 15, mode: Mode::Gan, fk_weight: 1.0, ..Default::default() };
+    let untrained = IkModel::new(&panda, &cfg).unwrap();
+    let m = train(&panda, &ds, &cfg, &mut |_| true).unwrap();
+    let x = &ds.x[..600];
+    let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+    let (e0, e1) = (mean(raw_errors(&untrained, x, 3).unwrap()), mean(raw_errors(&m, x, 3).unwrap()));
+    eprintln!("panda raw error: untrained {:.1} mm, trained {:.1} mm", e0 * 1e3, e1 * 1e3);
+    assert!(e1 < e0 / 2.0);
+}
