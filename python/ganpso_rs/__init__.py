@@ -11,7 +11,23 @@ Quick start::
 """
 
 from . import errors
-from ._core import Dataset, Robot, generate_dataset, __version__
+from ._core import (
+    Dataset,
+    IkModel,
+    PsoConfig,
+    Robot,
+    Solutions,
+    TrainConfig,
+    __version__,
+    branch_coverage,
+    centroid_gap,
+    collision_rate,
+    error_stats,
+    generate_dataset,
+    grmse_percent,
+    pso_minimize,
+    train,
+)
 from .errors import (
     CallbackError,
     ConfigError,
@@ -29,6 +45,17 @@ __all__ = [
     "Robot",
     "Dataset",
     "generate_dataset",
+    "TrainConfig",
+    "PsoConfig",
+    "train",
+    "IkModel",
+    "Solutions",
+    "pso_minimize",
+    "error_stats",
+    "grmse_percent",
+    "branch_coverage",
+    "centroid_gap",
+    "collision_rate",
     "errors",
     "GanpsoError",
     "InvalidValueError",

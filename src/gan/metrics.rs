@@ -177,7 +177,7 @@ mod tests {
         let c_all = branch_coverage(&robot, &ds.x, &all, 0.1, 1e-3).unwrap();
         let c_one = branch_coverage(&robot, &ds.x, &one, 0.1, 1e-3).unwrap();
         assert!((c_all - 1.0).abs() < 1e-12, "{c_all}");
-        assert!(c_one < 0.8 && c_one >= 0.25, "{c_one}");
+        assert!((0.25..0.8).contains(&c_one), "{c_one}");
         assert_eq!(collision_rate(&robot, &ds.q), 0.0);
         assert!(centroid_gap(&robot, &ds.x, &ds.q) < 1e-12);
         let e = position_errors(&robot, &ds.x, &ds.q).unwrap();

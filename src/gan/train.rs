@@ -219,8 +219,8 @@ fn batch_step(
     // Real pairs (x, enc(q)).
     for (r, &i) in idx.iter().enumerate() {
         let row = &mut w.din_real[r * nin_d..(r + 1) * nin_d];
-        for k in 0..3 {
-            row[k] = (train.x[3 * i + k] * scale) as Float;
+        for (v, xi) in row[..3].iter_mut().zip(&train.x[3 * i..3 * i + 3]) {
+            *v = (xi * scale) as Float;
         }
         encode_q(&train.q[i * d..(i + 1) * d], &mut row[3..]);
     }
@@ -390,8 +390,8 @@ fn batch_step(
 
 #[inline]
 fn model_fill(row: &mut [Float], x: &[f64], scale: f64, r: &mut Rng) {
-    for k in 0..3 {
-        row[k] = (x[k] * scale) as Float;
+    for (v, xi) in row[..3].iter_mut().zip(x) {
+        *v = (xi * scale) as Float;
     }
     for v in row[3..].iter_mut() {
         *v = crate::rng::normal(r) as Float;

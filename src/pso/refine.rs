@@ -18,7 +18,8 @@ pub struct RefineConfig {
     /// The swarm (paper: 50 or 100 particles, c_p = 0.5, c_g = 0.9).
     pub pso: PsoConfig,
     /// Standard deviation (rad) of the particles seeded around the generator sample; at π or
-    /// more the other particles start uniform over the joint box (a global search).
+    /// more every particle starts uniform over the joint box (a global search that ignores
+    /// the sample, so a colliding sample cannot capture the swarm).
     pub spread: f64,
     /// Weight of the collision penalty `max(0, margin − clearance)` (both over the reach).
     pub collision_weight: f64,
@@ -42,7 +43,7 @@ impl Default for RefineConfig {
         RefineConfig {
             pso: PsoConfig { particles: 50, iterations: 30, velocity_clamp: 0.05, ..PsoConfig::default() },
             spread: 0.05,
-            collision_weight: 10.0,
+            collision_weight: 100.0,
             margin: 5e-4,
             accept: 0.02,
             polish_iters: 30,
@@ -134,19 +135,23 @@ pub fn refine_one(
             init.extend_from_slice(&q);
         }
     }
-    let mut r = stream(cfg.pso.seed ^ 0x5EED_0F_5EED, swarm, 1);
+    let mut r = stream(cfg.pso.seed ^ 0x005E_ED0F_5EED, swarm, 1);
     while init.len() < p * d && cfg.spread < std::f64::consts::PI {
-        for j in 0..d {
-            init.push(q0[j] + cfg.spread * normal(&mut r));
+        for &v in q0 {
+            init.push(v + cfg.spread * normal(&mut r));
         }
+    }
+    if cfg.spread >= std::f64::consts::PI {
+        init.clear();
     }
     let mut pso = cfg.pso.clone();
     pso.target_cost = Some(cfg.accept);
     let obj = PerParticle(|q: &[f64]| ik_cost(robot, x, q, cfg));
-    let (mut q, evals) = match minimize_seq(&obj, bounds, &pso, Some(&init), swarm) {
+    let seeds = if init.is_empty() { None } else { Some(init.as_slice()) };
+    let (mut q, evals) = match minimize_seq(&obj, bounds, &pso, seeds, swarm) {
         Ok(res) => (res.best_x, res.evaluations),
-        // The objective cannot fail and the config is validated: keep the seed.
-        Err(_) => (init[..d].to_vec(), 0),
+        // The objective cannot fail and the config is validated: keep the sample.
+        Err(_) => (q0.to_vec(), 0),
     };
     let error = if cfg.polish_iters > 0 {
         dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol)
@@ -164,7 +169,7 @@ pub fn refine_many(robot: &Robot, targets: &[f64], q0: &[f64], cfg: &RefineConfi
     let d = robot.dof();
     let n = q0.len() / d;
     let m = targets.len() / 3;
-    if m == 0 || n % m != 0 {
+    if m == 0 || !n.is_multiple_of(m) {
         return Err(Error::shape("refine samples", format!("a multiple of {m} rows"), format!("{n} rows")));
     }
     let per = n / m;

@@ -1,8 +1,12 @@
 //! PyO3 bindings (feature `python`): convert, call the core, convert. No logic lives here.
 
+mod config;
 mod conv;
 mod dataset;
 mod errors;
+mod gan;
+mod metrics;
+mod pso;
 mod robot;
 
 use pyo3::prelude::*;
@@ -12,6 +16,17 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<dataset::PyDataset>()?;
+    m.add_class::<config::PyTrainConfig>()?;
+    m.add_class::<config::PyPsoConfig>()?;
+    m.add_class::<gan::PyIkModel>()?;
+    m.add_class::<gan::PySolutions>()?;
     m.add_function(wrap_pyfunction!(dataset::generate_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(gan::train, m)?)?;
+    m.add_function(wrap_pyfunction!(pso::pso_minimize, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::error_stats, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::grmse_percent, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::centroid_gap, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::collision_rate, m)?)?;
     Ok(())
 }

@@ -30,4 +30,4 @@ def test_stub_covers_native_module():
             continue
         native = {m for m in dir(obj) if not m.startswith("_")}
         assert native - members[name] == set(), f"{name}: missing {native - members[name]}"
-        assert members[name] - native - {"__init__", "__len__"} == set(), f"{name}: stale {members[name] - native}"
+        assert members[name] - native - {"__init__", "__len__", "__getattr__"} == set(), f"{name}: stale {members[name] - native}"

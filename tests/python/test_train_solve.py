@@ -1,0 +1,147 @@
+import threading
+
+import numpy as np
+import pytest
+
+import ganpso_rs as gp
+
+
+@pytest.fixture(scope="module")
+def setup():
+    robot = gp.Robot.preset("paper-arm")
+    ds = gp.generate_dataset(robot, 4000, seed=0)
+    cfg = gp.TrainConfig(epochs=20, seed=0)
+    model = gp.train(robot, ds, cfg, progress=False)
+    test = gp.generate_dataset(robot, 200, seed=99)
+    return robot, ds, cfg, model, test
+
+
+def test_config_defaults_and_errors():
+    c = gp.TrainConfig()
+    assert c.epochs == 5000 and c.batch_size == 64 and c.hidden == [64, 64, 64]
+    assert c.mode == "gan-pso" and c.leaky_slope == 0.1 and c.pso.particles == 50
+    assert c.pso.c_p == 0.5 and c.pso.c_g == 0.9
+    assert gp.TrainConfig(mode="gan").mode == "gan"
+    assert gp.TrainConfig(pso=gp.PsoConfig(particles=100)).pso.particles == 100
+    assert c.replace(epochs=3).epochs == 3 and c.epochs == 5000
+    with pytest.raises(gp.ConfigError, match='"epoch"'):
+        gp.TrainConfig(epoch=3)
+    with pytest.raises(gp.ConfigError, match='"epochs"'):
+        gp.TrainConfig(epochs="many")
+    with pytest.raises(gp.ConfigError, match="epochs"):
+        gp.TrainConfig(epochs=0)
+    with pytest.raises(gp.ConfigError, match="hidden"):
+        gp.TrainConfig(hidden=[64, 0])
+    with pytest.raises(gp.ConfigError, match="mode"):
+        gp.TrainConfig(mode="wgan")
+    with pytest.raises(gp.InvalidValueError, match="particles"):
+        gp.PsoConfig(particles=0)
+    assert isinstance(c.to_dict(), dict)
+
+
+def test_training_history_and_accuracy(setup):
+    robot, ds, cfg, model, test = setup
+    h = model.history
+    assert set(h) >= {"d_loss", "g_loss", "val_error", "time"}
+    assert all(len(v) == 20 for v in h.values())
+    assert h["val_error"][-1] < 0.5 * h["val_error"][0]
+    q = model.predict(test.x, n_samples=4, seed=1)
+    assert q.shape == (200, 4, 3)
+    assert model.predict(test.x[0], n_samples=2).shape == (2, 3)
+    np.testing.assert_array_equal(q, model.predict(test.x, n_samples=4, seed=1))
+    lim = robot.joint_limits
+    assert np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
+
+
+def test_solve_contract(setup):
+    robot, ds, cfg, model, test = setup
+    sol = model.solve(test.x, n_solutions=8)
+    assert sol.q.shape == (200, 8, 3) and sol.position_error.shape == (200, 8)
+    assert sol.valid.dtype == np.bool_ and sol.reachable.all()
+    v = sol.valid
+    assert np.all(sol.position_error[v] <= 1e-6)
+    assert not robot.in_collision(sol.q[v]).any()
+    assert np.isnan(sol.q[~v]).all()
+    assert gp.branch_coverage(robot, test.x, sol.q) > 0.25
+    one = model.solve(test.x[0], n_solutions=1)
+    assert one.q.shape == (1, 3) and one.reachable
+    far = model.solve([[1.0, 0.0, 0.0]])
+    assert not far.reachable[0] and np.isnan(far.q).all()
+    with pytest.raises(gp.InvalidValueError):
+        model.solve([np.nan, 0.0, 0.0])
+    with pytest.raises(gp.InvalidValueError, match="refine"):
+        model.solve(test.x, refine="magic")
+    with pytest.raises(gp.ShapeError):
+        model.solve(np.zeros((3, 2)))
+    raw = model.solve(test.x, refine="none")
+    assert raw.position_error[~np.isnan(raw.position_error)].min() > 0
+
+
+def test_save_load_round_trip(setup, tmp_path):
+    robot, ds, cfg, model, test = setup
+    p = tmp_path / "m.safetensors"
+    model.save(p)
+    back = gp.IkModel.load(p)
+    np.testing.assert_array_equal(back.predict(test.x, 3, seed=5), model.predict(test.x, 3, seed=5))
+    np.testing.assert_array_equal(back.history["val_error"], model.history["val_error"])
+    assert back.config == model.config and back.robot.name == "paper-arm"
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(p.read_bytes()[:200])
+    with pytest.raises(gp.ModelFileError, match="bad.safetensors"):
+        gp.IkModel.load(bad)
+    with pytest.raises(gp.GanpsoIOError):
+        gp.IkModel.load(tmp_path / "none.safetensors")
+
+
+def test_train_validation_and_callback(setup):
+    robot, ds, cfg, model, test = setup
+    with pytest.raises(gp.InvalidValueError, match="paper-arm"):
+        gp.train(gp.Robot.preset("panda"), ds, gp.TrainConfig(epochs=1), progress=False)
+    seen = []
+    m = gp.train(robot, ds, gp.TrainConfig(epochs=10, mode="gan"), progress=False,
+                 callback=lambda r: seen.append(r["epoch"]) or r["epoch"] < 3)
+    assert seen == [1, 2, 3] and len(m.history["val_error"]) == 3
+
+    def boom(r):
+        raise RuntimeError("stop here")
+
+    with pytest.raises(RuntimeError, match="stop here"):
+        gp.train(robot, ds, gp.TrainConfig(epochs=3, mode="gan"), progress=False, callback=boom)
+
+
+def test_same_seed_same_model_and_gil_released(setup):
+    robot, ds, cfg, model, test = setup
+    small = gp.Dataset(robot, ds.q[:800], ds.x[:800])
+    c = gp.TrainConfig(epochs=3, seed=4)
+    out = []
+    ts = [threading.Thread(target=lambda: out.append(gp.train(robot, small, c, progress=False))) for _ in range(2)]
+    [t.start() for t in ts]
+    [t.join() for t in ts]
+    np.testing.assert_array_equal(out[0].predict(test.x, 2), out[1].predict(test.x, 2))
+
+
+def test_pso_minimize():
+    r = gp.pso_minimize("sphere", np.tile([-5.12, 5.12], (10, 1)), particles=50, iterations=1000)
+    assert r["cost"] < 1e-8 and r["x"].shape == (10,)
+    assert np.all(np.diff(r["history"]) <= 0)
+    r = gp.pso_minimize(lambda X: ((X - 1.0) ** 2).sum(axis=1), ([-5, -5, -5], [5, 5, 5]), seed=3)
+    np.testing.assert_allclose(r["x"], 1.0, atol=1e-3)
+    a = gp.pso_minimize("rastrigin", np.tile([-5.12, 5.12], (2, 1)), seed=1)
+    b = gp.pso_minimize("rastrigin", np.tile([-5.12, 5.12], (2, 1)), seed=1)
+    np.testing.assert_array_equal(a["x"], b["x"])
+    with pytest.raises(gp.InvalidValueError):
+        gp.pso_minimize("sphere", np.zeros((0, 2)))
+    with pytest.raises(gp.InvalidValueError, match="lower"):
+        gp.pso_minimize("sphere", [[1.0, -1.0]])
+    with pytest.raises(gp.InvalidValueError):
+        gp.pso_minimize("sphere", [[np.nan, 1.0]])
+    with pytest.raises(gp.InvalidValueError, match="sphere"):
+        gp.pso_minimize("spherical", [[-1.0, 1.0]])
+
+    def bad(X):
+        raise ZeroDivisionError("objective failed")
+
+    with pytest.raises(ZeroDivisionError, match="objective failed"):
+        gp.pso_minimize(bad, [[-1.0, 1.0]])
+    with pytest.raises(gp.ShapeError, match="objective result"):
+        gp.pso_minimize(lambda X: X, [[-1.0, 1.0], [-1.0, 1.0]])
