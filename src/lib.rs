@@ -11,6 +11,7 @@ pub mod nn;
 pub mod pso;
 pub mod rng;
 pub mod solver;
+pub mod trajectory;
 
 pub use error::{Error, Result};
 pub use kinematics::{preset, Robot};

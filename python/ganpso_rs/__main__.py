@@ -2,6 +2,8 @@
 
 Commands:
   demo        forward/inverse kinematics and collision checks of paper-arm, as a table
+  reproduce   the paper's experiments (GAN vs GAN-PSO 50/100, 3 600 / 7 200 samples):
+              results.md, results.json and figures into --out; prints the table
 """
 
 import argparse
@@ -48,6 +50,16 @@ def demo(args) -> int:
     return 0
 
 
+def reproduce(args) -> int:
+    from .reproduce import run
+
+    kind = "tiny" if args.tiny else ("quick" if args.quick else "full")
+    res = run(args.out, kind=kind, seed=args.seed, progress=not args.no_progress)
+    print(res["table"])
+    print(f"\n{res['schedule']} run: {res['wall_time_s']:.1f} s; results in {args.out}/results.md")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m ganpso_rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -55,6 +67,13 @@ def main(argv=None) -> int:
     d.add_argument("--n", type=int, default=200_000)
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(fn=demo)
+    r = sub.add_parser("reproduce", help="the paper's experiments, tables and figures")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--quick", action="store_true", help="short schedule (about 3 minutes on 2 cores)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    r.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)  # a few seconds, for tests
+    r.set_defaults(fn=reproduce)
     args = p.parse_args(argv)
     return args.fn(args)
 

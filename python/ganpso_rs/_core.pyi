@@ -147,6 +147,9 @@ class IkModel:
         tol: float = 1e-6,
         distinct: float = 0.1,
     ) -> Solutions: ...
+    def trajectory(
+        self, path: ArrayLike, dt: float = 0.01, max_step: float = 0.2, tol: float = 1e-6, seed: int = 0
+    ) -> dict[str, Any]: ...
     @property
     def history(self) -> dict[str, FloatArray]: ...
     @property

@@ -242,6 +242,34 @@ impl PyIkModel {
         Ok(PySolutions { inner: sol, single: b.single })
     }
 
+    /// A continuous, collision-free joint trajectory along a Cartesian path (T, 3): dict with
+    /// q (T, dof), qdot (T, dof) from eq. 24, position_error (T,), collision (T,), switches
+    /// (waypoint indices where the branch had to change) and max_step (rad).
+    #[pyo3(signature = (path, dt=0.01, max_step=0.2, tol=1e-6, seed=0))]
+    fn trajectory<'py>(
+        &self,
+        py: Python<'py>,
+        path: &Bound<'py, PyAny>,
+        dt: f64,
+        max_step: f64,
+        tol: f64,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (p, t_n) = super::conv::rows(path, "path", 3)?;
+        let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, seed };
+        let m = &self.inner;
+        let tr = py.detach(|| crate::trajectory::trajectory(m, &p, &cfg)).py()?;
+        let d = m.dof();
+        let out = PyDict::new(py);
+        out.set_item("q", to_array(py, tr.q, &[t_n, d])?)?;
+        out.set_item("qdot", to_array(py, tr.qdot, &[t_n, d])?)?;
+        out.set_item("position_error", to_array(py, tr.error, &[t_n])?)?;
+        out.set_item("collision", to_array(py, tr.collision, &[t_n])?)?;
+        out.set_item("switches", tr.switches)?;
+        out.set_item("max_step", tr.max_step)?;
+        Ok(out)
+    }
+
     /// Per-epoch training history: dict of numpy arrays (d_loss, g_loss, val_error,
     /// val_error_median, refined_error in metres, time in seconds).
     #[getter]

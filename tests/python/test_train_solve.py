@@ -145,3 +145,25 @@ def test_pso_minimize():
         gp.pso_minimize(bad, [[-1.0, 1.0]])
     with pytest.raises(gp.ShapeError, match="objective result"):
         gp.pso_minimize(lambda X: X, [[-1.0, 1.0], [-1.0, 1.0]])
+
+
+def test_trajectory_line(setup):
+    robot, ds, cfg, model, test = setup
+    T = 100
+    s = np.linspace(0, 1, T)
+    path = np.stack([np.full(T, 0.08), -0.05 + 0.1 * s, np.full(T, 0.08)], axis=1)
+    tr = model.trajectory(path, dt=0.02)
+    assert tr["q"].shape == (T, 3) and tr["qdot"].shape == (T, 3)
+    assert tr["switches"] == [] and tr["max_step"] <= 0.2
+    assert tr["position_error"].max() <= 1e-6
+    assert not robot.in_collision(tr["q"]).any()
+    steps = np.abs(np.angle(np.exp(1j * np.diff(tr["q"], axis=0)))).max()
+    assert steps <= 0.2
+    # qdot from eq. 24 reproduces the path velocity: J(q) qdot ≈ dx/dt.
+    J = robot.jacobian(tr["q"])[:, :3]
+    v = np.einsum("tij,tj->ti", J, tr["qdot"])
+    np.testing.assert_allclose(v[1:-1], (path[2:] - path[:-2]) / (2 * 0.02), atol=1e-6)
+    with pytest.raises(gp.ShapeError):
+        model.trajectory(np.zeros((5, 2)))
+    with pytest.raises(gp.InvalidValueError):
+        model.trajectory(path, dt=0.0)
