@@ -3,7 +3,7 @@
 //! are untrained: the cost of a forward pass does not depend on their values.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ganpso_rs::dataset::Dataset;
-use ganpso_rs::gan::{IkModel, TrainConfig};
+use ganpso_rs::gan::{decode_q, IkModel, TrainConfig};
 use ganpso_rs::nn::Float;
 use ganpso_rs::preset;
 use std::hint::black_box;
@@ -17,15 +17,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(model.predict(black_box(x1), 1, 0).unwrap()))
     });
 
-    // The allocation-free path (`predict_one`) that the solver uses per candidate.
+    // The allocation-free batch-1 path the solver takes per candidate: fill the input row,
+    // one `forward_one`, decode the (cos, sin) pairs into clamped angles.
     let mut ws = model.generator.workspace1();
-    let mut input = vec![0.0 as Float; model.generator.input_dim()];
-    let z = vec![0.25 as Float; model.noise_dim()];
+    let mut input = vec![0.25 as Float; model.generator.input_dim()];
     let mut q = vec![0.0; model.dof()];
-    let xa = [x1[0], x1[1], x1[2]];
-    c.bench_function("predict/paper-arm/predict_one", |b| {
+    let s = model.x_scale();
+    c.bench_function("predict/paper-arm/forward_one+decode", |b| {
         b.iter(|| {
-            model.predict_one(black_box(&xa), &z, &mut ws, &mut input, &mut q);
+            for k in 0..3 {
+                input[k] = (black_box(x1[k]) * s) as Float;
+            }
+            decode_q(model.generator.forward_one(&input, &mut ws), model.robot.limits(), &mut q);
             black_box(q[0])
         })
     });

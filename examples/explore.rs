@@ -7,10 +7,25 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let epochs: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(50);
     let mode: Mode = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(Mode::Gan);
-    let fk: f64 = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(0.0);
+    let base = TrainConfig::default();
+    let fk: f64 = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(base.fk_weight);
+    let codes: usize = args.get(4).map(|s| s.parse().unwrap()).unwrap_or(base.codes);
+    let wta: f64 =
+        args.get(5).map(|s| s.parse().unwrap()).unwrap_or(if codes == 0 { 0.0 } else { base.wta_weight });
     let robot = preset("paper-arm").unwrap();
     let ds = Dataset::generate(&robot, 7200, 0, true).unwrap();
-    let cfg = TrainConfig { epochs, mode, fk_weight: fk, ..TrainConfig::default() };
+    let pull: f64 = args.get(6).map(|s| s.parse().unwrap()).unwrap_or(base.pull_weight);
+    let frac: f64 = args.get(7).map(|s| s.parse().unwrap()).unwrap_or(base.refine_fraction);
+    let cfg = TrainConfig {
+        epochs,
+        mode,
+        fk_weight: fk,
+        codes,
+        wta_weight: wta,
+        pull_weight: pull,
+        refine_fraction: frac,
+        ..TrainConfig::default()
+    };
     let t = std::time::Instant::now();
     let model = train(&robot, &ds, &cfg, &mut |r| {
         if r.epoch % (epochs / 10).max(1) == 0 || r.epoch <= 3 {

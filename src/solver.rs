@@ -5,7 +5,7 @@ use crate::gan::{decode_q, joint_distance, IkModel};
 use crate::kinematics::check_batch;
 use crate::nn::{Float, Workspace1};
 use crate::pso::{joint_box, refine_one, RefineConfig};
-use crate::rng::{normal, stream};
+use crate::rng::stream;
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -115,14 +115,8 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
     let per_target: Vec<(Vec<Cand>, usize)> = (0..n)
         .into_par_iter()
         .map_init(
-            || {
-                (
-                    model.generator.workspace1(),
-                    vec![0.0 as Float; model.generator.input_dim()],
-                    vec![0.0 as Float; model.noise_dim()],
-                )
-            },
-            |(ws, input, z), i| solve_one(model, &bounds, &rc, cfg, &x[3 * i..3 * i + 3], i, m, ws, input, z),
+            || (model.generator.workspace1(), vec![0.0 as Float; model.generator.input_dim()]),
+            |(ws, input), i| solve_one(model, &bounds, &rc, cfg, &x[3 * i..3 * i + 3], i, m, ws, input),
         )
         .collect();
     let mut out = Solutions {
@@ -160,7 +154,6 @@ fn solve_one(
     m: usize,
     ws: &mut Workspace1<Float>,
     input: &mut [Float],
-    z: &mut [Float],
 ) -> (Vec<Cand>, usize) {
     let (k, d) = (cfg.n_solutions, model.dof());
     let target = Vector3::new(x[0], x[1], x[2]);
@@ -168,16 +161,9 @@ fn solve_one(
     let mut cands: Vec<Cand> = Vec::with_capacity(m);
     let mut evals = 0;
     let mut q = vec![0.0; d];
-    let scale = model.x_scale();
     for s in 0..m {
         let mut r = stream(cfg.seed ^ 0x501E, i as u64, s as u64);
-        for v in z.iter_mut() {
-            *v = normal(&mut r) as Float;
-        }
-        for kk in 0..3 {
-            input[kk] = (xa[kk] * scale) as Float;
-        }
-        input[3..].copy_from_slice(z);
+        model.fill_input(&xa, s, &mut r, input);
         let raw = model.generator.forward_one(input, ws);
         decode_q(raw, model.robot.limits(), &mut q);
         let c = match cfg.refine {
@@ -223,13 +209,7 @@ fn solve_one(
         wide.pso.seed = cfg.seed ^ 0xFA11;
         for s in 0..FALLBACK_TRIES {
             let mut r = stream(cfg.seed ^ 0x501E, i as u64, s as u64);
-            for v in z.iter_mut() {
-                *v = normal(&mut r) as Float;
-            }
-            for kk in 0..3 {
-                input[kk] = (xa[kk] * scale) as Float;
-            }
-            input[3..].copy_from_slice(z);
+            model.fill_input(&xa, s, &mut r, input);
             decode_q(model.generator.forward_one(input, ws), model.robot.limits(), &mut q);
             let rf = refine_one(&model.robot, bounds, &target, &q, &wide, (i * FALLBACK_TRIES + s) as u64);
             evals += rf.evaluations;

@@ -2,7 +2,7 @@
 //! joint trajectory that stays on one IK branch unless it must switch, with joint velocities
 //! from the damped pseudo-inverse of eq. 24.
 
-use crate::gan::{joint_distance, IkModel};
+use crate::gan::IkModel;
 use crate::kinematics::{check_batch, dls_position, joint_velocities};
 use crate::solver::{solve, SolveConfig};
 use crate::{Error, Result};
@@ -44,6 +44,12 @@ pub struct Trajectory {
     pub max_step: f64,
 }
 
+/// Largest per-joint change (rad), not wrapped: a joint with hard limits cannot pass from
+/// +π to −π without turning through the whole range, so that counts as a full turn.
+fn joint_step(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
 fn follow(
     model: &IkModel,
     path: &[f64],
@@ -66,23 +72,23 @@ fn follow(
         let mut cand = if prev[0].is_nan() { vec![f64::NAN; d] } else { prev.clone() };
         let ok = !cand[0].is_nan() && {
             let e = dls_position(robot, &x, &mut cand, 30, 1e-13);
-            e <= cfg.tol && !robot.in_collision(&cand) && joint_distance(&cand, &prev) <= cfg.max_step
+            e <= cfg.tol && !robot.in_collision(&cand) && joint_step(&cand, &prev) <= cfg.max_step
         };
         if ok {
-            max_step = max_step.max(joint_distance(&cand, &prev));
+            max_step = max_step.max(joint_step(&cand, &prev));
             q.extend_from_slice(&cand);
             continue;
         }
         // Otherwise: all solutions here, the nearest to the previous waypoint.
         let all = sols(t);
         let best = all.into_iter().min_by(|a, b| {
-            let da = if prev[0].is_nan() { 0.0 } else { joint_distance(a, &prev) };
-            let db = if prev[0].is_nan() { 0.0 } else { joint_distance(b, &prev) };
+            let da = if prev[0].is_nan() { 0.0 } else { joint_step(a, &prev) };
+            let db = if prev[0].is_nan() { 0.0 } else { joint_step(b, &prev) };
             da.total_cmp(&db)
         });
         match best {
             Some(b) => {
-                let step = if prev[0].is_nan() { 0.0 } else { joint_distance(&b, &prev) };
+                let step = if prev[0].is_nan() { 0.0 } else { joint_step(&b, &prev) };
                 if step > cfg.max_step {
                     switches.push(t);
                 } else {
@@ -144,7 +150,7 @@ pub fn trajectory(model: &IkModel, path: &[f64], cfg: &TrajectoryConfig) -> Resu
         let motion: f64 = q
             .chunks_exact(d)
             .zip(q.chunks_exact(d).skip(1))
-            .map(|(a, b)| joint_distance(a, b))
+            .map(|(a, b)| joint_step(a, b))
             .filter(|v| v.is_finite())
             .sum();
         let key = (fail, sw.len(), motion);

@@ -66,13 +66,13 @@ def schedule(kind: str) -> Schedule:
         ]
         return Schedule("full", runs, save_models=True)
     if kind == "quick":
-        # <= 3 min on 2 cores: ~105 s of training, the rest evaluation and figures.
+        # <= 3 min on 2 cores: <= 122 s of training (caps), ~20-30 s of evaluation and figures.
         runs = [
-            Run("GAN", "gan", 7200, 300, 20),
-            Run("GAN-PSO 50", "gan-pso", 7200, 40, 28, 50),
-            Run("GAN-PSO 100", "gan-pso", 7200, 20, 25, 100),
-            Run("GAN", "gan", 3600, 300, 12),
-            Run("GAN-PSO 50", "gan-pso", 3600, 40, 18, 50),
+            Run("GAN", "gan", 7200, 500, 20),
+            Run("GAN-PSO 50", "gan-pso", 7200, 60, 35, 50),
+            Run("GAN-PSO 100", "gan-pso", 7200, 30, 35, 100),
+            Run("GAN", "gan", 3600, 500, 12),
+            Run("GAN-PSO 50", "gan-pso", 3600, 60, 20, 50),
         ]
         return Schedule("quick", runs, n_latency=200)
     if kind == "tiny":

@@ -60,6 +60,13 @@ pub struct TrainConfig {
     pub beta1: f64,
     /// Dimension of the noise z.
     pub noise_dim: usize,
+    /// Discrete mode codes appended (one-hot) to the generator input; each code is a
+    /// hypothesis that specialises to one IK branch (multiple-choice learning). 0 = the
+    /// paper's generator, which sees noise only.
+    pub codes: usize,
+    /// Weight of the winner-takes-all pull: for each real (x, q) the code whose sample is
+    /// nearest to q is pulled towards it (squared wrapped angle, rad²). Needs `codes > 0`.
+    pub wta_weight: f64,
     /// Discriminator steps k per generator step.
     pub d_steps: usize,
     pub mode: Mode,
@@ -95,10 +102,12 @@ impl Default for TrainConfig {
             lr_d: None,
             beta1: 0.5,
             noise_dim: 3,
+            codes: 4,
+            wta_weight: 1.0,
             d_steps: 1,
             mode: Mode::GanPso,
             adv_weight: 1.0,
-            fk_weight: 0.0,
+            fk_weight: 1.0,
             pull_weight: 10.0,
             d_sees_refined: true,
             refine_fraction: 1.0,
@@ -111,6 +120,18 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The paper's recipe as published: GAN-PSO (or `gan`), noise-only generator, no
+    /// FK-consistency term, no mode codes. `TrainConfig::default()` adds this project's
+    /// improvements (codes + winner-takes-all, FK term), which fix the mode collapse.
+    pub fn paper(mode: Mode) -> Self {
+        TrainConfig { mode, codes: 0, wta_weight: 0.0, fk_weight: 0.0, ..TrainConfig::default() }
+    }
+
+    /// Generator rows per real sample in a training step (one per code).
+    pub fn rows_per_sample(&self) -> usize {
+        self.codes.max(1)
+    }
+
     /// Checks every field; the error names the key.
     pub fn validate(&self) -> Result<()> {
         let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
@@ -153,9 +174,16 @@ impl TrainConfig {
         }
         nonneg("adv_weight", self.adv_weight)?;
         nonneg("fk_weight", self.fk_weight)?;
+        nonneg("wta_weight", self.wta_weight)?;
+        if self.codes > 64 {
+            return bad("codes", format!("must be <= 64, got {}", self.codes));
+        }
+        if self.wta_weight > 0.0 && self.codes == 0 {
+            return bad("wta_weight", "winner-takes-all needs codes > 0".into());
+        }
         nonneg("pull_weight", self.pull_weight)?;
         nonneg("grad_clip", self.grad_clip)?;
-        if self.adv_weight + self.fk_weight + self.pull_weight == 0.0 {
+        if self.adv_weight + self.fk_weight + self.pull_weight + self.wta_weight == 0.0 {
             return bad("adv_weight", "all generator loss weights are 0".into());
         }
         if !(0.0..=1.0).contains(&self.refine_fraction) {

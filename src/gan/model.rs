@@ -3,7 +3,7 @@
 
 use super::config::TrainConfig;
 use crate::kinematics::Robot;
-use crate::nn::{Activation, Float, Init, Mlp, Workspace1};
+use crate::nn::{Activation, Float, Init, Mlp};
 use crate::rng::{normal, stream, Rng};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -25,6 +25,22 @@ pub struct History {
 
 /// Stream tags, so the noise of predict, training and validation never overlap.
 pub(crate) const TAG_PREDICT: u64 = 0x9E01;
+
+/// Writes a generator input row: `x·scale`, one-hot(code % codes), standard-normal noise.
+#[inline]
+pub(crate) fn fill_row(row: &mut [Float], x: &[f64], scale: f64, codes: usize, code: usize, r: &mut Rng) {
+    for (v, xi) in row[..3].iter_mut().zip(x) {
+        *v = (xi * scale) as Float;
+    }
+    if codes > 0 {
+        let oh = &mut row[3..3 + codes];
+        oh.fill(0.0);
+        oh[code % codes] = 1.0;
+    }
+    for v in row[3 + codes..].iter_mut() {
+        *v = normal(r) as Float;
+    }
+}
 
 /// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
 #[inline]
@@ -62,7 +78,7 @@ impl IkModel {
         config.validate()?;
         let d = robot.dof();
         let act = Activation::LeakyRelu(config.leaky_slope);
-        let mut gs = vec![3 + config.noise_dim];
+        let mut gs = vec![3 + config.codes + config.noise_dim];
         gs.extend(&config.hidden);
         gs.push(2 * d);
         let mut ds = vec![3 + 2 * d];
@@ -92,19 +108,20 @@ impl IkModel {
         1.0 / self.robot.reach()
     }
 
-    /// Fills one generator input row: normalised target, then noise from `r`.
-    pub(crate) fn fill_input(&self, x: &[f64], r: &mut Rng, row: &mut [Float]) {
-        let s = self.x_scale();
-        for k in 0..3 {
-            row[k] = (x[k] * s) as Float;
-        }
-        for v in row[3..].iter_mut() {
-            *v = normal(r) as Float;
-        }
+    /// Number of mode codes of the generator input (0 = noise only).
+    pub fn codes(&self) -> usize {
+        self.config.codes
+    }
+
+    /// Fills one generator input row: normalised target, one-hot of code `sample % codes`
+    /// (if the model has codes), then noise from `r`.
+    pub fn fill_input(&self, x: &[f64], sample: usize, r: &mut Rng, row: &mut [Float]) {
+        fill_row(row, x, self.x_scale(), self.config.codes, sample, r);
     }
 
     /// Raw generator samples: `n_samples` per target of `x` (N×3) → N×n_samples×dof, sample
-    /// s of target i uses the noise stream (seed, i, s). Thread-count independent.
+    /// s of target i uses code `s % codes` and the noise stream (seed, i, s), so
+    /// `n_samples >= codes` visits every code. Thread-count independent.
     pub fn predict(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
         let n = crate::kinematics::check_batch("x", x, 3)?;
         if n_samples == 0 {
@@ -117,7 +134,7 @@ impl IkModel {
             for s in 0..n_samples {
                 let mut r = stream(seed ^ TAG_PREDICT, i as u64, s as u64);
                 let row = i * n_samples + s;
-                self.fill_input(&x[3 * i..3 * i + 3], &mut r, &mut input[row * din..(row + 1) * din]);
+                self.fill_input(&x[3 * i..3 * i + 3], s, &mut r, &mut input[row * din..(row + 1) * din]);
             }
         }
         let mut raw = vec![0.0 as Float; rows * dout];
@@ -128,23 +145,5 @@ impl IkModel {
             decode_q(r, lim, o);
         }
         Ok(out)
-    }
-
-    /// One generator sample for one target without allocation beyond `ws` (latency path).
-    pub fn predict_one(
-        &self,
-        x: &[f64; 3],
-        z: &[Float],
-        ws: &mut Workspace1<Float>,
-        input: &mut [Float],
-        out: &mut [f64],
-    ) {
-        let s = self.x_scale();
-        for k in 0..3 {
-            input[k] = (x[k] * s) as Float;
-        }
-        input[3..].copy_from_slice(z);
-        let raw = self.generator.forward_one(input, ws);
-        decode_q(raw, self.robot.limits(), out);
     }
 }

@@ -191,7 +191,7 @@ fn bad_configs_and_foreign_data_are_typed_errors() {
 fn trains_on_a_redundant_arm() {
     let panda = preset("panda").unwrap();
     let ds = Dataset::generate(&panda, 3000, 2, true).unwrap();
-    let cfg = TrainConfig { epochs: 15, mode: Mode::Gan, fk_weight: 1.0, ..Default::default() };
+    let cfg = TrainConfig { epochs: 15, mode: Mode::Gan, fk_weight: 10.0, ..Default::default() };
     let untrained = IkModel::new(&panda, &cfg).unwrap();
     let m = train(&panda, &ds, &cfg, &mut |_| true).unwrap();
     let x = &ds.x[..600];

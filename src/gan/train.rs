@@ -4,7 +4,7 @@
 //! per-row independent.
 
 use super::config::{Mode, TrainConfig};
-use super::model::{encode_q, History, IkModel};
+use super::model::{encode_q, fill_row, History, IkModel};
 use crate::dataset::Dataset;
 use crate::kinematics::{wrap_angle, Robot, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Adam, Cache, Float, Grads};
@@ -133,7 +133,8 @@ pub fn train_from(
     let robot = model.robot.clone();
     let (train, val) = split_for_training(data, &cfg)?;
     let d = robot.dof();
-    let (nz, nin_g, nin_d) = (cfg.noise_dim, 3 + cfg.noise_dim, 3 + 2 * d);
+    let g = cfg.rows_per_sample();
+    let (nz, nin_g, nin_d) = (cfg.noise_dim, 3 + cfg.codes + cfg.noise_dim, 3 + 2 * d);
     let n = train.len();
     let bs = cfg.batch_size.min(n);
     let scale = 1.0 / robot.reach();
@@ -142,17 +143,17 @@ pub fn train_from(
     let start = Instant::now();
     let t0 = model.history.time.last().copied().unwrap_or(0.0);
     let mut w = Work {
-        gin: vec![0.0; bs * nin_g],
+        gin: vec![0.0; bs * g * nin_g],
         din_real: vec![0.0; bs * nin_d],
-        din_fake: vec![0.0; bs * nin_d],
+        din_fake: vec![0.0; bs * g * nin_d],
         gcache: Cache::new(),
         dcache: Cache::new(),
         gg: model.generator.zero_grads(),
         dg: model.discriminator.zero_grads(),
         dscratch: model.discriminator.zero_grads(),
-        dlogit_grad: vec![0.0; bs],
-        dinput_grad: vec![0.0; bs * nin_d],
-        graw: vec![0.0; bs * 2 * d],
+        dlogit_grad: vec![0.0; bs * g],
+        dinput_grad: vec![0.0; bs * g * nin_d],
+        graw: vec![0.0; bs * g * 2 * d],
     };
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
@@ -200,6 +201,7 @@ pub fn train_from(
 }
 
 /// One minibatch: refinement (gan-pso), k discriminator steps, one generator step.
+/// Each real sample gets `g = codes.max(1)` generator rows (one per code, shared noise).
 /// Returns (D loss, G loss, refined samples).
 fn batch_step(
     model: &mut IkModel,
@@ -214,8 +216,11 @@ fn batch_step(
     scale: f64,
 ) -> Result<(f64, f64, Option<Vec<Refined>>)> {
     let d = robot.dof();
-    let (nin_g, nin_d, nout) = (3 + nz, 3 + 2 * d, 2 * d);
+    let codes = cfg.codes;
+    let g = cfg.rows_per_sample();
+    let (nin_g, nin_d, nout) = (3 + codes + nz, 3 + 2 * d, 2 * d);
     let m = idx.len();
+    let mg = m * g;
     // Real pairs (x, enc(q)).
     for (r, &i) in idx.iter().enumerate() {
         let row = &mut w.din_real[r * nin_d..(r + 1) * nin_d];
@@ -224,19 +229,21 @@ fn batch_step(
         }
         encode_q(&train.q[i * d..(i + 1) * d], &mut row[3..]);
     }
-    // Generator samples for this step (shared by the refinement, D and G updates).
+    // Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
     let fill_noise = |gin: &mut [Float], sub: u64| {
         for (r, &i) in idx.iter().enumerate() {
-            let mut rng = stream(cfg.seed ^ TAG_NOISE, step, sub * 1_000_003 + r as u64);
-            let row = &mut gin[r * nin_g..(r + 1) * nin_g];
-            model_fill(row, &train.x[3 * i..3 * i + 3], scale, &mut rng);
+            for c in 0..g {
+                let mut rng = stream(cfg.seed ^ TAG_NOISE, step, sub * 1_000_003 + r as u64);
+                let row = &mut gin[(r * g + c) * nin_g..(r * g + c + 1) * nin_g];
+                fill_row(row, &train.x[3 * i..3 * i + 3], scale, codes, c, &mut rng);
+            }
         }
     };
-    fill_noise(&mut w.gin[..m * nin_g], 0);
-    let raw: Vec<Float> = model.generator.forward(&w.gin[..m * nin_g], m, &mut w.gcache).to_vec();
-    let mut q = vec![0.0f64; m * d];
-    let mut unit = vec![0.0 as Float; m * nout];
-    for r in 0..m {
+    fill_noise(&mut w.gin[..mg * nin_g], 0);
+    let raw: Vec<Float> = model.generator.forward(&w.gin[..mg * nin_g], mg, &mut w.gcache).to_vec();
+    let mut q = vec![0.0f64; mg * d];
+    let mut unit = vec![0.0 as Float; mg * nout];
+    for r in 0..mg {
         for j in 0..d {
             let (c, s) = (raw[r * nout + 2 * j] as f64, raw[r * nout + 2 * j + 1] as f64);
             let n = (c * c + s * s).sqrt().max(1e-6);
@@ -245,16 +252,18 @@ fn batch_step(
             q[r * d + j] = s.atan2(c);
         }
     }
-    // W(G(z)) on a deterministic subset of the batch.
+    // W(G(z)) on a deterministic subset of the batch (all codes of the first k samples).
     let refined = if cfg.mode == Mode::GanPso && cfg.refine_fraction > 0.0 {
         let k = ((m as f64 * cfg.refine_fraction).ceil() as usize).clamp(1, m);
         let mut targets = Vec::with_capacity(3 * k);
-        let mut q0 = Vec::with_capacity(k * d);
+        let mut q0 = Vec::with_capacity(k * g * d);
         let lim = robot.limits();
         for r in 0..k {
             targets.extend_from_slice(&train.x[3 * idx[r]..3 * idx[r] + 3]);
-            for j in 0..d {
-                q0.push(q[r * d + j].clamp(lim[j][0], lim[j][1]));
+            for c in 0..g {
+                for j in 0..d {
+                    q0.push(q[(r * g + c) * d + j].clamp(lim[j][0], lim[j][1]));
+                }
             }
         }
         let mut rc = cfg.refine.clone();
@@ -264,15 +273,16 @@ fn batch_step(
         None
     };
 
-    // ---- Discriminator steps (eq. 39): real → 1, fake (G(z) or W(G(z))) → 0.
+    // ---- Discriminator steps (eq. 39): real → 1, fake (G(z) or W(G(z))) → 0. Each real
+    // row is matched by one generator row, its code cycling with the step.
     let mut d_loss = 0.0;
     for k in 0..cfg.d_steps {
         let fake_unit: Vec<Float> = if k == 0 {
             unit.clone()
         } else {
-            fill_noise(&mut w.gin[..m * nin_g], k as u64);
-            let mut buf = vec![0.0 as Float; m * nout];
-            model.generator.predict_batch(&w.gin[..m * nin_g], m, &mut buf);
+            fill_noise(&mut w.gin[..mg * nin_g], k as u64);
+            let mut buf = vec![0.0 as Float; mg * nout];
+            model.generator.predict_batch(&w.gin[..mg * nin_g], mg, &mut buf);
             for p in buf.chunks_exact_mut(2) {
                 let n = ((p[0] as f64).hypot(p[1] as f64)).max(1e-6) as Float;
                 p[0] /= n;
@@ -281,12 +291,13 @@ fn batch_step(
             buf
         };
         for r in 0..m {
+            let gr = r * g + (step as usize + r + k) % g;
             let (real, fake) =
                 (&w.din_real[r * nin_d..(r + 1) * nin_d], &mut w.din_fake[r * nin_d..(r + 1) * nin_d]);
             fake[..3].copy_from_slice(&real[..3]);
             match (&refined, cfg.d_sees_refined) {
-                (Some(rf), true) if r < rf.len() => encode_q(&rf[r].q, &mut fake[3..]),
-                _ => fake[3..].copy_from_slice(&fake_unit[r * nout..(r + 1) * nout]),
+                (Some(rf), true) if gr < rf.len() => encode_q(&rf[gr].q, &mut fake[3..]),
+                _ => fake[3..].copy_from_slice(&fake_unit[gr * nout..(gr + 1) * nout]),
             }
         }
         w.dg.zero();
@@ -303,28 +314,29 @@ fn batch_step(
     }
     d_loss /= cfg.d_steps as f64;
 
-    // ---- Generator step: adversarial (eq. 33) + FK consistency + pull to W(G(z)).
+    // ---- Generator step: adversarial (eq. 33) + FK consistency + pull to W(G(z)) +
+    // winner-takes-all over codes. Every term is a mean over the m·g generator rows.
     let mut g_loss = 0.0;
-    w.graw[..m * nout].fill(0.0);
+    w.graw[..mg * nout].fill(0.0);
     if cfg.adv_weight > 0.0 {
-        for r in 0..m {
+        for r in 0..mg {
             let fake = &mut w.din_fake[r * nin_d..(r + 1) * nin_d];
-            fake[..3].copy_from_slice(&w.din_real[r * nin_d..r * nin_d + 3]);
+            fake[..3].copy_from_slice(&w.din_real[(r / g) * nin_d..(r / g) * nin_d + 3]);
             fake[3..].copy_from_slice(&unit[r * nout..(r + 1) * nout]);
         }
-        let logits = model.discriminator.forward(&w.din_fake[..m * nin_d], m, &mut w.dcache);
-        g_loss += cfg.adv_weight * bce_with_logits_label(logits, 1.0, &mut w.dlogit_grad[..m]);
-        for g in w.dlogit_grad[..m].iter_mut() {
-            *g *= cfg.adv_weight as Float;
+        let logits = model.discriminator.forward(&w.din_fake[..mg * nin_d], mg, &mut w.dcache);
+        g_loss += cfg.adv_weight * bce_with_logits_label(logits, 1.0, &mut w.dlogit_grad[..mg]);
+        for gv in w.dlogit_grad[..mg].iter_mut() {
+            *gv *= cfg.adv_weight as Float;
         }
         model.discriminator.backward_input(
             &w.dcache,
-            &w.dlogit_grad[..m],
+            &w.dlogit_grad[..mg],
             &mut w.dscratch,
-            &mut w.dinput_grad[..m * nin_d],
+            &mut w.dinput_grad[..mg * nin_d],
         );
         // Through the unit normalisation: dL/dv = (g − u (u·g)) / |v|.
-        for r in 0..m {
+        for r in 0..mg {
             for j in 0..d {
                 let o = r * nout + 2 * j;
                 let (c, s) = (raw[o] as f64, raw[o + 1] as f64);
@@ -338,20 +350,20 @@ fn batch_step(
             }
         }
     }
-    // Joint-space gradients of the FK and pull terms, then through q = atan2(s, c).
-    let mut gq = vec![0.0f64; m * d];
-    let inv_m = 1.0 / m as f64;
+    // Joint-space gradients of the FK, pull and WTA terms, then through q = atan2(s, c).
+    let mut gq = vec![0.0f64; mg * d];
+    let inv = 1.0 / mg as f64;
     if cfg.fk_weight > 0.0 {
         let mut jac = [0.0; 3 * MAX_DOF];
-        for r in 0..m {
+        for r in 0..mg {
             let qi = &q[r * d..(r + 1) * d];
             let p = robot.position_jacobian(qi, &mut jac[..3 * d]);
-            let xi = &train.x[3 * idx[r]..3 * idx[r] + 3];
+            let xi = &train.x[3 * idx[r / g]..3 * idx[r / g] + 3];
             let res = [(p[0] - xi[0]) * scale, (p[1] - xi[1]) * scale, (p[2] - xi[2]) * scale];
-            g_loss += cfg.fk_weight * inv_m * (res[0] * res[0] + res[1] * res[1] + res[2] * res[2]);
+            g_loss += cfg.fk_weight * inv * (res[0] * res[0] + res[1] * res[1] + res[2] * res[2]);
             for j in 0..d {
                 let jt: f64 = (0..3).map(|k| jac[k * d + j] * res[k]).sum();
-                gq[r * d + j] += 2.0 * cfg.fk_weight * inv_m * jt * scale;
+                gq[r * d + j] += 2.0 * cfg.fk_weight * inv * jt * scale;
             }
         }
     }
@@ -359,41 +371,48 @@ fn batch_step(
         for (r, rr) in rf.iter().enumerate() {
             for j in 0..d {
                 let diff = wrap_angle(q[r * d + j] - rr.q[j]);
-                g_loss += cfg.pull_weight * inv_m * diff * diff;
-                gq[r * d + j] += 2.0 * cfg.pull_weight * inv_m * diff;
+                g_loss += cfg.pull_weight * inv * diff * diff;
+                gq[r * d + j] += 2.0 * cfg.pull_weight * inv * diff;
+            }
+        }
+    }
+    if codes > 0 && cfg.wta_weight > 0.0 {
+        // Multiple-choice learning: only the code nearest to the data's q is pulled to it,
+        // so the codes spread over the branches instead of averaging them.
+        for (r, &i) in idx.iter().enumerate() {
+            let qr = &train.q[i * d..(i + 1) * d];
+            let dist = |c: usize| -> f64 {
+                (0..d).map(|j| wrap_angle(q[(r * g + c) * d + j] - qr[j]).powi(2)).sum()
+            };
+            let win = (0..g).min_by(|&a, &b| dist(a).total_cmp(&dist(b))).unwrap_or(0);
+            let row = r * g + win;
+            for j in 0..d {
+                let diff = wrap_angle(q[row * d + j] - qr[j]);
+                g_loss += cfg.wta_weight * inv * diff * diff;
+                gq[row * d + j] += 2.0 * cfg.wta_weight * inv * diff;
             }
         }
     }
     // Keep |(c, s)| near 1 so atan2 stays well conditioned.
     const NORM_W: f64 = 0.1;
-    for r in 0..m {
+    for r in 0..mg {
         for j in 0..d {
             let o = r * nout + 2 * j;
             let (c, s) = (raw[o] as f64, raw[o + 1] as f64);
             let n2 = (c * c + s * s).max(1e-12);
             let nrm = n2.sqrt();
-            let g = gq[r * d + j];
-            let gn = 2.0 * NORM_W * inv_m * (nrm - 1.0) / nrm;
-            g_loss += NORM_W * inv_m * (nrm - 1.0) * (nrm - 1.0);
-            w.graw[o] += (g * (-s / n2) + gn * c) as Float;
-            w.graw[o + 1] += (g * (c / n2) + gn * s) as Float;
+            let gj = gq[r * d + j];
+            let gn = 2.0 * NORM_W * inv * (nrm - 1.0) / nrm;
+            g_loss += NORM_W * inv * (nrm - 1.0) * (nrm - 1.0);
+            w.graw[o] += (gj * (-s / n2) + gn * c) as Float;
+            w.graw[o + 1] += (gj * (c / n2) + gn * s) as Float;
         }
     }
     w.gg.zero();
-    model.generator.backward(&w.gcache, &w.graw[..m * nout], &mut w.gg, None);
+    model.generator.backward(&w.gcache, &w.graw[..mg * nout], &mut w.gg, None);
     if cfg.grad_clip > 0.0 {
         w.gg.clip_norm(cfg.grad_clip);
     }
     state.opt_g.step(&mut model.generator, &w.gg);
     Ok((d_loss, g_loss, refined))
-}
-
-#[inline]
-fn model_fill(row: &mut [Float], x: &[f64], scale: f64, r: &mut Rng) {
-    for (v, xi) in row[..3].iter_mut().zip(x) {
-        *v = (xi * scale) as Float;
-    }
-    for v in row[3..].iter_mut() {
-        *v = crate::rng::normal(r) as Float;
-    }
 }

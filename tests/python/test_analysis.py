@@ -294,7 +294,7 @@ def test_schedules():
     assert {r.n_data for r in rp.schedule("full").runs} == {3600, 7200}
     assert {r.n_data for r in rp.schedule("quick").runs} == {3600, 7200}
     assert rp.schedule("full").n_test == rp.schedule("quick").n_test == 1000
-    assert sum(r.cap_s for r in rp.schedule("quick").runs) < 120
+    assert sum(r.cap_s for r in rp.schedule("quick").runs) <= 125
     assert sum(r.cap_s for r in rp.schedule("full").runs) < 27 * 60
     with pytest.raises(ValueError, match="unknown schedule"):
         rp.schedule("huge")

@@ -1,0 +1,194 @@
+//! End-to-end tests of the `ganpso` binary (feature "cli").
+#![cfg(feature = "cli")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ganpso"))
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ganpso_cli_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    let out = bin().args(args).output().unwrap();
+    if !out.status.success() {
+        eprintln!("stderr: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    out
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "command failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
+fn write_config(d: &Path, body: &str) -> String {
+    let p = d.join("cfg.toml");
+    std::fs::write(&p, body).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+const SMALL: &str = "robot = \"paper-arm\"\n[dataset]\nn = 1500\n[train]\nepochs = 4\nval_samples = 100\n";
+
+#[test]
+fn dataset_train_eval_solve_end_to_end() {
+    let d = dir("e2e");
+    let cfg = write_config(&d, SMALL);
+    let data = d.join("data.npz");
+    let model = d.join("m.safetensors");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let v = json(&run(&["--json", "dataset", "--config", &cfg, "--n", "1500", "--out", &s(&data)]));
+    assert_eq!(v["n"], 1500);
+    let v = json(&run(&[
+        "--json",
+        "--quiet",
+        "train",
+        "--config",
+        &cfg,
+        "--data",
+        &s(&data),
+        "--out",
+        &s(&model),
+    ]));
+    assert_eq!(v["epochs"], 4);
+    assert_eq!(v["interrupted"], false);
+    assert!(model.exists());
+    let v = json(&run(&["--json", "eval", "--model", &s(&model), "--n", "100"]));
+    assert_eq!(v["targets"], 100);
+    assert_eq!(v["unflagged_collisions"], 0);
+    assert!(v["reachable_fraction"].as_f64().unwrap() > 0.9);
+    let v = json(&run(&["--json", "solve", "--model", &s(&model), "--x", "0.08,0.02,0.06", "--x", "1,0,0"]));
+    assert_eq!(v[0]["reachable"], true);
+    assert_eq!(v[1]["reachable"], false);
+    let q = v[0]["solutions"][0]["q"].as_array().unwrap();
+    assert_eq!(q.len(), 3);
+    // The text output works too.
+    let out = run(&["eval", "--model", &s(&model), "--n", "50"]);
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("GRMSE"));
+}
+
+#[test]
+fn resumed_training_equals_uninterrupted_and_matches_the_library() {
+    let d = dir("resume");
+    let cfg = write_config(&d, SMALL);
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let full = d.join("full.safetensors");
+    let part = d.join("part.safetensors");
+    assert!(run(&["--quiet", "train", "--config", &cfg, "--out", &s(&full), "--checkpoint-every", "1"])
+        .status
+        .success());
+    assert!(run(&["--quiet", "train", "--config", &cfg, "--out", &s(&part), "--epochs", "2"])
+        .status
+        .success());
+    let out = run(&["--quiet", "--json", "train", "--config", &cfg, "--out", &s(&part), "--resume"]);
+    assert_eq!(json(&out)["epochs"], 4);
+    let (a, _) = ganpso_rs::gan::load(&full).unwrap();
+    let (b, _) = ganpso_rs::gan::load(&part).unwrap();
+    assert_eq!(a.generator.params(), b.generator.params());
+    assert_eq!(a.discriminator.params(), b.discriminator.params());
+    // Same seed and config through the library API → the same model.
+    let robot = ganpso_rs::preset("paper-arm").unwrap();
+    let ds = ganpso_rs::dataset::Dataset::generate(&robot, 1500, 0, true).unwrap();
+    let cfg = ganpso_rs::gan::TrainConfig { epochs: 4, val_samples: 100, ..Default::default() };
+    let lib = ganpso_rs::gan::train(&robot, &ds, &cfg, &mut |_| true).unwrap();
+    assert_eq!(lib.generator.params(), a.generator.params());
+}
+
+#[test]
+fn sigkill_leaves_a_loadable_checkpoint_and_no_half_written_model() {
+    let d = dir("kill");
+    let cfg = write_config(
+        &d,
+        "robot = \"paper-arm\"\n[dataset]\nn = 1500\n[train]\nepochs = 100000\nval_samples = 50\n",
+    );
+    let out = d.join("m.safetensors");
+    let ckpt = d.join("m.safetensors.ckpt");
+    let mut child = bin()
+        .args([
+            "--quiet",
+            "train",
+            "--config",
+            &cfg,
+            "--out",
+            &out.to_string_lossy(),
+            "--checkpoint-every",
+            "1",
+        ])
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    // Wait for a few checkpoints, then kill mid-run.
+    while t0.elapsed().as_secs() < 120 {
+        if ckpt.exists() && t0.elapsed().as_millis() > 1500 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+    assert!(ckpt.exists(), "no checkpoint written");
+    let (m, state) = ganpso_rs::gan::load(&ckpt).expect("checkpoint loads after SIGKILL");
+    let state = state.expect("checkpoint has training state");
+    assert!(state.epoch >= 1 && m.history.val_error.len() == state.epoch);
+    assert!(!out.exists(), "the final model must not exist for an unfinished run");
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let d = dir("bad");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let cfg = write_config(&d, "robot = \"paper-arm\"\n[train]\nepoch = 3\n");
+    let out = run(&["train", "--config", &cfg, "--out", &s(&d.join("m"))]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("epoch") && err.contains("cfg.toml"), "{err}");
+    let cfg = write_config(&d, "robot = \"paper-arm\"\n[train]\nepochs = \"many\"\n");
+    let err = String::from_utf8_lossy(&run(&["train", "--config", &cfg, "--out", &s(&d.join("m"))]).stderr)
+        .into_owned();
+    assert!(err.contains("epochs") && err.contains("cfg.toml"), "{err}");
+    let err = String::from_utf8_lossy(&run(&["eval", "--model", &s(&d.join("missing.safetensors"))]).stderr)
+        .into_owned();
+    assert!(err.contains("missing.safetensors"), "{err}");
+    // A dataset of another robot.
+    let panda = d.join("panda.npz");
+    assert!(run(&["dataset", "--robot", "panda", "--n", "50", "--out", &s(&panda)]).status.success());
+    let cfg = write_config(&d, SMALL);
+    let err = String::from_utf8_lossy(
+        &run(&["train", "--config", &cfg, "--data", &s(&panda), "--out", &s(&d.join("m"))]).stderr,
+    )
+    .into_owned();
+    assert!(err.contains("panda.npz") && err.contains("panda"), "{err}");
+    let err = String::from_utf8_lossy(&run(&["solve", "--model", &s(&d.join("x")), "--x", "1,2"]).stderr)
+        .into_owned();
+    assert!(!err.is_empty());
+    let err =
+        String::from_utf8_lossy(&run(&["dataset", "--robot", "kuka", "--out", &s(&d.join("k.npz"))]).stderr)
+            .into_owned();
+    assert!(err.contains("paper-arm, puma560"), "{err}");
+}
+
+#[test]
+fn shipped_configs_parse() {
+    for f in ["paper", "default", "gan", "gan-pso-100", "quick"] {
+        let p = format!("{}/configs/{f}.toml", env!("CARGO_MANIFEST_DIR"));
+        let d = dir(&format!("cfg_{f}"));
+        // A 1-sample-epoch dry run would train; parsing is checked by `dataset`, which loads it.
+        let out = run(&[
+            "--json",
+            "dataset",
+            "--config",
+            &p,
+            "--n",
+            "10",
+            "--out",
+            &d.join("x.npz").to_string_lossy(),
+        ]);
+        assert!(out.status.success(), "{f}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}
