@@ -35,10 +35,14 @@ class Run:
     epochs: int  # target
     cap_s: float  # wall-clock cap of the training
     particles: Optional[int] = None
+    #: "paper": the published recipe (noise-only generator, no FK term; TrainConfig.paper);
+    #: "ours": this project's default TrainConfig (mode codes + winner-takes-all + FK term).
+    recipe: str = "paper"
 
     @property
     def slug(self) -> str:
-        return self.label.lower().replace(" ", "_").replace("-", "_") + f"_{self.n_data}"
+        base = "".join(ch if ch.isalnum() else "_" for ch in self.label.lower()).strip("_")
+        return "_".join(p for p in base.split("_") if p) + f"_{self.n_data}"
 
 
 @dataclass
@@ -58,21 +62,23 @@ def schedule(kind: str) -> Schedule:
     if kind == "full":
         # <= 30 min on 2 busy cores: caps sum to ~25 min of training.
         runs = [
-            Run("GAN", "gan", 7200, 5000, 330),
-            Run("GAN-PSO 50", "gan-pso", 7200, 2000, 420, 50),
-            Run("GAN-PSO 100", "gan-pso", 7200, 1000, 360, 100),
-            Run("GAN", "gan", 3600, 5000, 180),
-            Run("GAN-PSO 50", "gan-pso", 3600, 2000, 210, 50),
+            Run("GAN", "gan", 7200, 5000, 240),
+            Run("GAN-PSO 50", "gan-pso", 7200, 2000, 300, 50),
+            Run("GAN-PSO 100", "gan-pso", 7200, 1000, 240, 100),
+            Run("GAN", "gan", 3600, 5000, 120),
+            Run("GAN-PSO 50", "gan-pso", 3600, 2000, 150, 50),
+            Run("Ours (GAN-PSO+codes)", "gan-pso", 7200, 5000, 480, 50, recipe="ours"),
         ]
         return Schedule("full", runs, save_models=True)
     if kind == "quick":
         # <= 3 min on 2 cores: <= 122 s of training (caps), ~20-30 s of evaluation and figures.
         runs = [
-            Run("GAN", "gan", 7200, 500, 20),
-            Run("GAN-PSO 50", "gan-pso", 7200, 60, 35, 50),
-            Run("GAN-PSO 100", "gan-pso", 7200, 30, 35, 100),
-            Run("GAN", "gan", 3600, 500, 12),
-            Run("GAN-PSO 50", "gan-pso", 3600, 60, 20, 50),
+            Run("GAN", "gan", 7200, 500, 15),
+            Run("GAN-PSO 50", "gan-pso", 7200, 60, 22, 50),
+            Run("GAN-PSO 100", "gan-pso", 7200, 30, 22, 100),
+            Run("GAN", "gan", 3600, 500, 10),
+            Run("GAN-PSO 50", "gan-pso", 3600, 60, 14, 50),
+            Run("Ours (GAN-PSO+codes)", "gan-pso", 7200, 300, 35, 50, recipe="ours"),
         ]
         return Schedule("quick", runs, n_latency=200)
     if kind == "tiny":
@@ -82,6 +88,7 @@ def schedule(kind: str) -> Schedule:
             Run("GAN-PSO 100", "gan-pso", 600, 1, 10, 100),
             Run("GAN", "gan", 300, 4, 10),
             Run("GAN-PSO 50", "gan-pso", 300, 2, 10, 50),
+            Run("Ours (GAN-PSO+codes)", "gan-pso", 600, 2, 10, 50, recipe="ours"),
         ]
         return Schedule("tiny", runs, n_test=60, n_solutions=4, n_latency=20, motion_waypoints=12)
     raise ValueError(f'unknown schedule {kind!r}: use "full", "quick" or "tiny"')
@@ -189,6 +196,8 @@ def straight_motion(model, start, end, n: int = 50, duration: float = 2.0, seed:
 
 def _train_one(gp, robot, ds, r: Run, seed: int, progress: bool):
     kw: dict[str, Any] = dict(epochs=r.epochs, seed=seed, mode=r.mode)
+    if r.recipe == "paper":
+        kw.update(codes=0, wta_weight=0.0, fk_weight=0.0, pull_weight=10.0, refine_fraction=1.0)
     if r.particles is not None:
         kw["pso"] = gp.PsoConfig(particles=r.particles)
     cfg = gp.TrainConfig(**kw)
@@ -286,7 +295,7 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
     common = min(len(h["val_error"]) for h in histories.values())
 
     # motions with GAN-PSO 50 on the largest dataset (else the first model)
-    main_key = next((k for k in models if k == f"GAN-PSO 50 / {sizes[0]}"), next(iter(models)))
+    main_key = next((k for k in models if k.startswith("Ours")), next((k for k in models if k == f"GAN-PSO 50 / {sizes[0]}"), next(iter(models))))
     main_model = models[main_key]
     motions = []
     _log(f"motions with {main_key}")

@@ -103,14 +103,14 @@ impl Default for TrainConfig {
             beta1: 0.5,
             noise_dim: 3,
             codes: 4,
-            wta_weight: 1.0,
+            wta_weight: 10.0,
             d_steps: 1,
             mode: Mode::GanPso,
             adv_weight: 1.0,
             fk_weight: 1.0,
-            pull_weight: 10.0,
+            pull_weight: 1.0,
             d_sees_refined: true,
-            refine_fraction: 1.0,
+            refine_fraction: 0.25,
             refine: RefineConfig::default(),
             val_fraction: 0.1,
             val_samples: 500,
@@ -124,7 +124,15 @@ impl TrainConfig {
     /// FK-consistency term, no mode codes. `TrainConfig::default()` adds this project's
     /// improvements (codes + winner-takes-all, FK term), which fix the mode collapse.
     pub fn paper(mode: Mode) -> Self {
-        TrainConfig { mode, codes: 0, wta_weight: 0.0, fk_weight: 0.0, ..TrainConfig::default() }
+        TrainConfig {
+            mode,
+            codes: 0,
+            wta_weight: 0.0,
+            fk_weight: 0.0,
+            pull_weight: 10.0,
+            refine_fraction: 1.0,
+            ..TrainConfig::default()
+        }
     }
 
     /// Generator rows per real sample in a training step (one per code).

@@ -288,13 +288,15 @@ def test_schedules():
     for kind in ("full", "quick", "tiny"):
         s = rp.schedule(kind)
         labels = {(r.label, r.n_data) for r in s.runs}
-        assert len(labels) == len(s.runs) == 5
+        assert len(labels) == len(s.runs) == 6
+        assert {r.recipe for r in s.runs} == {"paper", "ours"}
         assert {r.mode for r in s.runs} == {"gan", "gan-pso"}
         assert {r.particles for r in s.runs if r.mode == "gan-pso"} == {50, 100}
     assert {r.n_data for r in rp.schedule("full").runs} == {3600, 7200}
     assert {r.n_data for r in rp.schedule("quick").runs} == {3600, 7200}
     assert rp.schedule("full").n_test == rp.schedule("quick").n_test == 1000
     assert sum(r.cap_s for r in rp.schedule("quick").runs) <= 125
+    assert sum(r.cap_s for r in rp.schedule("full").runs) <= 26 * 60
     assert sum(r.cap_s for r in rp.schedule("full").runs) < 27 * 60
     with pytest.raises(ValueError, match="unknown schedule"):
         rp.schedule("huge")
@@ -313,7 +315,7 @@ def test_reproduce_tiny_end_to_end(tmp_path):
     assert "[reproduce" in proc.stderr  # progress on stderr
     res = json.loads((out / "results.json").read_text())
     assert res["schedule"] == "tiny" and res["seed"] == 3
-    assert len(res["rows"]) == 5
+    assert len(res["rows"]) == 6
     for row in res["rows"]:
         assert row["epochs"] >= 1 and row["train_time_s"] >= 0
         assert row["refined"]["unflagged_collisions"] == 0
