@@ -340,6 +340,12 @@ def bench_torch(robot: gp.Robot, ds: gp.Dataset, quick: bool) -> None:
     by_threads = {}
     for th in sorted({1, nthreads}):
         torch.set_num_threads(th)
+        if by_threads:
+            # Probe once: a pool that is already far slower is not worth the full repeats.
+            probe = timeit(torch_epoch, 1, warmup=0)
+            if probe > 1.5 * min(by_threads.values()):
+                by_threads[th] = probe
+                continue
         by_threads[th] = timeit(torch_epoch, epochs)
     best = min(by_threads, key=by_threads.get)
     torch.set_num_threads(best)

@@ -5,4 +5,5 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup.sh
 . .venv/bin/activate
-python -m ganpso_rs "${@:-demo}"
+if [ "$#" -eq 0 ]; then set -- reproduce --quick --out out; fi
+python -m ganpso_rs "$@"

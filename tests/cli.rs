@@ -192,3 +192,27 @@ fn shipped_configs_parse() {
         assert!(out.status.success(), "{f}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }
+
+/// The README's command-line block runs as written (in a scratch directory).
+#[test]
+fn readme_cli_example_runs() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let block =
+        readme.split("```bash\n").find(|b| b.contains("ganpso dataset")).expect("README has a CLI block");
+    let block = &block[..block.find("```").unwrap()];
+    let d = dir("readme");
+    let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/");
+    let mut ran = 0;
+    for line in block.lines() {
+        let cmd = line.split('#').next().unwrap().trim();
+        if !cmd.starts_with("ganpso ") {
+            continue;
+        }
+        let args: Vec<String> =
+            cmd.split_whitespace().skip(1).map(|a| a.replace("configs/", configs)).collect();
+        let out = bin().current_dir(&d).args(&args).output().unwrap();
+        assert!(out.status.success(), "{cmd}: {}", String::from_utf8_lossy(&out.stderr));
+        ran += 1;
+    }
+    assert!(ran >= 5, "ran {ran} commands");
+}
