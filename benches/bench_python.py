@@ -285,7 +285,12 @@ def bench_torch(robot: gp.Robot, ds: gp.Dataset, quick: bool) -> None:
         return
     epochs = 3 if quick else 6
     n = len(ds)
-    cfg = gp.TrainConfig(epochs=epochs, mode="gan", val_fraction=0.0)
+    # The paper's plain GAN, the architecture torch runs below: noise-only generator input
+    # (no mode codes), adversarial loss only. Older builds lack the newer keys.
+    try:
+        cfg = gp.TrainConfig(epochs=epochs, mode="gan", val_fraction=0.0, codes=0, wta_weight=0.0, fk_weight=0.0)
+    except gp.GanpsoError:
+        cfg = gp.TrainConfig(epochs=epochs, mode="gan", val_fraction=0.0, fk_weight=0.0)
     model = gp.train(robot, ds, cfg, progress=False)
     per_epoch = np.diff(np.concatenate([[0.0], model.history["time"]]))
     t_ours = float(np.median(per_epoch))
@@ -396,7 +401,7 @@ def bench_solve(robot: gp.Robot, ds: gp.Dataset, quick: bool, model_path: Option
     else:
         t = time.perf_counter()
         model = gp.train(robot, ds, gp.TrainConfig(epochs=60), progress=False)
-        how = f"trained here: 60 epochs gan-pso on 7 200 samples in {time.perf_counter() - t:.1f} s"
+        how = f"trained here: 60 epochs, default recipe, 7 200 samples, {time.perf_counter() - t:.1f} s"
     print(f"  {how}; raw validation error {model.history['val_error'][-1] * 1e3:.2f} mm")
     targets = gp.generate_dataset(robot, 2000, seed=99).x  # reachable, collision-free, unseen
     k = 100 if quick else 256

@@ -3,9 +3,10 @@
 
 use crate::gan::{decode_q, joint_distance, IkModel};
 use crate::kinematics::check_batch;
+use crate::kinematics::dls_position;
 use crate::nn::{Float, Workspace1};
 use crate::pso::{joint_box, refine_one, RefineConfig};
-use crate::rng::stream;
+use crate::rng::{normal, stream};
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -46,6 +47,12 @@ pub struct SolveConfig {
     pub distinct: f64,
     /// Refinement settings (None = the model's training refinement).
     pub refine_config: Option<RefineConfig>,
+    /// Local exploration (refine = pso): seeds drawn around every solution found, polished;
+    /// finds neighbouring branches the samples missed (e.g. elbow up/down near the workspace
+    /// boundary, where the two are close). 0 = off.
+    pub explore: usize,
+    /// Standard deviation (rad) of the exploration seeds.
+    pub explore_spread: f64,
 }
 
 impl Default for SolveConfig {
@@ -58,6 +65,8 @@ impl Default for SolveConfig {
             tol: 1e-6,
             distinct: 0.1,
             refine_config: None,
+            explore: 8,
+            explore_spread: 0.5,
         }
     }
 }
@@ -100,6 +109,12 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
     }
     if cfg.n_solutions == 0 {
         return Err(Error::invalid("n_solutions", "must be >= 1"));
+    }
+    if !(cfg.explore_spread.is_finite() && cfg.explore_spread >= 0.0) {
+        return Err(Error::invalid(
+            "explore_spread",
+            format!("must be finite and >= 0, got {}", cfg.explore_spread),
+        ));
     }
     if !(cfg.tol.is_finite() && cfg.tol > 0.0 && cfg.distinct.is_finite() && cfg.distinct >= 0.0) {
         return Err(Error::invalid(
@@ -216,6 +231,27 @@ fn solve_one(
             if rf.error <= cfg.tol && rf.clearance >= 0.0 {
                 cands.push(Cand { q: rf.q, error: rf.error, collision: false });
                 break;
+            }
+        }
+    }
+    if cfg.refine == Refine::Pso && cfg.explore > 0 && cands.len() < k {
+        let found: Vec<Vec<f64>> = cands.iter().map(|c| c.q.clone()).collect();
+        'outer: for (fi, f) in found.iter().enumerate() {
+            for e in 0..cfg.explore {
+                let mut r = stream(cfg.seed ^ 0xE4_9103, i as u64, (fi * cfg.explore + e) as u64);
+                let mut seed: Vec<f64> = f.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
+                bounds.clamp(&mut seed);
+                let error =
+                    dls_position(&model.robot, &target, &mut seed, rc.polish_iters.max(1), rc.polish_tol);
+                if error > cfg.tol || model.robot.in_collision(&seed) {
+                    continue;
+                }
+                if cands.iter().all(|o| joint_distance(&o.q, &seed) >= cfg.distinct) {
+                    cands.push(Cand { q: seed, error, collision: false });
+                    if cands.len() >= k {
+                        break 'outer;
+                    }
+                }
             }
         }
     }

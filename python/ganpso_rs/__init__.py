@@ -27,6 +27,7 @@ from ._core import (
     grmse_percent,
     pso_minimize,
     train,
+    tune,
 )
 from .errors import (
     CallbackError,
@@ -51,6 +52,7 @@ __all__ = [
     "IkModel",
     "Solutions",
     "pso_minimize",
+    "tune",
     "error_stats",
     "grmse_percent",
     "branch_coverage",

@@ -146,6 +146,7 @@ class IkModel:
         candidates: int = 0,
         tol: float = 1e-6,
         distinct: float = 0.1,
+        explore: int = 8,
     ) -> Solutions: ...
     def trajectory(
         self, path: ArrayLike, dt: float = 0.01, max_step: float = 0.2, tol: float = 1e-6, seed: int = 0
@@ -175,6 +176,19 @@ def pso_minimize(
     config: Optional[PsoConfig] = None,
     init: Optional[ArrayLike] = None,
     **kwargs: Any,
+) -> dict[str, Any]: ...
+def tune(
+    robot: Robot,
+    dataset: Dataset,
+    config: Optional[TrainConfig] = None,
+    particles: int = 8,
+    iterations: int = 4,
+    epochs: int = 20,
+    lr_min: float = 1e-4,
+    lr_max: float = 1e-2,
+    width_min: int = 16,
+    width_max: int = 256,
+    seed: int = 0,
 ) -> dict[str, Any]: ...
 def error_stats(errors: Sequence[float]) -> dict[str, float]: ...
 def grmse_percent(errors: Sequence[float], reach: float) -> float: ...

@@ -4,7 +4,7 @@
 
 use clap::{Parser, Subcommand};
 use ganpso_rs::dataset::Dataset;
-use ganpso_rs::gan::{self, evaluate, IkModel, TrainConfig, TrainState};
+use ganpso_rs::gan::{self, evaluate_with, IkModel, TrainConfig, TrainState};
 use ganpso_rs::kinematics::preset;
 use ganpso_rs::nn::Adam;
 use ganpso_rs::solver::{solve, Refine, SolveConfig};
@@ -80,6 +80,9 @@ enum Cmd {
         seed: Option<u64>,
         #[arg(long)]
         n_solutions: Option<usize>,
+        /// Exploration seeds per found solution (0 = off).
+        #[arg(long, default_value_t = 8)]
+        explore: usize,
     },
     /// Solve IK for targets given as X,Y,Z (metres).
     Solve {
@@ -321,6 +324,7 @@ fn cmd_eval(
     n: Option<usize>,
     seed: Option<u64>,
     k: Option<usize>,
+    explore: usize,
 ) -> Result<()> {
     let cfg = load_config(config.as_deref())?;
     let (m, _) = gan::load(model)?;
@@ -328,7 +332,8 @@ fn cmd_eval(
         Some(p) => Dataset::load(p)?.x,
         None => Dataset::generate(&m.robot, n.unwrap_or(cfg.eval.n), seed.unwrap_or(cfg.eval.seed), true)?.x,
     };
-    let ev = evaluate(&m, &x, k.unwrap_or(cfg.eval.n_solutions), 0)?;
+    let sc = SolveConfig { n_solutions: k.unwrap_or(cfg.eval.n_solutions), explore, ..Default::default() };
+    let ev = evaluate_with(&m, &x, &sc)?;
     if cli.json {
         print_json(&ev);
     } else {
@@ -411,8 +416,9 @@ fn main() -> ExitCode {
         Cmd::Train { config, data, out, epochs, seed, checkpoint_every, resume } => {
             cmd_train(&cli, config.clone(), data.clone(), out, *epochs, *seed, *checkpoint_every, *resume)
         }
-        Cmd::Eval { model, config, data, n, seed, n_solutions } => {
-            cmd_eval(&cli, model, config.clone(), data.clone(), *n, *seed, *n_solutions).map(|_| true)
+        Cmd::Eval { model, config, data, n, seed, n_solutions, explore } => {
+            cmd_eval(&cli, model, config.clone(), data.clone(), *n, *seed, *n_solutions, *explore)
+                .map(|_| true)
         }
         Cmd::Solve { model, targets, n_solutions, refine, seed } => {
             cmd_solve(&cli, model, targets, *n_solutions, refine, *seed).map(|_| true)

@@ -61,13 +61,19 @@ fn report(model: &IkModel, x: &[f64], q: &[f64], cov_q: &[f64]) -> Result<Report
 
 /// Evaluates `model` on targets `x` (N×3).
 pub fn evaluate(model: &IkModel, x: &[f64], n_solutions: usize, seed: u64) -> Result<Evaluation> {
+    evaluate_with(model, x, &SolveConfig { n_solutions, refine: Refine::Pso, seed, ..Default::default() })
+}
+
+/// [`evaluate`] with explicit solver settings (`refine` must be `Pso`).
+pub fn evaluate_with(model: &IkModel, x: &[f64], sc: &SolveConfig) -> Result<Evaluation> {
+    let (n_solutions, seed) = (sc.n_solutions, sc.seed);
     let d = model.dof();
     let n = crate::kinematics::check_batch("x", x, 3)?;
     let raw1 = model.predict(x, 1, seed)?;
     let rawk = model.predict(x, n_solutions, seed)?;
     let raw = report(model, x, &raw1, &rawk)?;
     let t = Instant::now();
-    let sol = solve(model, x, &SolveConfig { n_solutions, refine: Refine::Pso, seed, ..Default::default() })?;
+    let sol = solve(model, x, sc)?;
     let solve_seconds = t.elapsed().as_secs_f64();
     let refined = report(model, x, &sol.q, &sol.q)?;
     let unflagged = sol

@@ -10,7 +10,7 @@ mod train;
 
 pub use checkpoint::{load, save, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, TrainConfig};
-pub use evaluate::{evaluate, Evaluation, Report};
+pub use evaluate::{evaluate, evaluate_with, Evaluation, Report};
 pub use metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, grmse_percent, joint_distance,
     position_errors, ErrorStats,

@@ -16,32 +16,37 @@ pub const PAPER_ARM_BRANCHES: usize = 4;
 /// the workspace boundary) are NaN. Returns how many branches are present.
 /// On the z axis q1 is free; the convention is q1 = 0 for the front pair (π for the back).
 pub fn paper_arm_ik(robot: &Robot, x: &Vector3<f64>, out: &mut [f64; 12]) -> usize {
+    use std::f64::consts::PI;
     let dh = robot.dh();
     let (d1, a2, a3) = (dh[0].d, dh[1].a, dh[2].a);
     out.fill(f64::NAN);
     let rho = x[0].hypot(x[1]);
     let h = x[2] - d1;
-    let base_angle = if rho < 1e-15 { 0.0 } else { x[1].atan2(x[0]) };
+    // Both shoulders see the same planar distance, so the elbow angle is shared.
+    let c3 = (rho * rho + h * h - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
+    // Tolerate rounding at the boundary; beyond that the target is unreachable.
+    if !(-1.0 - 1e-12..=1.0 + 1e-12).contains(&c3) {
+        return 0;
+    }
+    let c3 = c3.clamp(-1.0, 1.0);
+    let s3 = (1.0 - c3 * c3).sqrt();
+    let q3p = s3.atan2(c3);
+    // Elbow offset angle β = atan2(a3 s3, a2 + a3 c3) for q3 = +q3p (−β for −q3p).
+    let beta = (a3 * s3).atan2(a2 + a3 * c3);
+    let base = if rho < 1e-15 { 0.0 } else { x[1].atan2(x[0]) };
+    let phi_front = h.atan2(rho);
+    // atan2(h, −ρ) = π − atan2(h, ρ) (sign-adjusted); computed directly to keep ±π exact.
+    let phi_back = h.atan2(-rho);
     let lim = robot.limits();
     let inside = |j: usize, v: f64| v >= lim[j][0] && v <= lim[j][1];
+    let both_elbows = q3p != 0.0 && q3p != PI;
     let mut count = 0;
-    for (s, (q1, r)) in
-        [(base_angle, rho), (wrap_angle(base_angle + std::f64::consts::PI), -rho)].into_iter().enumerate()
-    {
-        let c3 = (r * r + h * h - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
-        // Tolerate rounding at the boundary; beyond that the target is unreachable.
-        if !(-1.0 - 1e-12..=1.0 + 1e-12).contains(&c3) {
-            continue;
-        }
-        let c3 = c3.clamp(-1.0, 1.0);
-        let q3p = c3.acos();
-        for (e, q3) in [q3p, -q3p].into_iter().enumerate() {
-            if e == 1 && (q3p == 0.0 || q3p == std::f64::consts::PI) {
+    for (s, (q1, phi)) in [(base, phi_front), (wrap_angle(base + PI), phi_back)].into_iter().enumerate() {
+        for (e, (q3, b)) in [(q3p, beta), (-q3p, -beta)].into_iter().enumerate() {
+            if e == 1 && !both_elbows {
                 continue; // elbow ± coincide at the boundary
             }
-            let (s3, c3) = q3.sin_cos();
-            let q2 = wrap_angle(h.atan2(r) - (a3 * s3).atan2(a2 + a3 * c3));
-            let q = [q1, q2, q3];
+            let q = [q1, wrap_angle(phi - b), q3];
             if (0..3).all(|j| inside(j, q[j])) {
                 out[(2 * s + e) * 3..(2 * s + e) * 3 + 3].copy_from_slice(&q);
                 count += 1;
@@ -51,8 +56,20 @@ pub fn paper_arm_ik(robot: &Robot, x: &Vector3<f64>, out: &mut [f64; 12]) -> usi
     count
 }
 
+/// Puts a joint value into its limits: a joint whose range spans a full turn is wrapped
+/// (q ± 2π is the same pose, and it is inside the limits), others are clamped.
+#[inline]
+pub fn into_limits(v: f64, l: [f64; 2]) -> f64 {
+    const TAU: f64 = std::f64::consts::TAU;
+    if l[1] - l[0] >= TAU - 1e-9 && (v < l[0] || v > l[1]) {
+        (l[0] + (v - l[0]).rem_euclid(TAU)).clamp(l[0], l[1])
+    } else {
+        v.clamp(l[0], l[1])
+    }
+}
+
 /// Damped least-squares position IK from `q` (updated in place): Levenberg–Marquardt
-/// steps `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, clamped to the joint limits. Returns the final position
+/// steps `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, kept in the joint limits by [`into_limits`]. Returns the final position
 /// error (m). Stops when the error is below `tol` or after `iters` steps.
 pub fn dls_position(robot: &Robot, target: &Vector3<f64>, q: &mut [f64], iters: usize, tol: f64) -> f64 {
     let n = robot.dof();
@@ -81,8 +98,7 @@ pub fn dls_position(robot: &Robot, target: &Vector3<f64>, q: &mut [f64], iters: 
         let mut trial = [0.0; MAX_DOF];
         for k in 0..n {
             let dq = (0..3).map(|r| j[r * n + k] * y[r]).sum::<f64>();
-            let l = robot.limits()[k];
-            trial[k] = (q[k] + dq).clamp(l[0], l[1]);
+            trial[k] = into_limits(q[k] + dq, robot.limits()[k]);
         }
         let pt = robot.position(&trial[..n]);
         let et = (target - pt).norm();

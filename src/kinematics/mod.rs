@@ -14,7 +14,7 @@ mod spec;
 pub use batch::{analytic_ik_batch, check_batch, fk_batch, jacobian_batch, position_batch, PAR_CHUNK};
 pub use dh::{DhConvention, DhRow};
 pub use frame::Frame;
-pub use ik::{dls_position, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
+pub use ik::{dls_position, into_limits, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
 pub use presets::{preset, PRESETS};
 pub use robot::{wrap_angle, Robot, MAX_DOF};
 pub use spec::RobotSpec;

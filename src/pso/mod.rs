@@ -35,3 +35,5 @@ pub use swarm::{minimize, minimize_many, minimize_many_with, minimize_seq, Probl
 
 mod refine;
 pub use refine::{ik_cost, joint_box, refine_many, refine_one, RefineConfig, Refined};
+mod tuner;
+pub use tuner::{tune, Trial, TuneConfig, TuneResult};

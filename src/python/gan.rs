@@ -222,7 +222,7 @@ impl PyIkModel {
     /// refine="pso" refines generator samples by the swarm + polish and returns only valid
     /// solutions; "none" returns raw samples, flagged. An unreachable target is reported by
     /// `reachable`, not raised; NaN targets raise.
-    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1))]
+    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1, explore=8))]
     fn solve(
         &self,
         py: Python<'_>,
@@ -233,10 +233,20 @@ impl PyIkModel {
         candidates: usize,
         tol: f64,
         distinct: f64,
+        explore: usize,
     ) -> PyResult<PySolutions> {
         let refine: Refine = refine.parse().py()?;
         let b = batch(x, "x", 3)?;
-        let cfg = SolveConfig { n_solutions, refine, candidates, seed, tol, distinct, refine_config: None };
+        let cfg = SolveConfig {
+            n_solutions,
+            refine,
+            candidates,
+            seed,
+            tol,
+            distinct,
+            explore,
+            ..SolveConfig::default()
+        };
         let m = &self.inner;
         let sol = py.detach(|| solve(m, &b.data, &cfg)).py()?;
         Ok(PySolutions { inner: sol, single: b.single })

@@ -23,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dataset::generate_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(gan::train, m)?)?;
     m.add_function(wrap_pyfunction!(pso::pso_minimize, m)?)?;
+    m.add_function(wrap_pyfunction!(pso::tune, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::error_stats, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::grmse_percent, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;

@@ -134,3 +134,49 @@ pub fn pso_minimize<'py>(
     out.set_item("converged", res.converged)?;
     Ok(out)
 }
+
+/// The paper's Algorithm 2: tunes the learning rate and hidden width of `config` by a swarm
+/// whose particles are short trainings (run in parallel, GIL released). Returns a dict:
+/// best {lr, width, val_error (m)}, trials (list of those), history (best per iteration).
+#[pyfunction]
+#[pyo3(signature = (robot, dataset, config=None, particles=8, iterations=4, epochs=20, lr_min=1e-4, lr_max=1e-2, width_min=16, width_max=256, seed=0))]
+pub fn tune<'py>(
+    py: Python<'py>,
+    robot: &super::robot::PyRobot,
+    dataset: &super::dataset::PyDataset,
+    config: Option<&super::config::PyTrainConfig>,
+    particles: usize,
+    iterations: usize,
+    epochs: usize,
+    lr_min: f64,
+    lr_max: f64,
+    width_min: usize,
+    width_max: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let base = config.map(|c| c.inner.clone()).unwrap_or_default();
+    let cfg = crate::pso::TuneConfig {
+        pso: PsoConfig { particles, iterations, seed, ..PsoConfig::default() },
+        epochs,
+        lr_min,
+        lr_max,
+        width_min,
+        width_max,
+    };
+    cfg.pso.validate().py()?;
+    let (r, d) = (&robot.inner, &dataset.inner);
+    let res = py.detach(|| crate::pso::tune(r, d, &base, &cfg)).py()?;
+    let trial = |t: &crate::pso::Trial| -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("lr", t.lr)?;
+        d.set_item("width", t.width)?;
+        d.set_item("val_error", t.val_error)?;
+        Ok(d)
+    };
+    let out = PyDict::new(py);
+    out.set_item("best", trial(&res.best)?)?;
+    let trials: Vec<_> = res.trials.iter().map(trial).collect::<PyResult<_>>()?;
+    out.set_item("trials", trials)?;
+    out.set_item("history", to_array(py, res.history.clone(), &[res.history.len()])?)?;
+    Ok(out)
+}

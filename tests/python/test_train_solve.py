@@ -167,3 +167,16 @@ def test_trajectory_line(setup):
         model.trajectory(np.zeros((5, 2)))
     with pytest.raises(gp.InvalidValueError):
         model.trajectory(path, dt=0.0)
+
+
+def test_tuner_algorithm2():
+    robot = gp.Robot.preset("paper-arm")
+    ds = gp.generate_dataset(robot, 1000, seed=2)
+    cfg = gp.TrainConfig(mode="gan", val_samples=100)
+    r = gp.tune(robot, ds, cfg, particles=3, iterations=1, epochs=2, seed=1)
+    assert set(r["best"]) == {"lr", "width", "val_error"}
+    assert len(r["trials"]) == 6
+    assert r["best"]["val_error"] == min(t["val_error"] for t in r["trials"])
+    assert 1e-4 <= r["best"]["lr"] <= 1e-2 and r["best"]["width"] in {16, 32, 64, 128, 256}
+    with pytest.raises(gp.ConfigError, match="lr_min"):
+        gp.tune(robot, ds, cfg, lr_min=0.1, lr_max=0.01)

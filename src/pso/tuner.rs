@@ -1,0 +1,158 @@
+//! The paper's Algorithm 2: a swarm whose particles are training hyper-parameters — the
+//! learning rate (searched as log10) and the hidden width — scored by the validation error
+//! of a short training. The trainings of one swarm iteration run in parallel.
+
+use super::{minimize, BatchFn, Bounds, PsoConfig};
+use crate::dataset::Dataset;
+use crate::gan::{raw_errors, split_for_training, train, TrainConfig};
+use crate::kinematics::Robot;
+use crate::{Error, Result};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Mutex;
+
+/// Search space and budget of [`tune`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TuneConfig {
+    /// The swarm over (log10 lr, width); paper coefficients by default.
+    pub pso: PsoConfig,
+    /// Epochs of each trial training.
+    pub epochs: usize,
+    pub lr_min: f64,
+    pub lr_max: f64,
+    /// Hidden width range; the width is rounded to the nearest power of two (paper Table 2:
+    /// 2^n for n = 2..10).
+    pub width_min: usize,
+    pub width_max: usize,
+}
+
+impl Default for TuneConfig {
+    fn default() -> Self {
+        TuneConfig {
+            pso: PsoConfig { particles: 8, iterations: 4, ..PsoConfig::default() },
+            epochs: 20,
+            lr_min: 1e-4,
+            lr_max: 1e-2,
+            width_min: 16,
+            width_max: 256,
+        }
+    }
+}
+
+/// One scored trial.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    pub lr: f64,
+    pub width: usize,
+    /// Mean raw-generator validation error (m).
+    pub val_error: f64,
+}
+
+/// The best hyper-parameters found and every trial in evaluation order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TuneResult {
+    pub best: Trial,
+    pub trials: Vec<Trial>,
+    /// Best fitness after each swarm iteration.
+    pub history: Vec<f64>,
+}
+
+fn width_of(v: f64, lo: usize, hi: usize) -> usize {
+    let p = v.clamp((lo as f64).log2(), (hi as f64).log2()).round();
+    (2f64.powf(p) as usize).clamp(lo, hi)
+}
+
+/// Tunes `base`'s learning rate and hidden width (all hidden layers get the same width) on
+/// `data`. Deterministic for a given seed: trial i's training depends only on its parameters.
+pub fn tune(robot: &Robot, data: &Dataset, base: &TrainConfig, cfg: &TuneConfig) -> Result<TuneResult> {
+    if cfg.epochs == 0 {
+        return Err(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() });
+    }
+    if !(cfg.lr_min > 0.0 && cfg.lr_min < cfg.lr_max && cfg.lr_max.is_finite()) {
+        return Err(Error::Config {
+            key: "lr_min".into(),
+            reason: format!("need 0 < lr_min < lr_max, got {} and {}", cfg.lr_min, cfg.lr_max),
+        });
+    }
+    if !(cfg.width_min >= 1 && cfg.width_min <= cfg.width_max) {
+        return Err(Error::Config {
+            key: "width_min".into(),
+            reason: format!("need 1 <= width_min <= width_max, got {} and {}", cfg.width_min, cfg.width_max),
+        });
+    }
+    base.validate()?;
+    data.check_robot(robot)?;
+    let (_, val) = split_for_training(data, base)?;
+    let n_layers = base.hidden.len();
+    let bounds = Bounds::new(
+        vec![cfg.lr_min.log10(), (cfg.width_min as f64).log2()],
+        vec![cfg.lr_max.log10(), (cfg.width_max as f64).log2()],
+    )?;
+    let trials = Mutex::new(Vec::<Trial>::new());
+    let obj = BatchFn(|x: &[f64], _d: usize, out: &mut [f64]| -> Result<()> {
+        let scored: Vec<Result<Trial>> = x
+            .par_chunks(2)
+            .map(|p| {
+                let lr = 10f64.powf(p[0]);
+                let width = width_of(p[1], cfg.width_min, cfg.width_max);
+                let tc =
+                    TrainConfig { epochs: cfg.epochs, lr, hidden: vec![width; n_layers], ..base.clone() };
+                let m = train(robot, data, &tc, &mut |_| true)?;
+                let n = tc.val_samples.min(val.len()).max(1);
+                let e = raw_errors(&m, &val.x[..3 * n.min(val.len())], tc.seed)?;
+                Ok(Trial { lr, width, val_error: e.iter().sum::<f64>() / e.len() as f64 })
+            })
+            .collect();
+        let mut t = trials.lock().unwrap();
+        for (o, s) in out.iter_mut().zip(scored) {
+            let s = s?;
+            *o = s.val_error;
+            t.push(s);
+        }
+        Ok(())
+    });
+    let res = minimize(&obj, &bounds, &cfg.pso, None)?;
+    let trials = trials.into_inner().unwrap();
+    let best = Trial {
+        lr: 10f64.powf(res.best_x[0]),
+        width: width_of(res.best_x[1], cfg.width_min, cfg.width_max),
+        val_error: res.best_cost,
+    };
+    Ok(TuneResult { best, trials, history: res.history })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::preset;
+
+    #[test]
+    fn tuner_finds_a_better_setting_than_a_bad_one_and_is_deterministic() {
+        let robot = preset("paper-arm").unwrap();
+        let data = Dataset::generate(&robot, 1200, 0, true).unwrap();
+        let base = TrainConfig { mode: crate::gan::Mode::Gan, val_samples: 100, ..TrainConfig::default() };
+        let cfg = TuneConfig {
+            pso: PsoConfig { particles: 4, iterations: 2, ..PsoConfig::default() },
+            epochs: 3,
+            ..TuneConfig::default()
+        };
+        let run = |t: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(|| tune(&robot, &data, &base, &cfg).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a, b);
+        assert_eq!(a.trials.len(), 4 * 3);
+        assert!(a.trials.iter().all(|t| t.val_error >= a.best.val_error));
+        assert!(a.history.windows(2).all(|w| w[1] <= w[0]));
+        // The best is at least as good as the worst trial by a clear margin.
+        let worst = a.trials.iter().map(|t| t.val_error).fold(0.0, f64::max);
+        assert!(a.best.val_error < worst);
+        let bad = TuneConfig { lr_min: 1.0, lr_max: 0.1, ..cfg.clone() };
+        assert!(tune(&robot, &data, &base, &bad).is_err());
+    }
+}
