@@ -108,7 +108,9 @@ class PsoConfig:
     def __getattr__(self, name: str) -> Any: ...
 
 class TrainConfig:
-    """Training configuration; defaults reproduce the paper (GAN-PSO, Table 2)."""
+    """Training configuration. Defaults: the paper's GAN-PSO (Table 2) plus mode codes with
+    winner-takes-all and the FK-consistency term; ``codes=0, wta_weight=0, fk_weight=0,
+    pull_weight=10, refine_fraction=1`` is the published recipe."""
 
     def __init__(self, **kwargs: Any) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...

@@ -177,6 +177,14 @@ impl Robot {
         self.with_frames(q, |f| self.collision.contact_at(f).clearance)
     }
 
+    /// End-effector position and signed clearance from one forward pass.
+    #[inline]
+    pub fn position_and_clearance(&self, q: &[f64]) -> (Vector3<f64>, f64) {
+        self.with_frames(q, |f| {
+            (f[f.len() - 1].apply(&self.tool().pos), self.collision.contact_at(f).clearance)
+        })
+    }
+
     /// Smallest clearance and the pair it is on.
     pub fn contact(&self, q: &[f64]) -> Contact {
         self.with_frames(q, |f| self.collision.contact_at(f))

@@ -101,6 +101,8 @@ fn paper_arm_matches_reference_model_on_100k() {
         let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
         let c = robot.clearance(&q);
         let rc = reference_clearance(&q);
+        let (p, c2) = robot.position_and_clearance(&q);
+        assert!(c2 == c && (p - robot.position(&q)).norm() < 1e-15);
         assert!((c - rc).abs() < 1e-12, "q {q:?}: {c} vs {rc}");
         assert_eq!(robot.in_collision(&q), rc < 0.0);
         collide += (rc < 0.0) as usize;

@@ -6,6 +6,7 @@ use crate::kinematics::Robot;
 use crate::nn::{Activation, Float, Init, Mlp};
 use crate::rng::{normal, stream, Rng};
 use crate::{Error, Result};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Per-epoch training record.
@@ -129,21 +130,26 @@ impl IkModel {
         }
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
         let rows = n * n_samples;
+        // Inputs, network and decoding all run in fixed chunks of targets (each row's noise
+        // depends only on (seed, target, sample)), so the result is thread-count independent.
         let mut input = vec![0.0 as Float; rows * din];
-        for i in 0..n {
-            for s in 0..n_samples {
+        let chunk = 512;
+        input.par_chunks_mut(chunk * n_samples * din).enumerate().for_each(|(c, block)| {
+            for (k, row) in block.chunks_exact_mut(din).enumerate() {
+                let (i, s) = (c * chunk + k / n_samples, k % n_samples);
                 let mut r = stream(seed ^ TAG_PREDICT, i as u64, s as u64);
-                let row = i * n_samples + s;
-                self.fill_input(&x[3 * i..3 * i + 3], s, &mut r, &mut input[row * din..(row + 1) * din]);
+                self.fill_input(&x[3 * i..3 * i + 3], s, &mut r, row);
             }
-        }
+        });
         let mut raw = vec![0.0 as Float; rows * dout];
         self.generator.predict_batch(&input, rows, &mut raw);
         let mut out = vec![0.0; rows * d];
         let lim = self.robot.limits();
-        for (o, r) in out.chunks_exact_mut(d).zip(raw.chunks_exact(dout)) {
-            decode_q(r, lim, o);
-        }
+        out.par_chunks_mut(chunk * d).zip(raw.par_chunks(chunk * dout)).for_each(|(oc, rc)| {
+            for (o, r) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)) {
+                decode_q(r, lim, o);
+            }
+        });
         Ok(out)
     }
 }

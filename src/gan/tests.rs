@@ -93,8 +93,16 @@ fn model_files_round_trip_bit_exactly_and_reject_garbage() {
     save(m, None, &p).unwrap();
     let (back, state) = load(&p).unwrap();
     assert!(state.is_none());
-    let x = &data().x[..300];
+    let x = &data().x[..3000];
     assert_eq!(m.predict(x, 4, 7).unwrap(), back.predict(x, 4, 7).unwrap());
+    let on = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| m.predict(x, 3, 1).unwrap())
+    };
+    assert_eq!(on(1), on(2));
     assert_eq!(back.history, m.history);
     assert_eq!(back.robot.name(), "paper-arm");
     let bytes = std::fs::read(&p).unwrap();

@@ -97,13 +97,14 @@ pub fn joint_box(robot: &Robot) -> Bounds {
 /// Cost of `q` for target `x`: position error and collision penalty, both over the reach.
 #[inline]
 pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -> f64 {
-    let e = (robot.position(q) - x).norm();
-    let mut c = e / robot.reach();
-    if cfg.collision_weight > 0.0 {
-        let cl = robot.clearance(q);
-        if cl < cfg.margin {
-            c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
-        }
+    if cfg.collision_weight == 0.0 {
+        return (robot.position(q) - x).norm() / robot.reach();
+    }
+    // One pass over the frames gives both the tip and the clearance.
+    let (p, cl) = robot.position_and_clearance(q);
+    let mut c = (p - x).norm() / robot.reach();
+    if cl < cfg.margin {
+        c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
     }
     c
 }

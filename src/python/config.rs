@@ -122,9 +122,12 @@ fn build<T: Serialize + DeserializeOwned>(
     })
 }
 
-/// Training configuration; defaults reproduce the paper (Table 2, Algorithm 1, GAN-PSO).
+/// Training configuration. Defaults: the paper's GAN-PSO (Table 2, Algorithm 1: 3×64,
+/// LeakyReLU 0.1, 50 particles, 5 000 epochs) plus this project's mode codes with
+/// winner-takes-all and the FK-consistency term; `codes=0, wta_weight=0, fk_weight=0,
+/// pull_weight=10, refine_fraction=1` is the published recipe (configs/paper.toml).
 /// Keywords: epochs, batch_size, seed, hidden, leaky_slope, lr, lr_d, beta1, noise_dim,
-/// d_steps, mode ("gan" | "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined,
+/// codes, wta_weight, d_steps, mode ("gan" | "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined,
 /// refine_fraction, refine (dict), pso (PsoConfig or dict; the refinement swarm),
 /// val_fraction, val_samples, grad_clip.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
