@@ -11,6 +11,7 @@ Quick start::
 """
 
 from . import errors
+from .sweep import sweep
 from ._core import (
     Dataset,
     IkModel,
@@ -53,6 +54,7 @@ __all__ = [
     "Solutions",
     "pso_minimize",
     "tune",
+    "sweep",
     "error_stats",
     "grmse_percent",
     "branch_coverage",

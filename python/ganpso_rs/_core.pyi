@@ -171,6 +171,8 @@ def train(
     config: Optional[TrainConfig] = None,
     progress: bool = True,
     callback: Optional[Callable[[dict[str, Any]], Optional[bool]]] = None,
+    checkpoint: Optional[Union[str, PathLike[str]]] = None,
+    checkpoint_every: int = 0,
 ) -> IkModel: ...
 def pso_minimize(
     f: Union[str, Callable[[FloatArray], ArrayLike]],

@@ -4,9 +4,8 @@
 
 use clap::{Parser, Subcommand};
 use ganpso_rs::dataset::Dataset;
-use ganpso_rs::gan::{self, evaluate_with, IkModel, TrainConfig, TrainState};
+use ganpso_rs::gan::{self, evaluate_with, TrainConfig};
 use ganpso_rs::kinematics::preset;
-use ganpso_rs::nn::Adam;
 use ganpso_rs::solver::{solve, Refine, SolveConfig};
 use ganpso_rs::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -236,27 +235,12 @@ fn cmd_train(
         None => Dataset::generate(&robot, cfg.dataset.n, cfg.dataset.seed, cfg.dataset.collision_free)?,
     };
     let ckpt = ckpt_path(out);
-    let (mut model, mut state) = if resume {
-        let (m, s) = gan::load(&ckpt)?;
-        let s = s.ok_or_else(|| Error::file(&ckpt, "not a checkpoint (no training state)"))?;
-        // The epoch target may grow on resume; everything else must match.
-        let mut mc = m.config.clone();
-        mc.epochs = cfg.train.epochs;
-        if mc != cfg.train {
-            return Err(Error::file(&ckpt, "checkpoint was written with a different [train] config"));
-        }
-        let mut m = m;
-        m.config.epochs = cfg.train.epochs;
-        (m, s)
-    } else {
-        let m = IkModel::new(&robot, &cfg.train)?;
-        let s = TrainState {
-            epoch: 0,
-            opt_g: Adam::with_params(cfg.train.lr, cfg.train.beta1, 0.999, 1e-8),
-            opt_d: Adam::with_params(cfg.train.lr_d.unwrap_or(cfg.train.lr), cfg.train.beta1, 0.999, 1e-8),
-        };
-        (m, s)
-    };
+    if !resume && ckpt.exists() {
+        std::fs::remove_file(&ckpt).map_err(|source| Error::Io { path: ckpt.clone(), source })?;
+    }
+    if resume && !ckpt.exists() {
+        return Err(Error::file(&ckpt, "no checkpoint to resume from"));
+    }
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -272,17 +256,11 @@ fn cmd_train(
         .expect("template")
         .progress_chars("#>-"),
     );
-    bar.set_position(state.epoch as u64);
-    // Train in segments between checkpoints; each segment resumes exactly where it stopped.
-    while state.epoch < total && !stop.load(Ordering::SeqCst) {
-        let until = state.epoch.checked_div(every).map_or(total, |k| (k + 1) * every).min(total);
-        gan::train_from(&mut model, &mut state, &ds, until, &mut |r| {
-            bar.set_position(r.epoch as u64);
-            bar.set_message(format!("D {:.3} G {:.3} val {:.2} mm", r.d_loss, r.g_loss, r.val_error * 1e3));
-            !stop.load(Ordering::SeqCst)
-        })?;
-        gan::save(&model, Some(&state), &ckpt)?;
-    }
+    let (model, state) = gan::train_checkpointed(&robot, &ds, &cfg.train, &ckpt, every, &mut |r| {
+        bar.set_position(r.epoch as u64);
+        bar.set_message(format!("D {:.3} G {:.3} val {:.2} mm", r.d_loss, r.g_loss, r.val_error * 1e3));
+        !stop.load(Ordering::SeqCst)
+    })?;
     bar.finish_and_clear();
     let interrupted = state.epoch < total;
     if !interrupted {

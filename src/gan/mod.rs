@@ -16,7 +16,9 @@ pub use metrics::{
     position_errors, ErrorStats,
 };
 pub use model::{decode_q, encode_q, History, IkModel};
-pub use train::{raw_errors, split_for_training, train, train_from, EpochReport, TrainState};
+pub use train::{
+    raw_errors, split_for_training, train, train_checkpointed, train_from, EpochReport, TrainState,
+};
 
 #[cfg(test)]
 mod tests;

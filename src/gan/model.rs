@@ -12,16 +12,35 @@ use serde::{Deserialize, Serialize};
 /// Per-epoch training record.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct History {
+    #[serde(with = "nan_as_null")]
     pub d_loss: Vec<f64>,
+    #[serde(with = "nan_as_null")]
     pub g_loss: Vec<f64>,
     /// Mean position error (m) of the raw generator on the validation targets.
+    #[serde(with = "nan_as_null")]
     pub val_error: Vec<f64>,
     /// Median of the same (m).
+    #[serde(with = "nan_as_null")]
     pub val_error_median: Vec<f64>,
     /// Mean position error (m) of the refined W(G(z)) samples (gan-pso mode; NaN otherwise).
+    #[serde(with = "nan_as_null")]
     pub refined_error: Vec<f64>,
     /// Seconds since the start of training at the end of each epoch.
+    #[serde(with = "nan_as_null")]
     pub time: Vec<f64>,
+}
+
+/// JSON has no NaN: non-finite entries are written as null and read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        v.iter().map(|x| x.is_finite().then_some(*x)).collect::<Vec<Option<f64>>>().serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+    }
 }
 
 /// Stream tags, so the noise of predict, training and validation never overlap.

@@ -104,6 +104,14 @@ fn model_files_round_trip_bit_exactly_and_reject_garbage() {
     };
     assert_eq!(on(1), on(2));
     assert_eq!(back.history, m.history);
+    // A plain-GAN history holds NaN (no refinement); it must survive the JSON metadata.
+    let gan =
+        train(&preset("paper-arm").unwrap(), &data().slice(0, 500), &quick_cfg(1, Mode::Gan), &mut |_| true)
+            .unwrap();
+    assert!(gan.history.refined_error[0].is_nan());
+    save(&gan, None, &p).unwrap();
+    let (g2, _) = load(&p).unwrap();
+    assert!(g2.history.refined_error[0].is_nan() && g2.history.val_error == gan.history.val_error);
     assert_eq!(back.robot.name(), "paper-arm");
     let bytes = std::fs::read(&p).unwrap();
     let bad = tmp("bad.safetensors");

@@ -416,3 +416,51 @@ fn batch_step(
     state.opt_g.step(&mut model.generator, &w.gg);
     Ok((d_loss, g_loss, refined))
 }
+
+/// Trains with a checkpoint file (the CLI's `--resume` and the sweeps use this): resumes
+/// from `checkpoint` when it exists — its config must equal `cfg` except for `epochs` —,
+/// writes it every `every` epochs (0 = only at the end) and whenever `progress` stops the
+/// run. Returns the model and state; `state.epoch < cfg.epochs` means it was stopped.
+pub fn train_checkpointed(
+    robot: &Robot,
+    data: &Dataset,
+    cfg: &TrainConfig,
+    checkpoint: &std::path::Path,
+    every: usize,
+    progress: &mut dyn FnMut(&EpochReport) -> bool,
+) -> Result<(IkModel, TrainState)> {
+    cfg.validate()?;
+    let (mut model, mut state) = if checkpoint.exists() {
+        let (m, s) = super::checkpoint::load(checkpoint)?;
+        let s = s.ok_or_else(|| Error::file(checkpoint, "not a checkpoint (no training state)"))?;
+        let mut mc = m.config.clone();
+        mc.epochs = cfg.epochs;
+        if mc != *cfg || m.robot.name() != robot.name() {
+            return Err(Error::file(checkpoint, "checkpoint was written for a different robot or config"));
+        }
+        let mut m = m;
+        m.config.epochs = cfg.epochs;
+        (m, s)
+    } else {
+        let m = IkModel::new(robot, cfg)?;
+        let s = TrainState {
+            epoch: 0,
+            opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
+            opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
+        };
+        (m, s)
+    };
+    let total = cfg.epochs;
+    let mut stopped = false;
+    while state.epoch < total && !stopped {
+        let until = state.epoch.checked_div(every).map_or(total, |k| (k + 1) * every).min(total);
+        let mut keep_going = true;
+        train_from(&mut model, &mut state, data, until, &mut |r| {
+            keep_going = progress(r);
+            keep_going
+        })?;
+        stopped = !keep_going;
+        super::checkpoint::save(&model, Some(&state), checkpoint)?;
+    }
+    Ok((model, state))
+}

@@ -78,9 +78,11 @@ impl Bar {
 
 /// Trains a model on `dataset` for `robot`. The GIL is released while training; `progress`
 /// draws a bar on stderr; `callback(report: dict) -> bool | None` runs after each epoch
-/// (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt.
+/// (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt. With
+/// `checkpoint` (a path), training resumes from that file when it exists and writes it every
+/// `checkpoint_every` epochs (0 = at the end) and when stopped, atomically.
 #[pyfunction]
-#[pyo3(signature = (robot, dataset, config=None, progress=true, callback=None))]
+#[pyo3(signature = (robot, dataset, config=None, progress=true, callback=None, checkpoint=None, checkpoint_every=0))]
 pub fn train(
     py: Python<'_>,
     robot: &PyRobot,
@@ -88,13 +90,15 @@ pub fn train(
     config: Option<&PyTrainConfig>,
     progress: bool,
     callback: Option<Py<PyAny>>,
+    checkpoint: Option<PathBuf>,
+    checkpoint_every: usize,
 ) -> PyResult<PyIkModel> {
     let cfg = config.map(|c| c.inner.clone()).unwrap_or_default();
     let (r, d) = (&robot.inner, &dataset.inner);
     let mut pending: Option<PyErr> = None;
     let mut bar = Bar::new();
     let result = py.detach(|| {
-        gan::train(r, d, &cfg, &mut |rep| {
+        let mut report = |rep: &EpochReport| {
             if progress {
                 bar.draw(rep);
             }
@@ -125,7 +129,11 @@ pub fn train(
                 }
                 true
             })
-        })
+        };
+        match &checkpoint {
+            Some(p) => gan::train_checkpointed(r, d, &cfg, p, checkpoint_every, &mut report).map(|(m, _)| m),
+            None => gan::train(r, d, &cfg, &mut report),
+        }
     });
     if let Some(e) = pending {
         return Err(e);

@@ -1,0 +1,155 @@
+"""Sweeps: many training configurations, each trial writing its model file and a metrics
+JSON atomically under ``out_dir``. Re-running a sweep skips finished trials and resumes
+unfinished ones from their checkpoint. ``backend="local"`` runs the trials one after the
+other in this process (each training uses all cores through rayon); ``backend="ray"`` runs
+them as Ray tasks (``pip install "ganpso_rs[ray]"``), one CPU each by default, with
+``RAYON_NUM_THREADS`` set to the task's CPU allotment and Ray's task retries.
+
+    >>> import ganpso_rs as gp, tempfile
+    >>> out = tempfile.mkdtemp()
+    >>> rows = gp.sweep([{"name": "a", "epochs": 2, "mode": "gan"}], out, n_data=600, n_test=50)
+    >>> rows[0]["status"]
+    'done'
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Iterable, Optional, Union
+
+from . import analysis
+
+__all__ = ["sweep", "trial_name"]
+
+
+def trial_name(cfg: dict[str, Any], index: int) -> str:
+    """The trial's directory name: its "name" key, else ``trial{index:03d}``."""
+    name = str(cfg.get("name") or f"trial{index:03d}")
+    if not name or any(c in name for c in "/\\\0") or name in (".", ".."):
+        raise ValueError(f"bad trial name {name!r}")
+    return name
+
+
+def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int, data_seed: int,
+               n_test: int, test_seed: int, checkpoint_every: int) -> dict[str, Any]:
+    """Trains and evaluates one trial (runs in the worker). Returns its metrics dict."""
+    import time
+
+    import ganpso_rs as gp
+
+    os.makedirs(trial_dir, exist_ok=True)
+    metrics_path = os.path.join(trial_dir, "metrics.json")
+    if os.path.exists(metrics_path):
+        with open(metrics_path) as f:
+            return json.load(f)
+    kw = {k: v for k, v in cfg.items() if k != "name"}
+    try:
+        tc = gp.TrainConfig(**kw)
+    except gp.GanpsoError as e:  # reported per trial; the sweep goes on
+        return {"status": "invalid", "error": f"{type(e).__name__}: {e}", "config": kw}
+    robot = gp.Robot.preset(robot_name)
+    data = gp.generate_dataset(robot, n_data, seed=data_seed)
+    test = gp.generate_dataset(robot, n_test, seed=test_seed)
+    t0 = time.perf_counter()
+    model = gp.train(robot, data, tc, progress=False,
+                     checkpoint=os.path.join(trial_dir, "checkpoint.safetensors"),
+                     checkpoint_every=checkpoint_every)
+    wall = time.perf_counter() - t0
+    model.save(os.path.join(trial_dir, "model.safetensors"))
+    ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
+    res = {
+        "status": "done",
+        "config": tc.to_dict(),
+        "epochs": len(model.history["val_error"]),
+        "train_time_s": float(model.history["time"][-1]),
+        "wall_s": wall,
+        "val_error_mm": float(model.history["val_error"][-1] * 1e3),
+        "raw_grmse_percent": ev["raw"]["grmse_percent"],
+        "refined_grmse_percent": ev["refined"]["grmse_percent"],
+        "coverage": ev["refined"].get("branch_coverage"),
+        "unflagged_collisions": ev["refined"]["unflagged_collisions"],
+        "rayon_threads": os.environ.get("RAYON_NUM_THREADS"),
+    }
+    analysis.write_json(metrics_path, res)
+    return res
+
+
+def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: str = "local",
+          robot: str = "paper-arm", n_data: int = 7200, data_seed: int = 0, n_test: int = 1000,
+          test_seed: int = 999, checkpoint_every: int = 50, address: Optional[str] = None,
+          cpus_per_trial: int = 1, max_retries: int = 3) -> list[dict[str, Any]]:
+    """Runs every configuration (dicts of TrainConfig keywords, optionally with a "name", or
+    TrainConfig objects) and returns one row per trial (also written to
+    ``out_dir/summary.json`` and ``summary.md``). Finished trials are skipped on a re-run;
+    unfinished ones resume from ``checkpoint.safetensors`` in their directory."""
+    import ganpso_rs as gp
+
+    cfgs = []
+    for i, c in enumerate(configs):
+        d = c.to_dict() if hasattr(c, "to_dict") else dict(c)
+        cfgs.append((trial_name(d, i), d))
+    names = [n for n, _ in cfgs]
+    if len(set(names)) != len(names):
+        raise gp.ConfigError(f'config "name": trial names must be unique, got {names}')
+    if backend not in ("local", "ray"):
+        raise gp.InvalidValueError(f'backend: unknown backend {backend!r}; valid: "local", "ray"')
+    os.makedirs(out_dir, exist_ok=True)
+    args = dict(robot_name=robot, n_data=n_data, data_seed=data_seed, n_test=n_test,
+                test_seed=test_seed, checkpoint_every=checkpoint_every)
+    if backend == "local":
+        results = [_run_trial(c, os.path.join(out_dir, n), **args) for n, c in cfgs]
+    else:
+        try:
+            import ray
+        except ImportError as e:
+            raise ImportError('backend="ray" needs Ray: pip install "ganpso_rs[ray]" (or pip install ray)') from e
+        if address and address not in ("auto", "local") and not address.startswith("ray://"):
+            _check_reachable(gp, address)
+        started = False
+        if not ray.is_initialized():
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            except Exception as e:  # ConnectionError and friends
+                raise gp.GanpsoError(f"cannot reach the Ray cluster at {address!r}: {e}") from e
+            started = True
+        try:
+            task = ray.remote(num_cpus=cpus_per_trial, max_retries=max_retries,
+                              runtime_env={"env_vars": {"RAYON_NUM_THREADS": str(cpus_per_trial)}})(_run_trial)
+            refs = [task.remote(c, os.path.abspath(os.path.join(out_dir, n)), **args) for n, c in cfgs]
+            results = ray.get(refs)
+        finally:
+            if started:
+                ray.shutdown()
+    rows = [{"name": n, **r} for (n, _), r in zip(cfgs, results)]
+    analysis.write_json(os.path.join(out_dir, "summary.json"), rows)
+    analysis.write_text(os.path.join(out_dir, "summary.md"), summary_table(rows))
+    return rows
+
+
+def _check_reachable(gp, address: str, timeout: float = 2.0) -> None:
+    """Fails fast (instead of Ray's long retry loop) when host:port does not answer."""
+    import socket
+
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout):
+            pass
+    except (OSError, ValueError) as e:
+        raise gp.GanpsoError(f"cannot reach the Ray cluster at {address!r}: {e}") from e
+
+
+def summary_table(rows: list[dict[str, Any]]) -> str:
+    """A Markdown table of a sweep's rows."""
+    head = "| trial | status | epochs | train s | val mm | raw GRMSE % | refined GRMSE % | coverage |\n|---|---|---|---|---|---|---|---|\n"
+    body = []
+    for r in rows:
+        if r.get("status") != "done":
+            body.append(f"| {r['name']} | {r.get('status')}: {r.get('error', '')} | | | | | | |")
+            continue
+        cov = r.get("coverage")
+        body.append(
+            f"| {r['name']} | done | {r['epochs']} | {r['train_time_s']:.1f} | {r['val_error_mm']:.2f} | "
+            f"{r['raw_grmse_percent']:.3f} | {r['refined_grmse_percent']:.2e} | {'' if cov is None else f'{cov:.3f}'} |"
+        )
+    return head + "\n".join(body) + "\n"

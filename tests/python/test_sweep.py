@@ -1,0 +1,71 @@
+import json
+import os
+
+import pytest
+
+import ganpso_rs as gp
+
+SMALL = dict(n_data=600, n_test=40, checkpoint_every=1)
+
+
+def test_local_sweep_writes_results_skips_finished_and_reports_bad_configs(tmp_path):
+    out = str(tmp_path / "sw")
+    cfgs = [
+        {"name": "gan", "epochs": 2, "mode": "gan"},
+        {"name": "bad", "epochs": 0},
+        {"name": "typo", "epoch": 3},
+        gp.TrainConfig(epochs=1, mode="gan", seed=5),
+    ]
+    rows = gp.sweep(cfgs, out, **SMALL)
+    by = {r["name"]: r for r in rows}
+    assert by["gan"]["status"] == "done" and by["gan"]["epochs"] == 2
+    assert by["bad"]["status"] == "invalid" and "epochs" in by["bad"]["error"]
+    assert by["typo"]["status"] == "invalid" and "epoch" in by["typo"]["error"]
+    assert by["trial003"]["status"] == "done"
+    for n in ("gan", "trial003"):
+        d = os.path.join(out, n)
+        assert os.path.exists(os.path.join(d, "model.safetensors"))
+        json.load(open(os.path.join(d, "metrics.json")))
+        gp.IkModel.load(os.path.join(d, "model.safetensors"))
+    assert "| gan | done |" in open(os.path.join(out, "summary.md")).read()
+    assert not [f for f in os.listdir(out) if ".tmp" in f]
+    # A re-run does not retrain: the metrics file is read back as it is.
+    mtime = os.path.getmtime(os.path.join(out, "gan", "metrics.json"))
+    again = gp.sweep(cfgs, out, **SMALL)
+    assert os.path.getmtime(os.path.join(out, "gan", "metrics.json")) == mtime
+    assert again[0] == rows[0]
+
+
+def test_interrupted_trial_resumes_from_its_checkpoint(tmp_path):
+    robot = gp.Robot.preset("paper-arm")
+    data = gp.generate_dataset(robot, 600, seed=0)
+    cfg = gp.TrainConfig(epochs=4, mode="gan")
+    ck = tmp_path / "ck.safetensors"
+    part = gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1,
+                    callback=lambda r: r["epoch"] < 2)
+    assert len(part.history["val_error"]) == 2 and ck.exists()
+    resumed = gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1)
+    full = gp.train(robot, data, cfg, progress=False)
+    x = data.x[:50]
+    assert (resumed.predict(x, 2) == full.predict(x, 2)).all()
+    assert len(resumed.history["val_error"]) == 4
+    with pytest.raises(gp.ModelFileError, match="different"):
+        gp.train(robot, data, cfg.replace(lr=0.01), progress=False, checkpoint=ck)
+
+
+def test_sweep_bad_input(tmp_path):
+    with pytest.raises(gp.InvalidValueError, match="backend"):
+        gp.sweep([{"epochs": 1}], str(tmp_path), backend="spark")
+    with pytest.raises(gp.ConfigError, match="unique"):
+        gp.sweep([{"name": "a"}, {"name": "a"}], str(tmp_path))
+
+
+def test_ray_backend_missing_or_unreachable(tmp_path):
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="pip install"):
+            gp.sweep([{"epochs": 1}], str(tmp_path), backend="ray")
+        return
+    with pytest.raises(gp.GanpsoError, match="cannot reach"):
+        gp.sweep([{"epochs": 1}], str(tmp_path), backend="ray", address="127.0.0.1:1")
