@@ -70,11 +70,7 @@ fn resumed_training_equals_uninterrupted() {
     let cfg = quick_cfg(4, Mode::GanPso);
     let full = train(&robot, &small, &cfg, &mut |_| true).unwrap();
     let mut model = IkModel::new(&robot, &cfg).unwrap();
-    let mut state = TrainState {
-        epoch: 0,
-        opt_g: crate::nn::Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-        opt_d: crate::nn::Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-    };
+    let mut state = TrainState::new(&cfg);
     train_from(&mut model, &mut state, &small, 2, &mut |_| true).unwrap();
     let p = tmp("ckpt.safetensors");
     save(&model, Some(&state), &p).unwrap();

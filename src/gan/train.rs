@@ -34,6 +34,17 @@ pub struct TrainState {
     pub opt_d: Adam<Float>,
 }
 
+impl TrainState {
+    /// A fresh state (epoch 0, Adam with the config's learning rates and β1, β2 = 0.999).
+    pub fn new(cfg: &TrainConfig) -> Self {
+        TrainState {
+            epoch: 0,
+            opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
+            opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
+        }
+    }
+}
+
 const TAG_PERM: u64 = 0x7E4A;
 const TAG_NOISE: u64 = 0x2015;
 const TAG_VAL: u64 = 0x7A1;
@@ -99,11 +110,7 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<IkModel> {
     let mut model = IkModel::new(robot, cfg)?;
-    let mut state = TrainState {
-        epoch: 0,
-        opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-        opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
-    };
+    let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
     Ok(model)
 }
@@ -442,13 +449,7 @@ pub fn train_checkpointed(
         m.config.epochs = cfg.epochs;
         (m, s)
     } else {
-        let m = IkModel::new(robot, cfg)?;
-        let s = TrainState {
-            epoch: 0,
-            opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-            opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
-        };
-        (m, s)
+        (IkModel::new(robot, cfg)?, TrainState::new(cfg))
     };
     let total = cfg.epochs;
     let mut stopped = false;
