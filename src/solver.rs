@@ -159,6 +159,23 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
     Ok(out)
 }
 
+/// Generator sample `s` of target `i` (code `s % codes`, noise stream (seed, i, s)) into `q`.
+#[inline]
+fn generator_sample(
+    model: &IkModel,
+    seed: u64,
+    x: &[f64; 3],
+    i: usize,
+    s: usize,
+    ws: &mut Workspace1<Float>,
+    input: &mut [Float],
+    q: &mut [f64],
+) {
+    let mut r = stream(seed ^ 0x501E, i as u64, s as u64);
+    model.fill_input(x, s, &mut r, input);
+    decode_q(model.generator.forward_one(input, ws), model.robot.limits(), q);
+}
+
 fn solve_one(
     model: &IkModel,
     bounds: &crate::pso::Bounds,
@@ -177,10 +194,7 @@ fn solve_one(
     let mut evals = 0;
     let mut q = vec![0.0; d];
     for s in 0..m {
-        let mut r = stream(cfg.seed ^ 0x501E, i as u64, s as u64);
-        model.fill_input(&xa, s, &mut r, input);
-        let raw = model.generator.forward_one(input, ws);
-        decode_q(raw, model.robot.limits(), &mut q);
+        generator_sample(model, cfg.seed, &xa, i, s, ws, input, &mut q);
         let c = match cfg.refine {
             Refine::None => Cand {
                 error: (model.robot.position(&q) - target).norm(),
@@ -223,9 +237,7 @@ fn solve_one(
         wide.pso.iterations = wide.pso.iterations.max(100);
         wide.pso.seed = cfg.seed ^ 0xFA11;
         for s in 0..FALLBACK_TRIES {
-            let mut r = stream(cfg.seed ^ 0x501E, i as u64, s as u64);
-            model.fill_input(&xa, s, &mut r, input);
-            decode_q(model.generator.forward_one(input, ws), model.robot.limits(), &mut q);
+            generator_sample(model, cfg.seed, &xa, i, s, ws, input, &mut q);
             let rf = refine_one(&model.robot, bounds, &target, &q, &wide, (i * FALLBACK_TRIES + s) as u64);
             evals += rf.evaluations;
             if rf.error <= cfg.tol && rf.clearance >= 0.0 {

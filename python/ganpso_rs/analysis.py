@@ -387,38 +387,23 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def write_json(path: os.PathLike | str, data: Any, indent: int = 2) -> str:
-    """Writes ``data`` as JSON atomically (a temporary file in the same directory, then
-    ``os.replace``). Returns the path."""
+    """Writes ``data`` as JSON atomically (see ``write_text``); NaN/inf become null.
+    Returns the path."""
+    return write_text(path, json.dumps(to_jsonable(data), indent=indent, allow_nan=False) + "\n", suffix=".json")
+
+
+def write_text(path: os.PathLike | str, text: str, suffix: str = "") -> str:
+    """Writes text atomically: a temporary file in the same directory, flushed to disk, then
+    ``os.replace``. Returns the path."""
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=d)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(to_jsonable(data), f, indent=indent, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
-def write_text(path: os.PathLike | str, text: str) -> str:
-    """Writes text atomically (temporary file, then ``os.replace``). Returns the path."""
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=d)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:

@@ -169,7 +169,6 @@ pub fn train_from(
         let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
         for b in 0..nb {
             let idx = &perm[b * bs..((b + 1) * bs).min(n)];
-            let m = idx.len();
             let step = (e * nb + b) as u64;
             let (ls_d, ls_g, refined) =
                 batch_step(model, state, &cfg, &robot, &train, idx, step, &mut w, nz, scale)?;
@@ -179,7 +178,6 @@ pub fn train_from(
                 sum_ref += r.iter().map(|x| x.error).sum::<f64>();
                 n_ref += r.len();
             }
-            let _ = m;
         }
         state.epoch += 1;
         let errs = raw_errors(model, &val_x, cfg.seed)?;
