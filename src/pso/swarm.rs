@@ -3,6 +3,8 @@
 use rand::Rng as _; // next_u64
 use rayon::prelude::*;
 
+use serde::{Deserialize, Serialize};
+
 use super::{BatchObjective, Bounds, PsoConfig, PsoResult};
 use crate::error::{ensure_finite, Error, Result};
 use crate::rng::{stream, uniform, Rng};
@@ -102,16 +104,158 @@ enum Eval {
 }
 
 /// Swarm buffers, reused across the swarms a worker runs (P = particles, d = dims).
-#[derive(Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct Workspace {
-    x: Vec<f64>,          // P×d positions
-    v: Vec<f64>,          // P×d velocities
-    pbest_x: Vec<f64>,    // P×d personal bests
+    x: Vec<f64>,       // P×d positions
+    v: Vec<f64>,       // P×d velocities
+    pbest_x: Vec<f64>, // P×d personal bests
+    #[serde(with = "inf_as_null")]
     pbest_cost: Vec<f64>, // P
-    cost: Vec<f64>,       // P, current costs
-    g: Vec<f64>,          // d, global best of the previous iteration
-    vmax: Vec<f64>,       // d, velocity limit
-    rngs: Vec<Rng>,       // P, one stream per particle
+    #[serde(with = "inf_as_null")]
+    cost: Vec<f64>, // P, current costs
+    g: Vec<f64>,       // d, global best of the previous iteration
+    vmax: Vec<f64>,    // d, velocity limit
+    rngs: Vec<Rng>,    // P, one stream per particle
+}
+
+/// JSON has no infinity: +inf costs (and NaN, which the swarm treats as +inf) are written as
+/// null and read back as +inf.
+mod inf_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        v.iter().map(|x| x.is_finite().then_some(*x)).collect::<Vec<Option<f64>>>().serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(|x| x.unwrap_or(f64::INFINITY)).collect())
+    }
+}
+
+/// Where a swarm run stands: its buffers plus the iteration bookkeeping. The positions in
+/// `ws.x` are always the ones awaiting costs (until the run is finished).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct State {
+    ws: Workspace,
+    /// Index of the global best particle.
+    gi: usize,
+    /// Updates done.
+    done: usize,
+    #[serde(with = "inf_as_null")]
+    history: Vec<f64>,
+    converged: bool,
+    /// Whether the initial positions have been scored.
+    started: bool,
+}
+
+impl State {
+    /// Positions (seeds, clamped, or uniform) and velocities of a new swarm; they await costs.
+    fn start(
+        mut ws: Workspace,
+        bounds: &Bounds,
+        cfg: &PsoConfig,
+        init: Option<&[f64]>,
+        swarm: u64,
+    ) -> Result<State> {
+        cfg.validate()?;
+        let (d, p) = (bounds.dim(), cfg.particles);
+        let k = seed_rows(init, d, p)?;
+        let (lo, hi) = (bounds.lower(), bounds.upper());
+        let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = &mut ws;
+
+        vmax.clear();
+        vmax.extend(lo.iter().zip(hi).map(|(l, h)| cfg.velocity_clamp * (h - l)));
+        rngs.clear();
+        rngs.extend((0..p as u64).map(|i| stream(cfg.seed, swarm, i)));
+        for buf in [&mut *x, &mut *v, &mut *pbest_x] {
+            buf.clear();
+            buf.resize(p * d, 0.0);
+        }
+        cost.clear();
+        cost.resize(p, 0.0);
+        pbest_cost.clear();
+        g.clear();
+        g.resize(d, 0.0);
+
+        // Start: seeds (clamped) or uniform positions; velocities uniform in ±vmax.
+        let rows = x.chunks_exact_mut(d).zip(v.chunks_exact_mut(d)).zip(rngs.iter_mut());
+        for (i, ((xi, vi), rng)) in rows.enumerate() {
+            if i < k {
+                xi.copy_from_slice(&init.unwrap_or_default()[i * d..(i + 1) * d]);
+                bounds.clamp(xi);
+            } else {
+                for ((xj, l), h) in xi.iter_mut().zip(lo).zip(hi) {
+                    *xj = uniform(rng, *l, *h).min(*h); // min: guard against rounding past hi
+                }
+            }
+            for (vj, vm) in vi.iter_mut().zip(vmax.iter()) {
+                *vj = uniform(rng, -vm, *vm);
+            }
+        }
+        let history = Vec::with_capacity(cfg.iterations + 1);
+        Ok(State { ws, gi: 0, done: 0, history, converged: false, started: false })
+    }
+
+    fn finished(&self, cfg: &PsoConfig) -> bool {
+        self.started && (self.converged || self.done >= cfg.iterations)
+    }
+
+    /// Takes the costs in `ws.cost` (NaN → +inf) of the positions in `ws.x`: updates the
+    /// personal and global bests and the stopping tests, then, unless the run is finished,
+    /// moves the swarm to the next positions to score.
+    fn absorb(&mut self, bounds: &Bounds, cfg: &PsoConfig) {
+        let d = bounds.dim();
+        let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = &mut self.ws;
+        for c in cost.iter_mut() {
+            if c.is_nan() {
+                *c = f64::INFINITY;
+            }
+        }
+        let hit_target = |best: f64| cfg.target_cost.is_some_and(|t| best <= t);
+        if !self.started {
+            pbest_x.copy_from_slice(x);
+            pbest_cost.extend_from_slice(cost);
+            self.gi = argmin(pbest_cost);
+            self.history.push(pbest_cost[self.gi]);
+            self.converged = hit_target(pbest_cost[self.gi]);
+            self.started = true;
+        } else {
+            for (i, (&c, pc)) in cost.iter().zip(pbest_cost.iter_mut()).enumerate() {
+                if c < *pc {
+                    *pc = c;
+                    pbest_x[i * d..(i + 1) * d].copy_from_slice(&x[i * d..(i + 1) * d]);
+                }
+            }
+            self.gi = argmin(pbest_cost);
+            self.done += 1;
+            let (done, best) = (self.done, pbest_cost[self.gi]);
+            self.history.push(best);
+            // NaN (inf − inf) compares false, so an all-infinite swarm never "converges".
+            let stalled =
+                cfg.tol > 0.0 && done >= cfg.patience && self.history[done - cfg.patience] - best < cfg.tol;
+            self.converged = hit_target(best) || stalled;
+        }
+        if !self.converged && self.done < cfg.iterations {
+            let gi = self.gi;
+            g.copy_from_slice(&pbest_x[gi * d..(gi + 1) * d]);
+            let (lo, hi) = (bounds.lower(), bounds.upper());
+            let motion =
+                Motion { lo, hi, vmax, w: cfg.inertia, cp: cfg.c_p * TO_UNIT, cg: cfg.c_g * TO_UNIT };
+            motion.step_swarm(x, v, pbest_x, g, rngs, d);
+        }
+    }
+
+    fn result(&self, d: usize, particles: usize) -> PsoResult {
+        let gi = self.gi;
+        PsoResult {
+            best_x: self.ws.pbest_x[gi * d..(gi + 1) * d].to_vec(),
+            best_cost: self.ws.pbest_cost[gi],
+            iterations: self.done,
+            evaluations: (self.done + 1) * particles,
+            history: self.history.clone(),
+            converged: self.converged,
+        }
+    }
 }
 
 /// Constants of the update rule.
@@ -201,22 +345,16 @@ fn argmin(c: &[f64]) -> usize {
     best
 }
 
-/// Scores `x` (P×d) into `out` (P): unwritten entries and NaN become +inf.
+/// Scores `x` (P×d) into `out` (P); unwritten entries stay NaN (counted as +inf).
 fn score(obj: &dyn BatchObjective, mode: Eval, x: &[f64], d: usize, out: &mut [f64]) -> Result<()> {
     out.fill(f64::NAN);
     match mode {
-        Eval::Parallel => obj.evaluate(x, d, out)?,
-        Eval::Sequential => obj.evaluate_seq(x, d, out)?,
+        Eval::Parallel => obj.evaluate(x, d, out),
+        Eval::Sequential => obj.evaluate_seq(x, d, out),
     }
-    for c in out.iter_mut() {
-        if c.is_nan() {
-            *c = f64::INFINITY;
-        }
-    }
-    Ok(())
 }
 
-/// The swarm loop shared by every entry point.
+/// The swarm loop shared by every entry point (the same steps as driving a [`Swarm`]).
 fn run(
     obj: &dyn BatchObjective,
     bounds: &Bounds,
@@ -226,78 +364,125 @@ fn run(
     mode: Eval,
     ws: &mut Workspace,
 ) -> Result<PsoResult> {
-    cfg.validate()?;
-    let (d, p) = (bounds.dim(), cfg.particles);
-    let k = seed_rows(init, d, p)?;
-    let (lo, hi) = (bounds.lower(), bounds.upper());
-    let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = ws;
-
-    vmax.clear();
-    vmax.extend(lo.iter().zip(hi).map(|(l, h)| cfg.velocity_clamp * (h - l)));
-    rngs.clear();
-    rngs.extend((0..p as u64).map(|i| stream(cfg.seed, swarm, i)));
-    for buf in [&mut *x, &mut *v, &mut *pbest_x] {
-        buf.clear();
-        buf.resize(p * d, 0.0);
-    }
-    cost.clear();
-    cost.resize(p, 0.0);
-    g.clear();
-    g.resize(d, 0.0);
-
-    // Start: seeds (clamped) or uniform positions; velocities uniform in ±vmax.
-    let rows = x.chunks_exact_mut(d).zip(v.chunks_exact_mut(d)).zip(rngs.iter_mut());
-    for (i, ((xi, vi), rng)) in rows.enumerate() {
-        if i < k {
-            xi.copy_from_slice(&init.unwrap_or_default()[i * d..(i + 1) * d]);
-            bounds.clamp(xi);
-        } else {
-            for ((xj, l), h) in xi.iter_mut().zip(lo).zip(hi) {
-                *xj = uniform(rng, *l, *h).min(*h); // min: guard against rounding past hi
-            }
-        }
-        for (vj, vm) in vi.iter_mut().zip(vmax.iter()) {
-            *vj = uniform(rng, -vm, *vm);
+    let d = bounds.dim();
+    let mut st = State::start(std::mem::take(ws), bounds, cfg, init, swarm)?;
+    loop {
+        score(obj, mode, &st.ws.x, d, &mut st.ws.cost)?;
+        st.absorb(bounds, cfg);
+        if st.finished(cfg) {
+            break;
         }
     }
-    score(obj, mode, x, d, cost)?;
-    pbest_x.copy_from_slice(x);
-    pbest_cost.clear();
-    pbest_cost.extend_from_slice(cost);
-    let mut gi = argmin(pbest_cost);
+    let res = st.result(d, cfg.particles);
+    *ws = st.ws;
+    Ok(res)
+}
 
-    let mut history = Vec::with_capacity(cfg.iterations + 1);
-    history.push(pbest_cost[gi]);
-    let hit_target = |best: f64| cfg.target_cost.is_some_and(|t| best <= t);
-    let mut converged = hit_target(pbest_cost[gi]);
-    let motion = Motion { lo, hi, vmax, w: cfg.inertia, cp: cfg.c_p * TO_UNIT, cg: cfg.c_g * TO_UNIT };
+/// A swarm driven from outside, one batch of positions at a time ("ask/tell"): for
+/// objectives that cannot be called from inside the loop, such as trainings scheduled by Ray
+/// Tune. Asking and telling the costs of every batch gives exactly the run of
+/// [`minimize_seq`] with the same `swarm_index` (the same steps, streams and stopping tests).
+/// The whole state serialises (serde, e.g. JSON via [`Swarm::to_json`]) so a run can stop and
+/// resume elsewhere.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Swarm {
+    bounds: Bounds,
+    cfg: PsoConfig,
+    state: State,
+}
 
-    let mut done = 0;
-    while !converged && done < cfg.iterations {
-        g.copy_from_slice(&pbest_x[gi * d..(gi + 1) * d]);
-        motion.step_swarm(x, v, pbest_x, g, rngs, d);
-        score(obj, mode, x, d, cost)?;
-        for (i, (&c, pc)) in cost.iter().zip(pbest_cost.iter_mut()).enumerate() {
-            if c < *pc {
-                *pc = c;
-                pbest_x[i * d..(i + 1) * d].copy_from_slice(&x[i * d..(i + 1) * d]);
-            }
-        }
-        gi = argmin(pbest_cost);
-        done += 1;
-        let best = pbest_cost[gi];
-        history.push(best);
-        // NaN (inf − inf) compares false, so an all-infinite swarm never "converges".
-        let stalled = cfg.tol > 0.0 && done >= cfg.patience && history[done - cfg.patience] - best < cfg.tol;
-        converged = hit_target(best) || stalled;
+impl Swarm {
+    /// A new swarm; its initial positions are the first batch to score.
+    pub fn new(bounds: Bounds, cfg: PsoConfig, init: Option<&[f64]>, swarm_index: u64) -> Result<Swarm> {
+        let state = State::start(Workspace::default(), &bounds, &cfg, init, swarm_index)?;
+        Ok(Swarm { bounds, cfg, state })
     }
 
-    Ok(PsoResult {
-        best_x: pbest_x[gi * d..(gi + 1) * d].to_vec(),
-        best_cost: pbest_cost[gi],
-        iterations: done,
-        evaluations: (done + 1) * p,
-        history,
-        converged,
-    })
+    pub fn dim(&self) -> usize {
+        self.bounds.dim()
+    }
+
+    pub fn particles(&self) -> usize {
+        self.cfg.particles
+    }
+
+    pub fn config(&self) -> &PsoConfig {
+        &self.cfg
+    }
+
+    pub fn bounds(&self) -> &Bounds {
+        &self.bounds
+    }
+
+    /// Index of the batch [`Swarm::ask`] returns: 0 = the initial positions, t = after t
+    /// updates.
+    pub fn iteration(&self) -> usize {
+        self.state.done + usize::from(self.state.started)
+    }
+
+    /// Whether the run is over (iteration limit or a stopping test).
+    pub fn is_finished(&self) -> bool {
+        self.state.finished(&self.cfg)
+    }
+
+    /// The positions (P×d, row-major) awaiting costs, or `None` once finished.
+    pub fn ask(&self) -> Option<&[f64]> {
+        (!self.is_finished()).then_some(&self.state.ws.x[..])
+    }
+
+    /// The costs (P values, NaN counts as +inf) of the positions last asked for; moves the
+    /// swarm on. Errors if the run is finished or `costs` has the wrong length.
+    pub fn tell(&mut self, costs: &[f64]) -> Result<()> {
+        if self.is_finished() {
+            return Err(Error::invalid("Swarm.tell", "the run is finished; nothing awaits costs"));
+        }
+        if costs.len() != self.cfg.particles {
+            return Err(Error::shape(
+                "Swarm.tell costs",
+                format!("{} values (one per particle)", self.cfg.particles),
+                format!("{} values", costs.len()),
+            ));
+        }
+        self.state.ws.cost.copy_from_slice(costs);
+        self.state.absorb(&self.bounds, &self.cfg);
+        Ok(())
+    }
+
+    /// The best found so far (`None` before the first [`Swarm::tell`]).
+    pub fn result(&self) -> Option<PsoResult> {
+        self.state.started.then(|| self.state.result(self.dim(), self.cfg.particles))
+    }
+
+    /// The full state as JSON (costs of +inf are written as null).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("swarm state serialises")
+    }
+
+    /// A swarm from [`Swarm::to_json`]; checks that the parts fit together.
+    pub fn from_json(s: &str) -> Result<Swarm> {
+        let sw: Swarm = serde_json::from_str(s)
+            .map_err(|e| Error::Config { key: "swarm state".into(), reason: e.to_string() })?;
+        sw.cfg.validate()?;
+        let (p, d, st) = (sw.cfg.particles, sw.dim(), &sw.state);
+        let w = &st.ws;
+        let fits = w.x.len() == p * d
+            && w.v.len() == p * d
+            && w.pbest_x.len() == p * d
+            && w.cost.len() == p
+            && w.pbest_cost.len() == if st.started { p } else { 0 }
+            && w.g.len() == d
+            && w.vmax.len() == d
+            && w.rngs.len() == p
+            && st.gi < p
+            && st.history.len() == st.done + usize::from(st.started)
+            && st.done <= sw.cfg.iterations;
+        if !fits {
+            return Err(Error::Config {
+                key: "swarm state".into(),
+                reason: format!("buffers do not match {p} particles × {d} dimensions"),
+            });
+        }
+        ensure_finite("swarm state positions", &w.x)?;
+        Ok(sw)
+    }
 }

@@ -324,3 +324,84 @@ fn builtins_by_name_and_values() {
     assert!(Builtin::Rosenbrock.evaluate(&[1.0, 2.0], 1, &mut out).is_err());
     assert!(Builtin::Sphere.evaluate(&[1.0, 2.0, 3.0], 2, &mut out).is_err());
 }
+
+/// Drives a [`Swarm`] by hand with `f`, optionally round-tripping its state through JSON
+/// before every tell.
+fn drive(mut s: Swarm, f: &dyn BatchObjective, via_json: bool) -> PsoResult {
+    let d = s.dim();
+    let mut out = vec![0.0; s.particles()];
+    let mut batches = 0;
+    while let Some(x) = s.ask() {
+        assert_eq!(s.iteration(), batches);
+        f.evaluate_seq(x, d, &mut out).unwrap();
+        if via_json {
+            s = Swarm::from_json(&s.to_json()).unwrap();
+        }
+        s.tell(&out).unwrap();
+        batches += 1;
+    }
+    let r = s.result().unwrap();
+    assert_eq!(batches, r.iterations + 1);
+    r
+}
+
+#[test]
+fn ask_tell_equals_minimize_and_survives_json_round_trips() {
+    let sphere_nan = BatchFn(|x: &[f64], d: usize, out: &mut [f64]| -> Result<()> {
+        for (i, (xi, o)) in x.chunks_exact(d).zip(out.iter_mut()).enumerate() {
+            // Some NaN and +inf costs, which JSON cannot hold as numbers.
+            *o = if i % 3 == 1 {
+                f64::NAN
+            } else if i % 5 == 2 {
+                f64::INFINITY
+            } else {
+                xi.iter().map(|v| v * v).sum()
+            };
+        }
+        Ok(())
+    });
+    let b = builtin_bounds(Builtin::Rosenbrock, 3).unwrap();
+    let init = [0.5, 0.5, 0.5, 9.0, 9.0, 9.0];
+    let cases = [
+        (cfg(7, 30, 4), None),
+        (PsoConfig { tol: 1e-3, patience: 3, ..cfg(6, 200, 1) }, Some(&init[..])),
+        (PsoConfig { target_cost: Some(0.5), ..cfg(5, 100, 2) }, None),
+    ];
+    for (c, ini) in cases {
+        for (obj, name) in [(&Builtin::Rosenbrock as &dyn BatchObjective, "rosenbrock"), (&sphere_nan, "nan")]
+        {
+            let want = minimize_seq(obj, &b, &c, ini, 3).unwrap();
+            for via_json in [false, true] {
+                let got = drive(Swarm::new(b.clone(), c.clone(), ini, 3).unwrap(), obj, via_json);
+                assert_eq!(got, want, "{name}, json {via_json}, {c:?}");
+            }
+        }
+    }
+    // Swarm index 0 is `minimize`.
+    let c = cfg(8, 20, 9);
+    let want = minimize(&Builtin::Sphere, &b, &c, None).unwrap();
+    assert_eq!(drive(Swarm::new(b.clone(), c, None, 0).unwrap(), &Builtin::Sphere, false), want);
+}
+
+#[test]
+fn ask_tell_errors() {
+    let b = Bounds::uniform(2, -1.0, 1.0).unwrap();
+    let mut s = Swarm::new(b.clone(), cfg(3, 1, 0), None, 0).unwrap();
+    assert!(s.result().is_none());
+    assert!(matches!(s.tell(&[1.0, 2.0]), Err(Error::Shape { .. })));
+    s.tell(&[1.0, 2.0, 3.0]).unwrap();
+    s.tell(&[0.0, 2.0, 3.0]).unwrap();
+    assert!(s.is_finished() && s.ask().is_none());
+    assert!(matches!(s.tell(&[1.0, 2.0, 3.0]), Err(Error::InvalidValue { .. })));
+    assert_eq!(s.result().unwrap().best_cost, 0.0);
+    assert!(Swarm::new(b.clone(), cfg(0, 1, 0), None, 0).is_err());
+    // Corrupt states are typed errors, not panics later on.
+    let good = Swarm::new(b, cfg(3, 5, 0), None, 0).unwrap().to_json();
+    assert!(matches!(Swarm::from_json("{"), Err(Error::Config { .. })));
+    let short = good.replacen("\"gi\":0", "\"gi\":7", 1);
+    assert_ne!(short, good);
+    assert!(matches!(Swarm::from_json(&short), Err(Error::Config { .. })));
+    let bad_bounds = good.replacen("\"upper\":[1.0,1.0]", "\"upper\":[1.0,-2.0]", 1);
+    assert_ne!(bad_bounds, good);
+    assert!(Swarm::from_json(&bad_bounds).is_err());
+}

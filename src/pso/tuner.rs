@@ -63,45 +63,82 @@ fn width_of(v: f64, lo: usize, hi: usize) -> usize {
     (2f64.powf(p) as usize).clamp(lo, hi)
 }
 
+impl TuneConfig {
+    /// Checks the budget and the search ranges (the swarm settings are checked by the swarm).
+    pub fn validate(&self) -> Result<()> {
+        if self.epochs == 0 {
+            return Err(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() });
+        }
+        if !(self.lr_min > 0.0 && self.lr_min < self.lr_max && self.lr_max.is_finite()) {
+            return Err(Error::Config {
+                key: "lr_min".into(),
+                reason: format!("need 0 < lr_min < lr_max, got {} and {}", self.lr_min, self.lr_max),
+            });
+        }
+        if !(self.width_min >= 1 && self.width_min <= self.width_max) {
+            return Err(Error::Config {
+                key: "width_min".into(),
+                reason: format!(
+                    "need 1 <= width_min <= width_max, got {} and {}",
+                    self.width_min, self.width_max
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The swarm's box: (log10 lr, log2 width).
+    pub fn bounds(&self) -> Result<Bounds> {
+        self.validate()?;
+        Bounds::new(
+            vec![self.lr_min.log10(), (self.width_min as f64).log2()],
+            vec![self.lr_max.log10(), (self.width_max as f64).log2()],
+        )
+    }
+
+    /// A particle's position (log10 lr, log2 width) as (lr, width); the width is rounded to
+    /// the nearest power of two inside the range.
+    pub fn decode(&self, p: &[f64]) -> (f64, usize) {
+        (10f64.powf(p[0]), width_of(p[1], self.width_min, self.width_max))
+    }
+}
+
+/// One trial of the tuner: `base` with learning rate `lr` and every hidden layer `width` wide,
+/// trained for `epochs`, scored by the mean raw-generator error (m) on the validation part of
+/// `data` (the same split and noise as [`tune`] uses). Depends only on its arguments.
+pub fn score_trial(
+    robot: &Robot,
+    data: &Dataset,
+    base: &TrainConfig,
+    epochs: usize,
+    lr: f64,
+    width: usize,
+) -> Result<Trial> {
+    let tc = TrainConfig { epochs, lr, hidden: vec![width; base.hidden.len()], ..base.clone() };
+    tc.validate()?;
+    let (_, val) = split_for_training(data, &tc)?;
+    let m = train(robot, data, &tc, &mut |_| true)?;
+    let n = tc.val_samples.min(val.len()).max(1);
+    let e = raw_errors(&m, &val.x[..3 * n.min(val.len())], tc.seed)?;
+    Ok(Trial { lr, width, val_error: e.iter().sum::<f64>() / e.len() as f64 })
+}
+
 /// Tunes `base`'s learning rate and hidden width (all hidden layers get the same width) on
 /// `data`. Deterministic for a given seed: trial i's training depends only on its parameters.
+/// [`crate::pso::Swarm`] + [`score_trial`] give the same run step by step (the Ray Tune
+/// searcher of the Python package does exactly that).
 pub fn tune(robot: &Robot, data: &Dataset, base: &TrainConfig, cfg: &TuneConfig) -> Result<TuneResult> {
-    if cfg.epochs == 0 {
-        return Err(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() });
-    }
-    if !(cfg.lr_min > 0.0 && cfg.lr_min < cfg.lr_max && cfg.lr_max.is_finite()) {
-        return Err(Error::Config {
-            key: "lr_min".into(),
-            reason: format!("need 0 < lr_min < lr_max, got {} and {}", cfg.lr_min, cfg.lr_max),
-        });
-    }
-    if !(cfg.width_min >= 1 && cfg.width_min <= cfg.width_max) {
-        return Err(Error::Config {
-            key: "width_min".into(),
-            reason: format!("need 1 <= width_min <= width_max, got {} and {}", cfg.width_min, cfg.width_max),
-        });
-    }
+    let bounds = cfg.bounds()?;
     base.validate()?;
     data.check_robot(robot)?;
-    let (_, val) = split_for_training(data, base)?;
-    let n_layers = base.hidden.len();
-    let bounds = Bounds::new(
-        vec![cfg.lr_min.log10(), (cfg.width_min as f64).log2()],
-        vec![cfg.lr_max.log10(), (cfg.width_max as f64).log2()],
-    )?;
+    split_for_training(data, base)?;
     let trials = Mutex::new(Vec::<Trial>::new());
     let obj = BatchFn(|x: &[f64], _d: usize, out: &mut [f64]| -> Result<()> {
         let scored: Vec<Result<Trial>> = x
             .par_chunks(2)
             .map(|p| {
-                let lr = 10f64.powf(p[0]);
-                let width = width_of(p[1], cfg.width_min, cfg.width_max);
-                let tc =
-                    TrainConfig { epochs: cfg.epochs, lr, hidden: vec![width; n_layers], ..base.clone() };
-                let m = train(robot, data, &tc, &mut |_| true)?;
-                let n = tc.val_samples.min(val.len()).max(1);
-                let e = raw_errors(&m, &val.x[..3 * n.min(val.len())], tc.seed)?;
-                Ok(Trial { lr, width, val_error: e.iter().sum::<f64>() / e.len() as f64 })
+                let (lr, width) = cfg.decode(p);
+                score_trial(robot, data, base, cfg.epochs, lr, width)
             })
             .collect();
         let mut t = trials.lock().unwrap();
@@ -114,11 +151,8 @@ pub fn tune(robot: &Robot, data: &Dataset, base: &TrainConfig, cfg: &TuneConfig)
     });
     let res = minimize(&obj, &bounds, &cfg.pso, None)?;
     let trials = trials.into_inner().unwrap();
-    let best = Trial {
-        lr: 10f64.powf(res.best_x[0]),
-        width: width_of(res.best_x[1], cfg.width_min, cfg.width_max),
-        val_error: res.best_cost,
-    };
+    let (lr, width) = cfg.decode(&res.best_x);
+    let best = Trial { lr, width, val_error: res.best_cost };
     Ok(TuneResult { best, trials, history: res.history })
 }
 
