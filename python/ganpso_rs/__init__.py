@@ -11,13 +11,14 @@ Quick start::
 """
 
 from . import errors
-from .sweep import sweep
+from .sweep import sweep, tune
 from ._core import (
     Dataset,
     IkModel,
     PsoConfig,
     Robot,
     Solutions,
+    Swarm,
     TrainConfig,
     __version__,
     branch_coverage,
@@ -28,7 +29,9 @@ from ._core import (
     grmse_percent,
     pso_minimize,
     train,
-    tune,
+    tune_bounds,
+    tune_decode,
+    tune_trial,
 )
 from .errors import (
     CallbackError,
@@ -53,7 +56,11 @@ __all__ = [
     "IkModel",
     "Solutions",
     "pso_minimize",
+    "Swarm",
     "tune",
+    "tune_bounds",
+    "tune_decode",
+    "tune_trial",
     "sweep",
     "error_stats",
     "grmse_percent",

@@ -51,10 +51,19 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     robot = gp.Robot.preset(robot_name)
     data = gp.generate_dataset(robot, n_data, seed=data_seed)
     test = gp.generate_dataset(robot, n_test, seed=test_seed)
+    # A worker killed mid-write leaves its temporary file (never the target: writes are atomic).
+    for f in os.listdir(trial_dir):
+        if f.startswith(".") and ".tmp" in f:
+            os.remove(os.path.join(trial_dir, f))
+    ck = os.path.join(trial_dir, "checkpoint.safetensors")
+    resumed_from = 0
+    if os.path.exists(ck):  # an earlier attempt died mid-training
+        try:
+            resumed_from = len(gp.IkModel.load(ck).history["val_error"])
+        except gp.GanpsoError:
+            resumed_from = 0  # train() reports an unusable checkpoint itself
     t0 = time.perf_counter()
-    model = gp.train(robot, data, tc, progress=False,
-                     checkpoint=os.path.join(trial_dir, "checkpoint.safetensors"),
-                     checkpoint_every=checkpoint_every)
+    model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every)
     wall = time.perf_counter() - t0
     model.save(os.path.join(trial_dir, "model.safetensors"))
     ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
@@ -70,6 +79,7 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
         "coverage": ev["refined"].get("branch_coverage"),
         "unflagged_collisions": ev["refined"]["unflagged_collisions"],
         "rayon_threads": os.environ.get("RAYON_NUM_THREADS"),
+        "resumed_from_epoch": resumed_from,
     }
     analysis.write_json(metrics_path, res)
     return res
@@ -104,15 +114,7 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
             import ray
         except ImportError as e:
             raise ImportError('backend="ray" needs Ray: pip install "ganpso_rs[ray]" (or pip install ray)') from e
-        if address and address not in ("auto", "local") and not address.startswith("ray://"):
-            _check_reachable(gp, address)
-        started = False
-        if not ray.is_initialized():
-            try:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False)
-            except Exception as e:  # ConnectionError and friends
-                raise gp.GanpsoError(f"cannot reach the Ray cluster at {address!r}: {e}") from e
-            started = True
+        started = _connect(ray, address)
         try:
             task = ray.remote(num_cpus=cpus_per_trial, max_retries=max_retries,
                               runtime_env={"env_vars": {"RAYON_NUM_THREADS": str(cpus_per_trial)}})(_run_trial)
@@ -125,6 +127,22 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
     analysis.write_json(os.path.join(out_dir, "summary.json"), rows)
     analysis.write_text(os.path.join(out_dir, "summary.md"), summary_table(rows))
     return rows
+
+
+def _connect(ray, address: Optional[str]) -> bool:
+    """Connects to (or starts) Ray unless already connected; True if this call started it.
+    A host:port that does not answer fails fast with GanpsoError instead of Ray's long retries."""
+    import ganpso_rs as gp
+
+    if ray.is_initialized():
+        return False
+    if address and address not in ("auto", "local") and not address.startswith("ray://"):
+        _check_reachable(gp, address)
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    except Exception as e:  # ConnectionError and friends
+        raise gp.GanpsoError(f"cannot reach the Ray cluster at {address!r}: {e}") from e
+    return True
 
 
 def _check_reachable(gp, address: str, timeout: float = 2.0) -> None:
@@ -153,3 +171,30 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
             f"{r['raw_grmse_percent']:.3f} | {r['refined_grmse_percent']:.2e} | {'' if cov is None else f'{cov:.3f}'} |"
         )
     return head + "\n".join(body) + "\n"
+
+
+def tune(robot, dataset, config=None, particles: int = 8, iterations: int = 4, epochs: int = 20,
+         lr_min: float = 1e-4, lr_max: float = 1e-2, width_min: int = 16, width_max: int = 256,
+         seed: int = 0, backend: str = "local", **ray_options) -> dict[str, Any]:
+    """The paper's Algorithm 2: tunes the learning rate and hidden width of ``config`` by a
+    swarm whose particles are short trainings. Returns a dict: best {lr, width, val_error (m)},
+    trials (in evaluation order), history (best per iteration).
+
+    ``backend="local"`` trains the particles of an iteration in parallel on this machine
+    (rayon, GIL released). ``backend="ray"`` runs each training as a Ray Tune trial with the
+    project's swarm as the Tune searcher (:mod:`ganpso_rs.ray_tune`); same seed → same result.
+    ``ray_options`` (Ray only): address, cpus_per_trial, storage_path, name, max_failures, resume.
+    """
+    import ganpso_rs as gp
+
+    common = dict(particles=particles, iterations=iterations, epochs=epochs, lr_min=lr_min, lr_max=lr_max,
+                  width_min=width_min, width_max=width_max, seed=seed)
+    if backend == "local":
+        if ray_options:
+            raise gp.InvalidValueError(f"tune: options {sorted(ray_options)} apply only to backend=\"ray\"")
+        return gp._core.tune(robot, dataset, config, **common)
+    if backend == "ray":
+        from .ray_tune import tune_on_ray
+
+        return tune_on_ray(robot, dataset, config, **common, **ray_options)
+    raise gp.InvalidValueError(f'backend: unknown backend {backend!r}; valid: "local", "ray"')

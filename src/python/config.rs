@@ -168,6 +168,20 @@ impl PyTrainConfig {
     fn __repr__(&self) -> String {
         format!("TrainConfig({})", serde_json::to_string(&self.inner).unwrap_or_default())
     }
+    /// Rebuilds a config from its JSON (used by pickle).
+    #[staticmethod]
+    fn _from_json(s: &str) -> PyResult<Self> {
+        let inner: TrainConfig = serde_json::from_str(s).map_err(|e| {
+            to_pyerr(crate::Error::Config { key: "TrainConfig JSON".into(), reason: e.to_string() })
+        })?;
+        inner.validate().py()?;
+        Ok(PyTrainConfig { inner })
+    }
+    /// Pickle support (configs travel to Ray workers).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let f = py.get_type::<Self>().getattr("_from_json")?;
+        Ok((f, (serde_json::to_string(&self.inner).unwrap_or_default(),)))
+    }
     fn __eq__(&self, other: &Self) -> bool {
         self.inner == other.inner
     }
@@ -207,6 +221,20 @@ impl PyPsoConfig {
     }
     fn __repr__(&self) -> String {
         format!("PsoConfig({})", serde_json::to_string(&self.inner).unwrap_or_default())
+    }
+    /// Rebuilds a config from its JSON (used by pickle).
+    #[staticmethod]
+    fn _from_json(s: &str) -> PyResult<Self> {
+        let inner: PsoConfig = serde_json::from_str(s).map_err(|e| {
+            to_pyerr(crate::Error::Config { key: "PsoConfig JSON".into(), reason: e.to_string() })
+        })?;
+        inner.validate().py()?;
+        Ok(PyPsoConfig { inner })
+    }
+    /// Pickle support (configs travel to Ray workers).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let f = py.get_type::<Self>().getattr("_from_json")?;
+        Ok((f, (serde_json::to_string(&self.inner).unwrap_or_default(),)))
     }
     fn __eq__(&self, other: &Self) -> bool {
         self.inner == other.inner

@@ -62,6 +62,39 @@ impl PyDataset {
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         Ok(PyDataset { inner: py.detach(|| Dataset::load(&path)).py()? })
     }
+    /// Rebuilds a dataset from its parts (used by pickle).
+    #[staticmethod]
+    fn _from_parts(
+        robot: String,
+        q: &Bound<'_, PyAny>,
+        x: &Bound<'_, PyAny>,
+        dof: usize,
+        seed: u64,
+        collision_free: bool,
+    ) -> PyResult<Self> {
+        let (q, n) = super::conv::rows(q, "q", dof)?;
+        let (x, nx) = super::conv::rows(x, "x", 3)?;
+        if n != nx {
+            return Err(super::errors::to_pyerr(crate::Error::shape(
+                "x",
+                format!("({n}, 3) to match q"),
+                format!("({nx}, 3)"),
+            )));
+        }
+        crate::error::ensure_finite("q", &q).py()?;
+        crate::error::ensure_finite("x", &x).py()?;
+        Ok(PyDataset { inner: Dataset { robot, dof, q, x, seed, collision_free } })
+    }
+    /// Pickle support (datasets travel to Ray workers with their seed and robot name).
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (String, Bound<'py, PyAny>, Bound<'py, PyAny>, usize, u64, bool))> {
+        let f = py.get_type::<Self>().getattr("_from_parts")?;
+        let d = &self.inner;
+        Ok((f, (d.robot.clone(), self.q(py)?, self.x(py)?, d.dof, d.seed, d.collision_free)))
+    }
     fn __repr__(&self) -> String {
         format!("Dataset(robot={:?}, n={}, dof={})", self.inner.robot, self.inner.len(), self.inner.dof)
     }

@@ -24,6 +24,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gan::train, m)?)?;
     m.add_function(wrap_pyfunction!(pso::pso_minimize, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune, m)?)?;
+    m.add_class::<pso::PySwarm>()?;
+    m.add_function(wrap_pyfunction!(pso::tune_bounds, m)?)?;
+    m.add_function(wrap_pyfunction!(pso::tune_decode, m)?)?;
+    m.add_function(wrap_pyfunction!(pso::tune_trial, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::error_stats, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::grmse_percent, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;

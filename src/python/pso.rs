@@ -4,7 +4,7 @@
 use super::config::PyPsoConfig;
 use super::conv::{as_f64, to_array};
 use super::errors::{to_pyerr, IntoPy};
-use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig};
+use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm, TuneConfig};
 use crate::Error;
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -59,25 +59,8 @@ pub fn pso_minimize<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let bounds = bounds_of(bounds)?;
     let d = bounds.dim();
-    let base = config.map(|c| c.inner.clone()).unwrap_or_default();
-    let cfg: PsoConfig = match kwargs {
-        Some(kw) if !kw.is_empty() => {
-            let c = Bound::new(py, PyPsoConfig { inner: base })?;
-            c.call_method("replace", (), Some(kw))?.extract::<PyPsoConfig>()?.inner
-        }
-        _ => base,
-    };
-    let init: Option<Vec<f64>> = match init {
-        Some(i) if !i.is_none() => {
-            let a = as_f64(i, "init")?;
-            let v = a.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-            if v.len() % d != 0 {
-                return Err(to_pyerr(Error::shape("init", format!("(k, {d})"), format!("{:?}", a.shape()))));
-            }
-            Some(v)
-        }
-        _ => None,
-    };
+    let cfg = pso_config(py, config, kwargs)?;
+    let init = init_rows(init, d)?;
     let res = if let Ok(name) = f.extract::<String>() {
         let obj = Builtin::from_name(&name).py()?;
         py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref())).py()?
@@ -125,14 +108,150 @@ pub fn pso_minimize<'py>(
         }
         r.py()?
     };
+    result_dict(py, &res)
+}
+
+/// A swarm result as the dict `pso_minimize` returns.
+fn result_dict<'py>(py: Python<'py>, res: &PsoResult) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
-    out.set_item("x", to_array(py, res.best_x.clone(), &[d])?)?;
+    out.set_item("x", to_array(py, res.best_x.clone(), &[res.best_x.len()])?)?;
     out.set_item("cost", res.best_cost)?;
     out.set_item("history", to_array(py, res.history.clone(), &[res.history.len()])?)?;
     out.set_item("iterations", res.iterations)?;
     out.set_item("evaluations", res.evaluations)?;
     out.set_item("converged", res.converged)?;
     Ok(out)
+}
+
+/// `config` with `kwargs` applied (PsoConfig fields).
+fn pso_config(
+    py: Python<'_>,
+    config: Option<&PyPsoConfig>,
+    kwargs: Option<&Bound<'_, PyDict>>,
+) -> PyResult<PsoConfig> {
+    let base = config.map(|c| c.inner.clone()).unwrap_or_default();
+    match kwargs {
+        Some(kw) if !kw.is_empty() => {
+            let c = Bound::new(py, PyPsoConfig { inner: base })?;
+            Ok(c.call_method("replace", (), Some(kw))?.extract::<PyPsoConfig>()?.inner)
+        }
+        _ => Ok(base),
+    }
+}
+
+/// Optional k×d seed positions.
+fn init_rows(init: Option<&Bound<'_, PyAny>>, d: usize) -> PyResult<Option<Vec<f64>>> {
+    match init {
+        Some(i) if !i.is_none() => {
+            let a = as_f64(i, "init")?;
+            let v = a.readonly().as_slice().map_err(PyErr::from)?.to_vec();
+            if v.len() % d != 0 {
+                return Err(to_pyerr(Error::shape("init", format!("(k, {d})"), format!("{:?}", a.shape()))));
+            }
+            Ok(Some(v))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// A particle swarm driven from outside, one batch at a time: `ask()` gives the positions
+/// (P, d) to score (None once finished), `tell(costs)` takes their costs (P,) and moves the
+/// swarm on. Scoring every batch gives exactly `pso_minimize`'s run for `swarm_index=0`
+/// (same seed → same positions). Picklable (`to_json` / `Swarm.from_json`), so a search can
+/// stop and resume elsewhere — the Ray Tune searcher (`ganpso_rs.ray_tune`) is built on it.
+///
+///     >>> import ganpso_rs as gp, numpy as np
+///     >>> s = gp.Swarm(([-5.0, -5.0], [5.0, 5.0]), particles=10, iterations=50, seed=1)
+///     >>> while (x := s.ask()) is not None:
+///     ...     s.tell((x ** 2).sum(axis=1))
+///     >>> r = s.result()
+///     >>> bool(r["cost"] < 1e-3), r["iterations"]
+///     (True, 50)
+#[pyclass(name = "Swarm", module = "ganpso_rs._core")]
+pub struct PySwarm {
+    inner: Swarm,
+}
+
+#[pymethods]
+impl PySwarm {
+    #[new]
+    #[pyo3(signature = (bounds, config=None, init=None, swarm_index=0, **kwargs))]
+    fn new(
+        py: Python<'_>,
+        bounds: &Bound<'_, PyAny>,
+        config: Option<&PyPsoConfig>,
+        init: Option<&Bound<'_, PyAny>>,
+        swarm_index: u64,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let bounds = bounds_of(bounds)?;
+        let init = init_rows(init, bounds.dim())?;
+        let cfg = pso_config(py, config, kwargs)?;
+        Ok(PySwarm { inner: Swarm::new(bounds, cfg, init.as_deref(), swarm_index).py()? })
+    }
+    /// The positions (P, d) awaiting costs, or None once the run is finished.
+    fn ask<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let (p, d) = (self.inner.particles(), self.inner.dim());
+        self.inner.ask().map(|x| to_array(py, x.to_vec(), &[p, d])).transpose()
+    }
+    /// Costs (P,) of the positions last asked for (NaN counts as +inf).
+    fn tell(&mut self, costs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let c = as_f64(costs, "costs")?;
+        if c.ndim() != 1 {
+            return Err(to_pyerr(Error::shape(
+                "costs",
+                format!("({},)", self.inner.particles()),
+                format!("{:?}", c.shape()),
+            )));
+        }
+        let v = c.readonly().as_slice().map_err(PyErr::from)?.to_vec();
+        self.inner.tell(&v).py()
+    }
+    /// Index of the batch `ask()` returns: 0 = initial positions, t = after t updates.
+    #[getter]
+    fn iteration(&self) -> usize {
+        self.inner.iteration()
+    }
+    #[getter]
+    fn finished(&self) -> bool {
+        self.inner.is_finished()
+    }
+    #[getter]
+    fn particles(&self) -> usize {
+        self.inner.particles()
+    }
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    #[getter]
+    fn config(&self) -> PyPsoConfig {
+        PyPsoConfig { inner: self.inner.config().clone() }
+    }
+    /// The best so far as `pso_minimize`'s dict (None before the first tell).
+    fn result<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner.result().map(|r| result_dict(py, &r)).transpose()
+    }
+    /// The whole state as JSON (+inf costs as null).
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+    #[staticmethod]
+    fn from_json(s: &str) -> PyResult<Self> {
+        Ok(PySwarm { inner: Swarm::from_json(s).py()? })
+    }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        Ok((py.get_type::<Self>().getattr("from_json")?, (self.inner.to_json(),)))
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Swarm(particles={}, dim={}, iteration={}, finished={})",
+            self.inner.particles(),
+            self.inner.dim(),
+            self.inner.iteration(),
+            self.inner.is_finished()
+        )
+    }
 }
 
 /// The paper's Algorithm 2: tunes the learning rate and hidden width of `config` by a swarm
@@ -179,4 +298,75 @@ pub fn tune<'py>(
     out.set_item("trials", trials)?;
     out.set_item("history", to_array(py, res.history.clone(), &[res.history.len()])?)?;
     Ok(out)
+}
+
+fn tune_space(lr_min: f64, lr_max: f64, width_min: usize, width_max: usize) -> TuneConfig {
+    TuneConfig { lr_min, lr_max, width_min, width_max, ..TuneConfig::default() }
+}
+
+/// The tuner's search box: ((log10 lr_min, log2 width_min), (log10 lr_max, log2 width_max)).
+#[pyfunction]
+#[pyo3(signature = (lr_min=1e-4, lr_max=1e-2, width_min=16, width_max=256))]
+pub fn tune_bounds(
+    lr_min: f64,
+    lr_max: f64,
+    width_min: usize,
+    width_max: usize,
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let b = tune_space(lr_min, lr_max, width_min, width_max).bounds().py()?;
+    Ok((b.lower().to_vec(), b.upper().to_vec()))
+}
+
+/// A tuner particle's position (log10 lr, log2 width) as (lr, width), exactly as `tune` reads it.
+#[pyfunction]
+#[pyo3(signature = (position, lr_min=1e-4, lr_max=1e-2, width_min=16, width_max=256))]
+pub fn tune_decode(
+    position: &Bound<'_, PyAny>,
+    lr_min: f64,
+    lr_max: f64,
+    width_min: usize,
+    width_max: usize,
+) -> PyResult<(f64, usize)> {
+    let p = super::conv::exact(position, "position", &[2])?;
+    let space = tune_space(lr_min, lr_max, width_min, width_max);
+    space.validate().py()?;
+    Ok(space.decode(&p))
+}
+
+/// One tuner trial: `config` with learning rate `lr` and hidden width `width`, trained for
+/// `epochs` on `dataset`; returns the mean raw validation error (m) — the fitness `tune`
+/// gives that particle. GIL released; `threads`: size of the rayon pool it trains in
+/// (None = the global pool; the result does not depend on it).
+#[pyfunction]
+#[pyo3(signature = (robot, dataset, config, lr, width, epochs, threads=None))]
+pub fn tune_trial(
+    py: Python<'_>,
+    robot: &super::robot::PyRobot,
+    dataset: &super::dataset::PyDataset,
+    config: Option<&super::config::PyTrainConfig>,
+    lr: f64,
+    width: usize,
+    epochs: usize,
+    threads: Option<usize>,
+) -> PyResult<f64> {
+    let base = config.map(|c| c.inner.clone()).unwrap_or_default();
+    let (r, d) = (&robot.inner, &dataset.inner);
+    if epochs == 0 {
+        return Err(to_pyerr(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() }));
+    }
+    d.check_robot(r).py()?;
+    let run = || crate::pso::score_trial(r, d, &base, epochs, lr, width);
+    let t = match threads {
+        None => py.detach(run),
+        Some(0) => return Err(to_pyerr(Error::invalid("threads", "must be >= 1, got 0"))),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| to_pyerr(Error::invalid("threads", e.to_string())))?;
+            py.detach(|| pool.install(run))
+        }
+    }
+    .py()?;
+    Ok(t.val_error)
 }

@@ -400,6 +400,20 @@ impl PyRobot {
         self.inner.collision().obstacles().iter().map(|o| o.name.clone()).collect()
     }
 
+    /// Rebuilds a robot from its JSON description (used by pickle).
+    #[staticmethod]
+    fn _from_json(s: &str) -> PyResult<Self> {
+        let spec: k::RobotSpec = serde_json::from_str(s)
+            .map_err(|e| to_pyerr(Error::Config { key: "Robot JSON".into(), reason: e.to_string() }))?;
+        Ok(PyRobot { inner: k::Robot::from_spec(&spec).py()? })
+    }
+    /// Pickle support: the full description (DH, limits, base/tool, collision model,
+    /// obstacles) as JSON, so robots travel to Ray workers unchanged.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let f = py.get_type::<Self>().getattr("_from_json")?;
+        Ok((f, (serde_json::to_string(&self.inner.spec()).unwrap_or_default(),)))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Robot({:?}, dof={}, convention={:?})",

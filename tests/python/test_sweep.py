@@ -1,5 +1,6 @@
 import json
 import os
+import sys
 
 import pytest
 
@@ -60,12 +61,13 @@ def test_sweep_bad_input(tmp_path):
         gp.sweep([{"name": "a"}, {"name": "a"}], str(tmp_path))
 
 
-def test_ray_backend_missing_or_unreachable(tmp_path):
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        with pytest.raises(ImportError, match="pip install"):
-            gp.sweep([{"epochs": 1}], str(tmp_path), backend="ray")
-        return
-    with pytest.raises(gp.GanpsoError, match="cannot reach"):
-        gp.sweep([{"epochs": 1}], str(tmp_path), backend="ray", address="127.0.0.1:1")
+def test_ray_backend_without_ray_says_how_to_install(tmp_path, monkeypatch):
+    # None in sys.modules makes "import ray" fail as if Ray were not installed.
+    for m in ("ray", "ray.tune", "ray.tune.search"):
+        monkeypatch.setitem(sys.modules, m, None)
+    with pytest.raises(ImportError, match="pip install"):
+        gp.sweep([{"epochs": 1}], str(tmp_path), backend="ray")
+    robot = gp.Robot.preset("paper-arm")
+    data = gp.generate_dataset(robot, 300, seed=0)
+    with pytest.raises(ImportError, match=r"ganpso_rs\[ray\]"):
+        gp.tune(robot, data, backend="ray")

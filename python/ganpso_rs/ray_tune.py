@@ -1,0 +1,290 @@
+"""The paper's Algorithm 2 on Ray Tune: the project's particle swarm as a Tune searcher.
+
+Each particle of each swarm iteration becomes one Tune trial (a short training); the
+validation error it reports is the particle's fitness. When every trial of an iteration has
+reported, the swarm moves (the Rust :class:`ganpso_rs.Swarm`, ask/tell) and the next
+iteration's trials are suggested. Tune does the scheduling over the cluster, the retries of
+failed trials, the logging and the resumption of an interrupted run; the searcher's whole
+state (the swarm included) is saved with the experiment.
+
+Because the swarm only moves once a whole iteration is scored, and trial i's training
+depends only on its parameters, the result equals :func:`ganpso_rs.tune` (the local,
+rayon-parallel tuner) for the same seed — whatever order the trials finish in.
+
+Needs ``pip install "ganpso_rs[ray]"`` (Ray with Tune)::
+
+    import ganpso_rs as gp
+    robot = gp.Robot.preset("paper-arm")
+    data = gp.generate_dataset(robot, 1200, seed=0)
+    res = gp.tune(robot, data, gp.TrainConfig(mode="gan"), particles=4, iterations=2,
+                  epochs=5, backend="ray", storage_path="/tmp/ray-results")
+    res["best"]          # {"lr": ..., "width": ..., "val_error": ...}, as backend="local"
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["PsoSearch", "tune_on_ray", "assigned_cpus"]
+
+
+def _import_ray():
+    try:
+        import ray
+        from ray import tune
+        from ray.tune.search import Searcher
+    except ImportError as e:
+        raise ImportError(
+            'backend="ray" needs Ray with Tune: pip install "ganpso_rs[ray]" (or pip install "ray[tune]")'
+        ) from e
+    return ray, tune, Searcher
+
+
+def assigned_cpus(default: int = 1) -> int:
+    """CPUs Ray assigned to the current task or trial (``default`` outside Ray)."""
+    try:
+        import ray
+
+        if ray.is_initialized():
+            cpu = ray.get_runtime_context().get_assigned_resources().get("CPU")
+            if cpu:
+                return max(1, int(math.floor(cpu)))
+    except Exception:  # not inside a Ray worker
+        pass
+    return default
+
+
+def _searcher_base():
+    return _import_ray()[2]
+
+
+class _PsoSearchImpl:
+    """Mixin holding the searcher logic; combined with Tune's ``Searcher`` at first use so that
+    importing this module does not import Ray."""
+
+    def __init__(self, bounds, decode: Callable[[np.ndarray], dict], *, metric: Optional[str] = None,
+                 mode: Optional[str] = None, config: Optional[_core.PsoConfig] = None,
+                 swarm_index: int = 0, **pso_kwargs):
+        super().__init__(metric=metric, mode=mode)
+        self._swarm = _core.Swarm(bounds, config, swarm_index=swarm_index, **pso_kwargs)
+        self._decode = decode
+        self._batch: Optional[np.ndarray] = None  # positions of the iteration being run
+        self._costs: list[Optional[float]] = []
+        self._next = 0  # next particle of the batch to hand out
+        self._live: dict[str, tuple[int, int]] = {}  # trial id -> (iteration, particle)
+        self.trials: list[dict[str, Any]] = []  # every scored trial, in (iteration, particle) order
+
+    # -- Tune's interface -------------------------------------------------------------------
+    def set_search_properties(self, metric, mode, config, **spec):
+        if metric and not self._metric:
+            self._metric = metric
+        if mode and not self._mode:
+            self._mode = mode
+        return True
+
+    def suggest(self, trial_id: str):
+        if self._swarm.finished:
+            return self.FINISHED
+        if self._batch is None:
+            self._batch = self._swarm.ask()
+            self._costs = [None] * self._swarm.particles
+            self._next = 0
+        if self._next >= len(self._costs):
+            return None  # the rest of this iteration is still running
+        i = self._next
+        self._next += 1
+        it = self._swarm.iteration
+        self._live[trial_id] = (it, i)
+        cfg = dict(self._decode(self._batch[i]))
+        cfg.update({"pso_iteration": it, "pso_particle": i})
+        return cfg
+
+    def on_trial_complete(self, trial_id: str, result: Optional[dict] = None, error: bool = False):
+        where = self._live.pop(trial_id, None)
+        if where is None or self._batch is None or where[0] != self._swarm.iteration:
+            return
+        it, i = where
+        cost = math.inf
+        if not error and result and self._metric in result:
+            v = float(result[self._metric])
+            cost = -v if self._mode == "max" else v
+        if not math.isfinite(cost):
+            cost = math.inf
+        self._costs[i] = cost
+        self.trials.append({"iteration": it, "particle": i, "position": self._batch[i].tolist(),
+                            "cost": cost, **({k: result[k] for k in ("lr", "width") if result and k in result})})
+        if all(c is not None for c in self._costs):
+            self._swarm.tell(np.array(self._costs, dtype=float))
+            self._batch = None
+
+    # -- Results ----------------------------------------------------------------------------
+    def result(self) -> Optional[dict]:
+        """The swarm's best so far (as ``pso_minimize``'s dict), None before the first iteration."""
+        return self._swarm.result()
+
+    @property
+    def swarm(self) -> _core.Swarm:
+        return self._swarm
+
+    # -- Saving: Tune calls these with the experiment's checkpoints --------------------------
+    def get_state(self) -> dict:
+        return {"swarm": self._swarm.to_json(), "batch": self._batch, "costs": self._costs,
+                "next": self._next, "live": self._live, "trials": self.trials,
+                "metric": self._metric, "mode": self._mode}
+
+    def set_state(self, state: dict) -> None:
+        self._swarm = _core.Swarm.from_json(state["swarm"])
+        self._batch, self._costs, self._next = state["batch"], state["costs"], state["next"]
+        self._live, self.trials = state["live"], state["trials"]
+        self._metric, self._mode = state["metric"], state["mode"]
+
+    def save(self, checkpoint_path: str) -> None:
+        tmp = f"{checkpoint_path}.tmp{os.getpid()}"
+        with open(tmp, "wb") as f:
+            pickle.dump({"state": self.get_state(), "decode": self._decode}, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, checkpoint_path)
+
+    def restore(self, checkpoint_path: str) -> None:
+        with open(checkpoint_path, "rb") as f:
+            saved = pickle.load(f)
+        self._decode = saved["decode"]
+        self.set_state(saved["state"])
+
+
+_CLASS = None
+
+
+def _search_class():
+    global _CLASS
+    if _CLASS is None:
+        _CLASS = type("PsoSearch", (_PsoSearchImpl, _searcher_base()), {"__module__": __name__})
+    return _CLASS
+
+
+def PsoSearch(bounds, decode: Callable[[np.ndarray], dict], *, metric: Optional[str] = None,
+              mode: Optional[str] = None, config: Optional[_core.PsoConfig] = None,
+              swarm_index: int = 0, **pso_kwargs):
+    """A Ray Tune searcher driven by the project's particle swarm.
+
+    ``bounds``: the box, (lower, upper) or (d, 2). ``decode(position) -> dict``: a particle's
+    position as the trial's config (must be picklable; a module-level function). ``config`` /
+    keyword arguments: the swarm (:class:`ganpso_rs.PsoConfig` fields: particles, iterations,
+    inertia, c_p, c_g, ..., seed). Trials that fail or do not report ``metric`` count as +inf.
+    Every trial config also carries ``pso_iteration`` and ``pso_particle``. Use it with
+    ``num_samples`` ≥ particles × (iterations + 1); it signals FINISHED when the swarm is done.
+    """
+    return _search_class()(bounds, decode, metric=metric, mode=mode, config=config,
+                           swarm_index=swarm_index, **pso_kwargs)
+
+
+class _TunerDecode:
+    """Position (log10 lr, log2 width) → {"lr", "width"}, exactly as ``ganpso_rs.tune`` reads it."""
+
+    def __init__(self, lr_min: float, lr_max: float, width_min: int, width_max: int):
+        self.space = (lr_min, lr_max, width_min, width_max)
+
+    def __call__(self, position) -> dict:
+        lr, width = _core.tune_decode(np.asarray(position, dtype=float), *self.space)
+        return {"lr": lr, "width": width}
+
+
+def _trainable(config: dict, robot=None, dataset=None, base=None, epochs: int = 20) -> None:
+    """One tuner trial inside a Ray worker: trains with the CPUs Ray gave it (GIL released)."""
+    from ray import tune
+
+    err = _core.tune_trial(robot, dataset, base, config["lr"], config["width"], epochs,
+                           threads=assigned_cpus())
+    tune.report({"val_error": err, "lr": config["lr"], "width": config["width"]})
+
+
+def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_core.TrainConfig] = None,
+                particles: int = 8, iterations: int = 4, epochs: int = 20, lr_min: float = 1e-4,
+                lr_max: float = 1e-2, width_min: int = 16, width_max: int = 256, seed: int = 0,
+                address: Optional[str] = None, cpus_per_trial: int = 1, storage_path: Optional[str] = None,
+                name: str = "ganpso-tune", max_failures: int = 2, resume: bool = True) -> dict:
+    """Algorithm 2 with each training a Ray Tune trial; returns ``ganpso_rs.tune``'s dict (best,
+    trials, history) plus ``path`` (the Tune experiment directory) and ``failed`` (trials that
+    errored after their retries; they count as +inf). With ``resume`` (default), an
+    interrupted experiment of the same ``name`` under ``storage_path`` is restored and
+    finished instead of started again."""
+    from . import errors
+    from .sweep import _connect
+
+    ray, tune, _ = _import_ray()
+    space = _TunerDecode(lr_min, lr_max, width_min, width_max)
+    bounds = _core.tune_bounds(lr_min, lr_max, width_min, width_max)  # typed errors for bad ranges
+    pso = _core.PsoConfig(particles=particles, iterations=iterations, seed=seed)
+    if epochs < 1:
+        raise errors.ConfigError(f"epochs: must be >= 1, got {epochs}")
+    base = config if config is not None else _core.TrainConfig()
+    started = _connect(ray, address)
+    try:
+        storage = os.path.abspath(storage_path or os.path.join(os.path.expanduser("~"), "ray_results"))
+        path = os.path.join(storage, name)
+        trainable = tune.with_resources(
+            tune.with_parameters(_trainable, robot=robot, dataset=dataset, base=base, epochs=epochs),
+            {"cpu": cpus_per_trial},
+        )
+        if resume and tune.Tuner.can_restore(path):
+            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
+        else:
+            searcher = PsoSearch(bounds, space, metric="val_error", mode="min", config=pso)
+            tuner = tune.Tuner(
+                trainable,
+                tune_config=tune.TuneConfig(search_alg=searcher, num_samples=particles * (iterations + 1),
+                                            metric="val_error", mode="min"),
+                run_config=tune.RunConfig(name=name, storage_path=storage, verbose=0,
+                                          failure_config=tune.FailureConfig(max_failures=max_failures)),
+            )
+        grid = tuner.fit()
+    finally:
+        if started:
+            ray.shutdown()
+    return _replay(grid, bounds, pso, space, path)
+
+
+def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) -> dict:
+    """The tuning result from Tune's trial results alone: the swarm is replayed with the
+    reported costs (each iteration's positions are checked against the trials' configs)."""
+    from . import errors
+
+    by = {}
+    failed = []
+    for r in grid:
+        c = r.config or {}
+        if "pso_iteration" not in c:
+            continue
+        cost = math.inf
+        if r.error is None and r.metrics and "val_error" in r.metrics:
+            cost = float(r.metrics["val_error"])
+        else:
+            failed.append({"iteration": c["pso_iteration"], "particle": c["pso_particle"], "error": str(r.error)})
+        by[(c["pso_iteration"], c["pso_particle"])] = (c, cost)
+    swarm = _core.Swarm(bounds, pso)
+    trials = []
+    while (x := swarm.ask()) is not None:
+        it = swarm.iteration
+        costs = []
+        for i, pos in enumerate(x):
+            if (it, i) not in by:
+                raise errors.GanpsoError(f"tuning on Ray: iteration {it}, particle {i} has no trial in {path}")
+            c, cost = by[(it, i)]
+            want = space(pos)
+            if (c["lr"], c["width"]) != (want["lr"], want["width"]):
+                raise errors.GanpsoError(f"tuning on Ray: trial config {c} does not match the swarm's {want}")
+            costs.append(cost if math.isfinite(cost) else math.inf)
+            trials.append({"lr": want["lr"], "width": want["width"], "val_error": cost})
+        swarm.tell(np.array(costs))
+    res = swarm.result()
+    best = space(res["x"])
+    return {"best": {**best, "val_error": res["cost"]}, "trials": trials, "history": res["history"],
+            "path": path, "failed": failed}
