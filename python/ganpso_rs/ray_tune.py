@@ -201,9 +201,9 @@ def _trainable(config: dict, robot=None, dataset=None, base=None, epochs: int = 
     """One tuner trial inside a Ray worker: trains with the CPUs Ray gave it (GIL released)."""
     from ray import tune
 
-    err = _core.tune_trial(robot, dataset, base, config["lr"], config["width"], epochs,
-                           threads=assigned_cpus())
-    tune.report({"val_error": err, "lr": config["lr"], "width": config["width"]})
+    threads = assigned_cpus()
+    err = _core.tune_trial(robot, dataset, base, config["lr"], config["width"], epochs, threads=threads)
+    tune.report({"val_error": err, "lr": config["lr"], "width": config["width"], "threads": threads})
 
 
 def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_core.TrainConfig] = None,
@@ -241,7 +241,7 @@ def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_co
             tuner = tune.Tuner(
                 trainable,
                 tune_config=tune.TuneConfig(search_alg=searcher, num_samples=particles * (iterations + 1),
-                                            metric="val_error", mode="min"),
+                                            metric="val_error", mode="min", reuse_actors=True),
                 run_config=tune.RunConfig(name=name, storage_path=storage, verbose=0,
                                           failure_config=tune.FailureConfig(max_failures=max_failures)),
             )

@@ -78,7 +78,7 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
         "refined_grmse_percent": ev["refined"]["grmse_percent"],
         "coverage": ev["refined"].get("branch_coverage"),
         "unflagged_collisions": ev["refined"]["unflagged_collisions"],
-        "rayon_threads": os.environ.get("RAYON_NUM_THREADS"),
+        "rayon_threads": gp.num_threads(),
         "resumed_from_epoch": resumed_from,
     }
     analysis.write_json(metrics_path, res)

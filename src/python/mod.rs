@@ -11,6 +11,13 @@ mod robot;
 
 use pyo3::prelude::*;
 
+/// Threads of the pool ganpso_rs computes on (rayon's global pool: all cores unless
+/// RAYON_NUM_THREADS is set before the first parallel call, as the Ray backends do).
+#[pyfunction]
+fn num_threads() -> usize {
+    rayon::current_num_threads()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -25,6 +32,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pso::pso_minimize, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune, m)?)?;
     m.add_class::<pso::PySwarm>()?;
+    m.add_function(wrap_pyfunction!(num_threads, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_decode, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_trial, m)?)?;

@@ -72,7 +72,8 @@ def test_ray_sweep_equals_local_and_reports_bad_configs(cluster, tmp_path):
         if a["status"] != "done":
             assert "epochs" in b["error"]
             continue
-        assert b["rayon_threads"] == "1"  # the task's CPU allotment
+        assert b["rayon_threads"] == 1  # the task's CPU allotment (the local run uses every core)
+        assert a["rayon_threads"] == gp.num_threads()
         for k in ("epochs", "val_error_mm", "raw_grmse_percent", "refined_grmse_percent", "coverage"):
             assert a[k] == b[k], k
         np.testing.assert_array_equal(_model_outputs(tmp_path / "local" / a["name"] / "model.safetensors", x),

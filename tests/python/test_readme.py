@@ -19,3 +19,9 @@ def test_docstring_examples():
 
     failures, tried = doctest.testmod(ganpso_rs, verbose=False)
     assert tried > 0 and failures == 0
+    # The native classes' docstrings (their __module__ is ganpso_rs._core, which testmod skips).
+    runner = doctest.DocTestRunner()
+    for t in doctest.DocTestFinder().find(ganpso_rs.Swarm, "Swarm", globs={}):
+        runner.run(t)
+    r = runner.summarize(verbose=False)
+    assert r.attempted > 0 and r.failed == 0
