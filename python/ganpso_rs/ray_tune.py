@@ -276,7 +276,9 @@ def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) 
         costs = []
         for i, pos in enumerate(x):
             if (it, i) not in by:
-                raise errors.GanpsoError(f"tuning on Ray: iteration {it}, particle {i} has no trial in {path}")
+                raise errors.GanpsoError(
+                    f"tuning on Ray stopped before iteration {it}, particle {i} ran ({len(by)} trials "
+                    f"in {path}; interrupted?): make the same call again to resume it")
             c, cost = by[(it, i)]
             want = space(pos)
             if (c["lr"], c["width"]) != (want["lr"], want["width"]):

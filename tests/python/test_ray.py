@@ -38,20 +38,36 @@ def _ray_cli():
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A Ray head node on 127.0.0.1 with 2 CPUs; yields its address."""
+    """A Ray head node on 127.0.0.1 with 2 CPUs, run in the foreground (`ray start --block`)
+    so that stopping it stops only this cluster; yields its address."""
     port = _free_port()
     env = {**os.environ, **RAY_ENV}
-    cmd = [_ray_cli(), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=2",
-           "--num-gpus=0", "--include-dashboard=false", "--disable-usage-stats"]
-    subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=180)
+    cmd = [_ray_cli(), "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={port}",
+           "--num-cpus=2", "--num-gpus=0", "--include-dashboard=false", "--disable-usage-stats"]
+    head = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     address = f"127.0.0.1:{port}"
     os.environ.update(RAY_ENV)
     try:
+        deadline = time.time() + 180
+        while True:
+            assert head.poll() is None, "ray start --head exited"
+            assert time.time() < deadline, "the Ray head did not come up"
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)  # wait until usable
+        ray.shutdown()
         yield address
     finally:
         if ray.is_initialized():
             ray.shutdown()
-        subprocess.run([_ray_cli(), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        head.send_signal(signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
 
 
 def _model_outputs(path, x):
@@ -186,6 +202,49 @@ def test_killed_worker_is_retried_and_no_file_is_half_written(cluster, tmp_path)
     x = data.x[:20]
     np.testing.assert_array_equal(gp.IkModel.load(out / "long" / "model.safetensors").predict(x, 2),
                                   full.predict(x, 2))
+
+
+TUNE_DRIVER = """
+import sys, ganpso_rs as gp
+robot = gp.Robot.preset("paper-arm")
+data = gp.generate_dataset(robot, 600, seed=0)
+gp.tune(robot, data, gp.TrainConfig(mode="gan", val_samples=50), particles=2, iterations=4, epochs=300,
+        seed=5, backend="ray", address=sys.argv[2], storage_path=sys.argv[1], name="t")
+"""
+
+
+def test_interrupted_tune_run_is_restored_and_gives_the_local_result(cluster, tmp_path):
+    robot = gp.Robot.preset("paper-arm")
+    data = gp.generate_dataset(robot, 600, seed=0)
+    base = gp.TrainConfig(mode="gan", val_samples=50)
+    kw = dict(particles=2, iterations=4, epochs=300, seed=5)
+    drv = subprocess.Popen([sys.executable, "-c", TUNE_DRIVER, str(tmp_path), cluster],
+                           env={**os.environ, **RAY_ENV}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    exp = tmp_path / "t"
+
+    # Ctrl-C (SIGINT) a few seconds into the run: Tune stops gracefully and saves its state.
+    deadline = time.time() + 120
+    while not (exp / "tuner.pkl").exists() and time.time() < deadline and drv.poll() is None:
+        time.sleep(0.05)
+    time.sleep(4.0)
+    assert drv.poll() is None, "the tuning finished before it could be interrupted"
+    drv.send_signal(signal.SIGINT)
+    assert drv.wait(timeout=120) != 0  # the call says it did not finish
+    first = [p for p in exp.iterdir() if p.is_dir()]
+    assert 0 < len(first) < 10, f"not interrupted mid-run: {len(first)} trials"
+    state = list(exp.glob("experiment_state*.json"))
+    assert state, "Tune wrote no experiment state before the interruption"
+    deadline = time.time() + 60
+    while _trial_pids("ImplicitFunc") and time.time() < deadline:
+        time.sleep(0.2)
+    restored = gp.tune(robot, data, base, backend="ray", address=cluster, storage_path=str(tmp_path),
+                       name="t", **kw)
+    local = gp.tune(robot, data, base, **kw)
+    assert restored["trials"] == local["trials"] and restored["best"] == local["best"]
+    assert len(restored["trials"]) == 2 * 5
+    # Restored, not restarted: a second session's state, and each trial ran under one id only.
+    assert len(list(exp.glob("experiment_state*.json"))) == 2
+    assert len([p for p in exp.iterdir() if p.is_dir()]) == 10
 
 
 DRIVER = """
