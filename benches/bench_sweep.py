@@ -52,7 +52,7 @@ def main() -> None:
     try:
         res["local_s"], rows = timed(lambda: gp.sweep(cfgs, os.path.join(root, "local"), **kw))
         res["trial_train_s_median"] = sorted(r["train_time_s"] for r in rows)[len(rows) // 2]
-        res["ray_init_s"], _ = timed(lambda: ray.init(include_dashboard=False, log_to_driver=False))
+        res["ray_init_s"], _ = timed(lambda: ray.init(address="local", include_dashboard=False, log_to_driver=False))
         cpus = int(ray.cluster_resources().get("CPU", 1))
         res["ray_cpus"] = cpus
         res["ray_seq_s"], _ = timed(lambda: gp.sweep(cfgs, os.path.join(root, "ray-seq"), backend="ray",

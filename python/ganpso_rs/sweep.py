@@ -139,7 +139,9 @@ def _connect(ray, address: Optional[str]) -> bool:
     if address and address not in ("auto", "local") and not address.startswith("ray://"):
         _check_reachable(gp, address)
     try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        # None → a private instance ("local"), never Ray's guess of a cluster started earlier on
+        # this machine (a stale /tmp/ray/ray_current_cluster would hang the call); "auto" opts in.
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
     except Exception as e:  # ConnectionError and friends
         raise gp.GanpsoError(f"cannot reach the Ray cluster at {address!r}: {e}") from e
     return True

@@ -6,6 +6,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -68,6 +69,13 @@ def cluster():
             head.wait(timeout=60)
         except subprocess.TimeoutExpired:
             head.kill()
+        # Ray remembers the last cluster started on this machine; forget this one, now gone.
+        current = os.path.join(tempfile.gettempdir(), "ray", "ray_current_cluster")
+        try:
+            if open(current).read().strip().endswith(f":{port}"):
+                os.remove(current)
+        except OSError:
+            pass
 
 
 def _model_outputs(path, x):
@@ -300,3 +308,25 @@ def test_tune_bad_input():
         gp.tune(robot, data, address="127.0.0.1:1")
     with pytest.raises(gp.ConfigError, match="lr_min"):
         gp.tune(robot, data, backend="ray", lr_min=1.0, lr_max=0.1)
+
+
+def test_default_address_starts_a_private_instance_despite_a_stale_cluster_file(tmp_path):
+    """A cluster that died without `ray stop` leaves /tmp/ray/ray_current_cluster behind; the
+    default address must not try (and hang on) it."""
+    current = os.path.join(tempfile.gettempdir(), "ray", "ray_current_cluster")
+    saved = open(current).read() if os.path.exists(current) else None
+    os.makedirs(os.path.dirname(current), exist_ok=True)
+    with open(current, "w") as f:
+        f.write(f"127.0.0.1:{_free_port()}")
+    try:
+        t0 = time.perf_counter()
+        rows = gp.sweep([{"name": "a", "epochs": 1, "mode": "gan"}], str(tmp_path), backend="ray", **SMALL)
+        assert rows[0]["status"] == "done"
+        assert time.perf_counter() - t0 < 120
+    finally:
+        if saved is None:
+            if os.path.exists(current):
+                os.remove(current)
+        else:
+            with open(current, "w") as f:
+                f.write(saved)
