@@ -24,7 +24,7 @@ import numpy as np
 
 from . import analysis
 
-__all__ = ["Run", "Schedule", "schedule", "run", "straight_motion", "MOTIONS"]
+__all__ = ["Run", "Schedule", "schedule", "run", "run_config", "sweep_configs", "straight_motion", "MOTIONS"]
 
 
 @dataclass
@@ -194,13 +194,29 @@ def straight_motion(model, start, end, n: int = 50, duration: float = 2.0, seed:
 # ----------------------------------------------------------------------------------------
 # the experiment
 
-def _train_one(gp, robot, ds, r: Run, seed: int, progress: bool):
+def run_config(r: Run, seed: int = 0) -> dict[str, Any]:
+    """The TrainConfig fields of run ``r`` (JSON types)."""
     kw: dict[str, Any] = dict(epochs=r.epochs, seed=seed, mode=r.mode)
     if r.recipe == "paper":
         kw.update(codes=0, wta_weight=0.0, fk_weight=0.0, pull_weight=10.0, refine_fraction=1.0)
     if r.particles is not None:
-        kw["pso"] = gp.PsoConfig(particles=r.particles)
-    cfg = gp.TrainConfig(**kw)
+        kw["pso"] = {"particles": r.particles}
+    return kw
+
+
+def sweep_configs(kind: str = "full", seed: int = 0) -> list[dict[str, Any]]:
+    """The experiments of schedule ``kind`` as a :func:`ganpso_rs.sweep` list (each with its
+    "name" and "n_data"), to run them on Ray::
+
+        from ganpso_rs import reproduce
+        gp.sweep(reproduce.sweep_configs("full"), "out/", backend="ray")
+
+    Unlike ``reproduce``, a sweep trains every run for its full epoch target (no wall-clock cap)."""
+    return [{"name": r.slug, "n_data": r.n_data, **run_config(r, seed)} for r in schedule(kind).runs]
+
+
+def _train_one(gp, robot, ds, r: Run, seed: int, progress: bool):
+    cfg = gp.TrainConfig(**run_config(r, seed))
     stopped = {"budget": False}
 
     def cb(rep):

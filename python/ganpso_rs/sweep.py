@@ -31,6 +31,10 @@ def trial_name(cfg: dict[str, Any], index: int) -> str:
     return name
 
 
+#: Keys of a sweep config that are not TrainConfig fields.
+_TRIAL_KEYS = ("name", "n_data")
+
+
 def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int, data_seed: int,
                n_test: int, test_seed: int, checkpoint_every: int) -> dict[str, Any]:
     """Trains and evaluates one trial (runs in the worker). Returns its metrics dict."""
@@ -43,10 +47,13 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     if os.path.exists(metrics_path):
         with open(metrics_path) as f:
             return json.load(f)
-    kw = {k: v for k, v in cfg.items() if k != "name"}
+    kw = {k: v for k, v in cfg.items() if k not in _TRIAL_KEYS}
     try:
+        n_data = int(cfg.get("n_data", n_data))
+        if n_data < 1:
+            raise gp.ConfigError(f'"n_data": must be >= 1, got {n_data}')
         tc = gp.TrainConfig(**kw)
-    except gp.GanpsoError as e:  # reported per trial; the sweep goes on
+    except (gp.GanpsoError, TypeError, ValueError) as e:  # reported per trial; the sweep goes on
         return {"status": "invalid", "error": f"{type(e).__name__}: {e}", "config": kw}
     robot = gp.Robot.preset(robot_name)
     data = gp.generate_dataset(robot, n_data, seed=data_seed)
@@ -70,6 +77,7 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     res = {
         "status": "done",
         "config": tc.to_dict(),
+        "n_data": n_data,
         "epochs": len(model.history["val_error"]),
         "train_time_s": float(model.history["time"][-1]),
         "wall_s": wall,
@@ -88,11 +96,12 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
 def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: str = "local",
           robot: str = "paper-arm", n_data: int = 7200, data_seed: int = 0, n_test: int = 1000,
           test_seed: int = 999, checkpoint_every: int = 50, address: Optional[str] = None,
-          cpus_per_trial: int = 1, max_retries: int = 3) -> list[dict[str, Any]]:
-    """Runs every configuration (dicts of TrainConfig keywords, optionally with a "name", or
-    TrainConfig objects) and returns one row per trial (also written to
+          cpus_per_trial: int = 1, max_retries: int = 3, progress: bool = True) -> list[dict[str, Any]]:
+    """Runs every configuration (dicts of TrainConfig keywords, optionally with a "name" and an
+    "n_data" overriding the sweep's, or TrainConfig objects) and returns one row per trial (also written to
     ``out_dir/summary.json`` and ``summary.md``). Finished trials are skipped on a re-run;
-    unfinished ones resume from ``checkpoint.safetensors`` in their directory."""
+    unfinished ones resume from ``checkpoint.safetensors`` in their directory. With
+    ``progress``, one line per finished trial goes to stderr."""
     import ganpso_rs as gp
 
     cfgs = []
@@ -107,8 +116,12 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
     os.makedirs(out_dir, exist_ok=True)
     args = dict(robot_name=robot, n_data=n_data, data_seed=data_seed, n_test=n_test,
                 test_seed=test_seed, checkpoint_every=checkpoint_every)
+    report = _Progress(len(cfgs)) if progress else (lambda name, res: None)
     if backend == "local":
-        results = [_run_trial(c, os.path.join(out_dir, n), **args) for n, c in cfgs]
+        results = []
+        for n, c in cfgs:
+            results.append(_run_trial(c, os.path.join(out_dir, n), **args))
+            report(n, results[-1])
     else:
         try:
             import ray
@@ -119,6 +132,11 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
             task = ray.remote(num_cpus=cpus_per_trial, max_retries=max_retries,
                               runtime_env={"env_vars": {"RAYON_NUM_THREADS": str(cpus_per_trial)}})(_run_trial)
             refs = [task.remote(c, os.path.abspath(os.path.join(out_dir, n)), **args) for n, c in cfgs]
+            names = {r: n for r, (n, _) in zip(refs, cfgs)}
+            pending = list(refs)
+            while pending:  # report trials as they finish, in any order
+                done, pending = ray.wait(pending, num_returns=1)
+                report(names[done[0]], ray.get(done[0]))
             results = ray.get(refs)
         finally:
             if started:
@@ -127,6 +145,27 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
     analysis.write_json(os.path.join(out_dir, "summary.json"), rows)
     analysis.write_text(os.path.join(out_dir, "summary.md"), summary_table(rows))
     return rows
+
+
+class _Progress:
+    """One stderr line per finished trial: count, name, status, error and time."""
+
+    def __init__(self, total: int):
+        import time
+
+        self.total, self.done, self.t0, self.time = total, 0, time.perf_counter(), time
+
+    def __call__(self, name: str, res: dict[str, Any]) -> None:
+        import sys
+
+        self.done += 1
+        what = res.get("status")
+        if what == "done":
+            what += f", val {res['val_error_mm']:.2f} mm, {res['epochs']} epochs in {res['train_time_s']:.1f} s"
+        else:
+            what += f": {res.get('error', '')}"
+        el = self.time.perf_counter() - self.t0
+        print(f"[sweep {el:7.1f} s] {self.done}/{self.total} {name}: {what}", file=sys.stderr, flush=True)
 
 
 def _connect(ray, address: Optional[str]) -> bool:

@@ -71,3 +71,18 @@ def test_ray_backend_without_ray_says_how_to_install(tmp_path, monkeypatch):
     data = gp.generate_dataset(robot, 300, seed=0)
     with pytest.raises(ImportError, match=r"ganpso_rs\[ray\]"):
         gp.tune(robot, data, backend="ray")
+
+
+def test_reproduce_experiments_run_as_a_sweep_with_their_own_dataset_sizes(tmp_path, capsys):
+    from ganpso_rs import reproduce
+
+    cfgs = reproduce.sweep_configs("tiny")
+    assert len({c["name"] for c in cfgs}) == len(cfgs) == len(reproduce.schedule("tiny").runs)
+    picked = [c for c in cfgs if c["name"] in ("gan_300", "gan_pso_100_600")]
+    rows = gp.sweep(picked + [{"name": "empty", "n_data": 0}], str(tmp_path), n_test=30)
+    by = {r["name"]: r for r in rows}
+    assert by["gan_300"]["n_data"] == 300 and by["gan_pso_100_600"]["n_data"] == 600
+    assert by["gan_pso_100_600"]["config"]["refine"]["pso"]["particles"] == 100
+    assert by["empty"]["status"] == "invalid" and "n_data" in by["empty"]["error"]
+    err = capsys.readouterr().err
+    assert "3/3 empty: invalid" in err and "gan_300: done" in err
