@@ -70,10 +70,15 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
         except gp.GanpsoError:
             resumed_from = 0  # train() reports an unusable checkpoint itself
     t0 = time.perf_counter()
-    model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every)
-    wall = time.perf_counter() - t0
-    model.save(os.path.join(trial_dir, "model.safetensors"))
-    ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
+    try:
+        model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every)
+        wall = time.perf_counter() - t0
+        model.save(os.path.join(trial_dir, "model.safetensors"))
+        ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
+    except gp.GanpsoError as e:
+        # E.g. a checkpoint left by a different config under the same name. Reported in this
+        # trial's row; nothing is recorded as finished, so a later run tries it again.
+        return {"status": "failed", "error": f"{type(e).__name__}: {e}", "config": tc.to_dict()}
     res = {
         "status": "done",
         "config": tc.to_dict(),

@@ -86,3 +86,20 @@ def test_reproduce_experiments_run_as_a_sweep_with_their_own_dataset_sizes(tmp_p
     assert by["empty"]["status"] == "invalid" and "n_data" in by["empty"]["error"]
     err = capsys.readouterr().err
     assert "3/3 empty: invalid" in err and "gan_300: done" in err
+
+
+def test_a_failing_trial_is_reported_and_the_sweep_goes_on(tmp_path):
+    out = tmp_path / "sw"
+    # A checkpoint of another configuration under the trial's name: training refuses it.
+    robot = gp.Robot.preset("paper-arm")
+    data = gp.generate_dataset(robot, 600, seed=0)
+    (out / "clash").mkdir(parents=True)
+    gp.train(robot, data, gp.TrainConfig(epochs=2, mode="gan", lr=0.01), progress=False,
+             checkpoint=out / "clash" / "checkpoint.safetensors", checkpoint_every=1,
+             callback=lambda r: r["epoch"] < 1)
+    rows = gp.sweep([{"name": "clash", "epochs": 2, "mode": "gan"}, {"name": "ok", "epochs": 1, "mode": "gan"}],
+                    str(out), **SMALL)
+    assert rows[0]["status"] == "failed" and "ModelFileError" in rows[0]["error"]
+    assert rows[1]["status"] == "done"
+    assert not (out / "clash" / "metrics.json").exists()  # not recorded as finished
+    assert "| clash | failed: ModelFileError" in (out / "summary.md").read_text()
