@@ -79,17 +79,21 @@ class _PsoSearchImpl:
         self._costs: list[Optional[float]] = []
         self._next = 0  # next particle of the batch to hand out
         self._live: dict[str, tuple[int, int]] = {}  # trial id -> (iteration, particle)
-        self.trials: list[dict[str, Any]] = []  # every scored trial, in (iteration, particle) order
+        self.trials: list[dict[str, Any]] = []  # every scored trial, in completion order
 
     # -- Tune's interface -------------------------------------------------------------------
     def set_search_properties(self, metric, mode, config, **spec):
-        if metric and not self._metric:
-            self._metric = metric
-        if mode and not self._mode:
-            self._mode = mode
+        for name, given in (("metric", metric), ("mode", mode)):
+            mine = getattr(self, f"_{name}")
+            if given and mine and given != mine:
+                raise ValueError(f"PsoSearch: {name} {mine!r} given to the searcher but {given!r} to Tune")
+        self._metric = self._metric or metric
+        self._mode = self._mode or mode
         return True
 
     def suggest(self, trial_id: str):
+        if not self._metric:
+            raise ValueError("PsoSearch needs a metric (to the searcher or to tune.TuneConfig)")
         if self._swarm.finished:
             return self.FINISHED
         if self._batch is None:
@@ -99,11 +103,11 @@ class _PsoSearchImpl:
         if self._next >= len(self._costs):
             return None  # the rest of this iteration is still running
         i = self._next
-        self._next += 1
         it = self._swarm.iteration
-        self._live[trial_id] = (it, i)
-        cfg = dict(self._decode(self._batch[i]))
+        cfg = dict(self._decode(self._batch[i]))  # before recording: a raising decode hands out nothing
         cfg.update({"pso_iteration": it, "pso_particle": i})
+        self._next += 1
+        self._live[trial_id] = (it, i)
         return cfg
 
     def on_trial_complete(self, trial_id: str, result: Optional[dict] = None, error: bool = False):
@@ -126,7 +130,8 @@ class _PsoSearchImpl:
 
     # -- Results ----------------------------------------------------------------------------
     def result(self) -> Optional[dict]:
-        """The swarm's best so far (as ``pso_minimize``'s dict), None before the first iteration."""
+        """The swarm's best so far (as ``pso_minimize``'s dict), None before the first iteration.
+        Its "cost" is what the swarm minimised: the metric, negated for ``mode="max"``."""
         return self._swarm.result()
 
     @property
@@ -181,6 +186,9 @@ def PsoSearch(bounds, decode: Callable[[np.ndarray], dict], *, metric: Optional[
     inertia, c_p, c_g, ..., seed). Trials that fail or do not report ``metric`` count as +inf.
     Every trial config also carries ``pso_iteration`` and ``pso_particle``. Use it with
     ``num_samples`` ≥ particles × (iterations + 1); it signals FINISHED when the swarm is done.
+    The swarm moves only when every trial of an iteration has completed, so restore an
+    interrupted experiment with its unfinished trials (Tune's default ``resume_unfinished``),
+    and without re-running errored ones (``resume_errored=False``: they already counted as +inf).
     """
     return _search_class()(bounds, decode, metric=metric, mode=mode, config=config,
                            swarm_index=swarm_index, **pso_kwargs)
@@ -234,8 +242,12 @@ def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_co
             tune.with_parameters(_trainable, robot=robot, dataset=dataset, base=base, epochs=epochs),
             {"cpu": cpus_per_trial},
         )
+        stamp = _fingerprint(robot, dataset, base, pso, epochs, space.space)
         if resume and tune.Tuner.can_restore(path):
-            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
+            _check_fingerprint(path, stamp)
+            # Errored trials already counted as +inf in the swarm: re-running them would change
+            # a fitness the swarm has moved on.
+            tuner = tune.Tuner.restore(path, trainable, resume_errored=False)
         else:
             searcher = PsoSearch(bounds, space, metric="val_error", mode="min", config=pso)
             tuner = tune.Tuner(
@@ -245,11 +257,44 @@ def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_co
                 run_config=tune.RunConfig(name=name, storage_path=storage, verbose=0,
                                           failure_config=tune.FailureConfig(max_failures=max_failures)),
             )
+        os.makedirs(path, exist_ok=True)
+        from .analysis import write_json
+
+        write_json(os.path.join(path, "ganpso_tune.json"), stamp)
         grid = tuner.fit()
     finally:
         if started:
             ray.shutdown()
     return _replay(grid, bounds, pso, space, path)
+
+
+def _fingerprint(robot, dataset, base, pso, epochs, space) -> dict:
+    """What a tuning depends on, to refuse resuming an experiment started with other arguments."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (dataset.q, dataset.x):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return {"robot": robot.name, "dataset_sha256": h.hexdigest(), "n": len(dataset), "epochs": epochs,
+            "config": base.to_dict(), "pso": pso.to_dict(), "space": list(space)}
+
+
+def _check_fingerprint(path: str, stamp: dict) -> None:
+    import json
+
+    from . import errors
+
+    f = os.path.join(path, "ganpso_tune.json")
+    try:
+        with open(f) as fh:
+            old = json.load(fh)
+    except (OSError, ValueError):
+        old = None
+    if old != json.loads(json.dumps(stamp)):
+        diff = sorted(k for k in stamp if old is None or old.get(k) != json.loads(json.dumps(stamp[k])))
+        raise errors.ConfigError(
+            f"the Tune experiment {path} was started with other arguments ({', '.join(diff)} differ"
+            f"{'' if old is not None else '; or it is not a ganpso_rs tuning'}): use another name, or resume=False")
 
 
 def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) -> dict:

@@ -31,6 +31,32 @@ def trial_name(cfg: dict[str, Any], index: int) -> str:
     return name
 
 
+def _remove_dead_temp_files(trial_dir: str) -> None:
+    """Removes temporary files of writers that died (a worker killed mid-write; the targets are
+    never half-written since writes are atomic): the Rust writers' ``.NAME.tmpPID`` whose
+    process is gone, and Python's ``.tmp-*`` older than 10 minutes."""
+    import re
+    import time
+
+    for f in os.listdir(trial_dir):
+        path = os.path.join(trial_dir, f)
+        m = re.fullmatch(r"\..+\.tmp(\d+)", f)
+        try:
+            if m:
+                try:
+                    os.kill(int(m.group(1)), 0)
+                    continue  # still alive: someone is writing
+                except ProcessLookupError:
+                    pass
+                except PermissionError:
+                    continue
+                os.remove(path)
+            elif f.startswith(".tmp-") and time.time() - os.path.getmtime(path) > 600:
+                os.remove(path)
+        except OSError:
+            pass
+
+
 #: Keys of a sweep config that are not TrainConfig fields.
 _TRIAL_KEYS = ("name", "n_data")
 
@@ -44,24 +70,35 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
 
     os.makedirs(trial_dir, exist_ok=True)
     metrics_path = os.path.join(trial_dir, "metrics.json")
-    if os.path.exists(metrics_path):
-        with open(metrics_path) as f:
-            return json.load(f)
     kw = {k: v for k, v in cfg.items() if k not in _TRIAL_KEYS}
     try:
-        n_data = int(cfg.get("n_data", n_data))
-        if n_data < 1:
-            raise gp.ConfigError(f'"n_data": must be >= 1, got {n_data}')
+        n_data = cfg.get("n_data", n_data)
+        if not isinstance(n_data, int) or isinstance(n_data, bool) or n_data < 1:
+            raise gp.ConfigError(f'"n_data": must be an integer >= 1, got {n_data!r}')
         tc = gp.TrainConfig(**kw)
     except (gp.GanpsoError, TypeError, ValueError) as e:  # reported per trial; the sweep goes on
         return {"status": "invalid", "error": f"{type(e).__name__}: {e}", "config": kw}
+    # What this trial is; a directory holding another one (same name, other config or data) is
+    # reported, never resumed from or overwritten.
+    stamp = {"config": tc.to_dict(), "robot": robot_name, "n_data": n_data, "data_seed": data_seed,
+             "n_test": n_test, "test_seed": test_seed}
+    stamp_path = os.path.join(trial_dir, "trial.json")
+    if os.path.exists(stamp_path):
+        with open(stamp_path) as f:
+            old = json.load(f)
+        if old != json.loads(json.dumps(stamp)):
+            diff = sorted(k for k in stamp if old.get(k) != json.loads(json.dumps(stamp[k])))
+            return {"status": "failed", "config": tc.to_dict(),
+                    "error": f"{trial_dir} holds a different trial ({', '.join(diff)} differ): "
+                             "use another name or remove that directory"}
+    if os.path.exists(metrics_path):
+        with open(metrics_path) as f:
+            return json.load(f)
+    analysis.write_json(stamp_path, stamp)
     robot = gp.Robot.preset(robot_name)
     data = gp.generate_dataset(robot, n_data, seed=data_seed)
     test = gp.generate_dataset(robot, n_test, seed=test_seed)
-    # A worker killed mid-write leaves its temporary file (never the target: writes are atomic).
-    for f in os.listdir(trial_dir):
-        if f.startswith(".") and ".tmp" in f:
-            os.remove(os.path.join(trial_dir, f))
+    _remove_dead_temp_files(trial_dir)
     ck = os.path.join(trial_dir, "checkpoint.safetensors")
     resumed_from = 0
     if os.path.exists(ck):  # an earlier attempt died mid-training
@@ -138,11 +175,21 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
                               runtime_env={"env_vars": {"RAYON_NUM_THREADS": str(cpus_per_trial)}})(_run_trial)
             refs = [task.remote(c, os.path.abspath(os.path.join(out_dir, n)), **args) for n, c in cfgs]
             names = {r: n for r, (n, _) in zip(refs, cfgs)}
+            out: dict[Any, dict[str, Any]] = {}
             pending = list(refs)
-            while pending:  # report trials as they finish, in any order
-                done, pending = ray.wait(pending, num_returns=1)
-                report(names[done[0]], ray.get(done[0]))
-            results = ray.get(refs)
+            try:
+                while pending:  # report trials as they finish, in any order
+                    done, pending = ray.wait(pending, num_returns=1)
+                    try:
+                        out[done[0]] = ray.get(done[0])
+                    except ray.exceptions.RayError as e:  # retries used up, OOM, lost node...
+                        out[done[0]] = {"status": "failed", "error": f"{type(e).__name__}: {e}"[:2000]}
+                    report(names[done[0]], out[done[0]])
+            except KeyboardInterrupt:
+                for r in pending:
+                    ray.cancel(r, force=True)
+                raise
+            results = [out[r] for r in refs]
         finally:
             if started:
                 ray.shutdown()

@@ -132,6 +132,12 @@ impl Bounds {
                 format!("lower {} > upper {}", lower[j], upper[j]),
             ));
         }
+        if let Some(j) = (0..lower.len()).find(|&j| !(upper[j] - lower[j]).is_finite()) {
+            return Err(Error::invalid(
+                format!("Bounds dimension {j}"),
+                format!("range {} .. {} is too wide (upper − lower overflows)", lower[j], upper[j]),
+            ));
+        }
         Ok(Bounds { lower, upper })
     }
 

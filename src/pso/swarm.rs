@@ -132,6 +132,10 @@ mod inf_as_null {
     }
 }
 
+/// Largest swarm (particles × dimensions) a run accepts: far beyond any useful size, but an
+/// error instead of an allocation failure for absurd settings.
+const MAX_SWARM_VALUES: usize = 1 << 28;
+
 /// Where a swarm run stands: its buffers plus the iteration bookkeeping. The positions in
 /// `ws.x` are always the ones awaiting costs (until the run is finished).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -159,6 +163,14 @@ impl State {
     ) -> Result<State> {
         cfg.validate()?;
         let (d, p) = (bounds.dim(), cfg.particles);
+        if p.checked_mul(d).is_none_or(|n| n > MAX_SWARM_VALUES) {
+            return Err(Error::invalid(
+                "PsoConfig.particles",
+                format!(
+                    "{p} particles × {d} dimensions is too large a swarm (at most {MAX_SWARM_VALUES} values)"
+                ),
+            ));
+        }
         let k = seed_rows(init, d, p)?;
         let (lo, hi) = (bounds.lower(), bounds.upper());
         let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = &mut ws;
@@ -192,7 +204,7 @@ impl State {
                 *vj = uniform(rng, -vm, *vm);
             }
         }
-        let history = Vec::with_capacity(cfg.iterations + 1);
+        let history = Vec::with_capacity(cfg.iterations.saturating_add(1).min(1 << 16));
         Ok(State { ws, gi: 0, done: 0, history, converged: false, started: false })
     }
 
@@ -465,6 +477,12 @@ impl Swarm {
         sw.cfg.validate()?;
         let (p, d, st) = (sw.cfg.particles, sw.dim(), &sw.state);
         let w = &st.ws;
+        if p.checked_mul(d).is_none_or(|n| n > MAX_SWARM_VALUES) {
+            return Err(Error::Config {
+                key: "swarm state".into(),
+                reason: format!("{p} × {d} swarm too large"),
+            });
+        }
         let fits = w.x.len() == p * d
             && w.v.len() == p * d
             && w.pbest_x.len() == p * d
@@ -475,14 +493,35 @@ impl Swarm {
             && w.rngs.len() == p
             && st.gi < p
             && st.history.len() == st.done + usize::from(st.started)
-            && st.done <= sw.cfg.iterations;
+            && st.done <= sw.cfg.iterations
+            && (st.started || st.done == 0);
         if !fits {
             return Err(Error::Config {
                 key: "swarm state".into(),
                 reason: format!("buffers do not match {p} particles × {d} dimensions"),
             });
         }
-        ensure_finite("swarm state positions", &w.x)?;
+        let bad = |what: &str| Error::Config { key: "swarm state".into(), reason: what.to_string() };
+        for (name, v) in
+            [("positions", &w.x), ("velocities", &w.v), ("best positions", &w.pbest_x), ("g", &w.g)]
+        {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(bad(&format!("non-finite {name}")));
+            }
+        }
+        let (lo, hi) = (sw.bounds.lower(), sw.bounds.upper());
+        let vmax_ok =
+            w.vmax.iter().zip(lo.iter().zip(hi)).all(|(v, (l, h))| *v == sw.cfg.velocity_clamp * (h - l));
+        let inside = |x: &[f64]| x.chunks_exact(d).all(|r| sw.bounds.contains(r));
+        // (Personal bests are only set by the first tell.)
+        if !vmax_ok || !inside(&w.x) || (st.started && !inside(&w.pbest_x)) {
+            return Err(bad(
+                "positions outside the bounds or a velocity limit that does not match the config",
+            ));
+        }
+        if w.pbest_cost.iter().chain(&w.cost).chain(&st.history).any(|c| c.is_nan()) {
+            return Err(bad("NaN cost"));
+        }
         Ok(sw)
     }
 }

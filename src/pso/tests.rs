@@ -360,8 +360,9 @@ fn ask_tell_equals_minimize_and_survives_json_round_trips() {
         }
         Ok(())
     });
-    let b = builtin_bounds(Builtin::Rosenbrock, 3).unwrap();
-    let init = [0.5, 0.5, 0.5, 9.0, 9.0, 9.0];
+    // A box without 0 inside (personal bests start as zeros before the first tell).
+    let b = Bounds::new(vec![0.25, -4.0, 1.0], vec![3.0, -1.0, 6.0]).unwrap();
+    let init = [0.5, -2.5, 2.0, 9.0, 9.0, 9.0];
     let cases = [
         (cfg(7, 30, 4), None),
         (PsoConfig { tol: 1e-3, patience: 3, ..cfg(6, 200, 1) }, Some(&init[..])),
@@ -404,4 +405,31 @@ fn ask_tell_errors() {
     let bad_bounds = good.replacen("\"upper\":[1.0,1.0]", "\"upper\":[1.0,-2.0]", 1);
     assert_ne!(bad_bounds, good);
     assert!(Swarm::from_json(&bad_bounds).is_err());
+}
+
+#[test]
+fn absurd_sizes_and_ranges_are_errors_not_panics() {
+    let b = Bounds::uniform(2, -1.0, 1.0).unwrap();
+    assert!(Swarm::new(b.clone(), cfg(3, usize::MAX, 0), None, 0).is_ok());
+    assert!(matches!(
+        Swarm::new(b.clone(), cfg(usize::MAX / 2, 1, 0), None, 0),
+        Err(Error::InvalidValue { .. })
+    ));
+    assert!(matches!(
+        minimize(&Builtin::Sphere, &b, &cfg(1 << 40, 1, 0), None),
+        Err(Error::InvalidValue { .. })
+    ));
+    assert!(matches!(Bounds::new(vec![-1e308], vec![1e308]), Err(Error::InvalidValue { .. })));
+}
+
+#[test]
+fn inconsistent_states_are_rejected() {
+    let b = Bounds::uniform(2, -1.0, 1.0).unwrap();
+    let good = Swarm::new(b, cfg(2, 5, 0), None, 0).unwrap().to_json();
+    assert!(Swarm::from_json(&good).is_ok());
+    for (from, to) in [("\"done\":0", "\"done\":3"), ("\"vmax\":[0.4,0.4]", "\"vmax\":[9.0,0.4]")] {
+        let bad = good.replacen(from, to, 1);
+        assert_ne!(bad, good, "{from} not in the state");
+        assert!(matches!(Swarm::from_json(&bad), Err(Error::Config { .. })), "{to}");
+    }
 }

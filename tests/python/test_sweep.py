@@ -103,3 +103,17 @@ def test_a_failing_trial_is_reported_and_the_sweep_goes_on(tmp_path):
     assert rows[1]["status"] == "done"
     assert not (out / "clash" / "metrics.json").exists()  # not recorded as finished
     assert "| clash | failed: ModelFileError" in (out / "summary.md").read_text()
+
+
+def test_a_directory_of_another_trial_is_reported_not_reused(tmp_path):
+    out = str(tmp_path / "sw")
+    first = gp.sweep([{"name": "a", "epochs": 1, "mode": "gan"}], out, **SMALL)
+    assert first[0]["status"] == "done"
+    # Same name, other config or other data: neither its result nor its checkpoint is reused.
+    for changed, what in (({"name": "a", "epochs": 2, "mode": "gan"}, {}), ({"name": "a", "epochs": 1, "mode": "gan"},
+                                                                             {"data_seed": 5})):
+        row = gp.sweep([changed], out, **{**SMALL, **what})[0]
+        assert row["status"] == "failed" and "holds a different trial" in row["error"]
+    assert gp.sweep([{"name": "a", "epochs": 1, "mode": "gan"}], out, **SMALL)[0] == first[0]
+    bad = gp.sweep([{"name": "b", "n_data": 3.7}], out, **SMALL)[0]
+    assert bad["status"] == "invalid" and "n_data" in bad["error"]
