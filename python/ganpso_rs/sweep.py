@@ -43,18 +43,28 @@ def _remove_dead_temp_files(trial_dir: str) -> None:
         m = re.fullmatch(r"\..+\.tmp(\d+)", f)
         try:
             if m:
-                try:
-                    os.kill(int(m.group(1)), 0)
-                    continue  # still alive: someone is writing
-                except ProcessLookupError:
-                    pass
-                except PermissionError:
-                    continue
+                if _alive(int(m.group(1))):
+                    continue  # someone is still writing it
                 os.remove(path)
             elif f.startswith(".tmp-") and time.time() - os.path.getmtime(path) > 600:
                 os.remove(path)
         except OSError:
             pass
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this host (a killed, not yet reaped zombie does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
 
 
 #: Keys of a sweep config that are not TrainConfig fields.
