@@ -220,8 +220,9 @@ def tune_on_ray(robot: _core.Robot, dataset: _core.Dataset, config: Optional[_co
                 address: Optional[str] = None, cpus_per_trial: int = 1, storage_path: Optional[str] = None,
                 name: str = "ganpso-tune", max_failures: int = 2, resume: bool = True) -> dict:
     """Algorithm 2 with each training a Ray Tune trial; returns ``ganpso_rs.tune``'s dict (best,
-    trials, history) plus ``path`` (the Tune experiment directory) and ``failed`` (trials that
-    errored after their retries; they count as +inf). With ``resume`` (default), an
+    trials, history) plus ``path`` (the Tune experiment directory), ``failed`` (trials that
+    errored after their retries; they count as +inf) and ``threads`` (the rayon pool sizes the
+    trials trained with: the CPUs Ray gave them). With ``resume`` (default), an
     interrupted experiment of the same ``name`` under ``storage_path`` is restored and
     finished instead of started again."""
     from . import errors
@@ -304,6 +305,7 @@ def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) 
 
     by = {}
     failed = []
+    threads = set()
     for r in grid:
         c = r.config or {}
         if "pso_iteration" not in c:
@@ -311,6 +313,7 @@ def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) 
         cost = math.inf
         if r.error is None and r.metrics and "val_error" in r.metrics:
             cost = float(r.metrics["val_error"])
+            threads.add(r.metrics.get("threads"))
         else:
             failed.append({"iteration": c["pso_iteration"], "particle": c["pso_particle"], "error": str(r.error)})
         by[(c["pso_iteration"], c["pso_particle"])] = (c, cost)
@@ -334,4 +337,4 @@ def _replay(grid, bounds, pso: _core.PsoConfig, space: _TunerDecode, path: str) 
     res = swarm.result()
     best = space(res["x"])
     return {"best": {**best, "val_error": res["cost"]}, "trials": trials, "history": res["history"],
-            "path": path, "failed": failed}
+            "path": path, "failed": failed, "threads": sorted(t for t in threads if t is not None)}

@@ -120,6 +120,7 @@ def test_ray_tune_equals_local_tuner(cluster, tmp_path):
     remote = gp.tune(robot, data, base, backend="ray", address=cluster, storage_path=str(tmp_path),
                      name="t", resume=False, **kw)
     assert remote["failed"] == []
+    assert remote["threads"] == [1]  # each trial trained on the 1 CPU Ray gave it
     assert remote["trials"] == local["trials"]  # same trials, same order, same errors
     assert remote["best"] == local["best"]
     np.testing.assert_array_equal(remote["history"], local["history"])
