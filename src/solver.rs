@@ -247,11 +247,12 @@ fn solve_one(
         }
     }
     if cfg.refine == Refine::Pso && cfg.explore > 0 && cands.len() < k {
-        let found: Vec<Vec<f64>> = cands.iter().map(|c| c.q.clone()).collect();
-        'outer: for (fi, f) in found.iter().enumerate() {
+        // Around the solutions found before exploring (those added here are not explored).
+        'outer: for fi in 0..cands.len() {
             for e in 0..cfg.explore {
                 let mut r = stream(cfg.seed ^ 0xE4_9103, i as u64, (fi * cfg.explore + e) as u64);
-                let mut seed: Vec<f64> = f.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
+                let mut seed: Vec<f64> =
+                    cands[fi].q.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
                 bounds.clamp(&mut seed);
                 let error =
                     dls_position(&model.robot, &target, &mut seed, rc.polish_iters.max(1), rc.polish_tol);

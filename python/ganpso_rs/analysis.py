@@ -393,15 +393,20 @@ def write_json(path: os.PathLike | str, data: Any, indent: int = 2) -> str:
 
 
 def write_text(path: os.PathLike | str, text: str, suffix: str = "") -> str:
-    """Writes text atomically: a temporary file in the same directory, flushed to disk, then
+    """Writes text (UTF-8) atomically, as ``write_bytes``. Returns the path."""
+    return write_bytes(path, text.encode("utf-8"), suffix=suffix)
+
+
+def write_bytes(path: os.PathLike | str, data: bytes, suffix: str = "") -> str:
+    """Writes bytes atomically: a temporary file in the same directory, flushed to disk, then
     ``os.replace``. Returns the path."""
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=d)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
@@ -413,3 +418,13 @@ def write_text(path: os.PathLike | str, text: str, suffix: str = "") -> str:
             pass
         raise
     return path
+
+
+def changed_keys(old: Optional[Mapping[str, Any]], new: Mapping[str, Any]) -> list[str]:
+    """Keys whose values differ between ``old`` (as read back from ``write_json``) and ``new``
+    (compared in its JSON form), keys missing on either side included; every key of ``new`` if
+    ``old`` is None. Empty means equal."""
+    norm = json.loads(json.dumps(to_jsonable(dict(new))))
+    if old is None:
+        return sorted(norm)
+    return sorted(k for k in set(norm) | set(old) if old.get(k, None) != norm.get(k, None) or (k in old) != (k in norm))

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
-from typing import Any, Callable, Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -36,15 +36,10 @@ __all__ = ["PsoSearch", "tune_on_ray", "assigned_cpus"]
 
 
 def _import_ray():
-    try:
-        import ray
-        from ray import tune
-        from ray.tune.search import Searcher
-    except ImportError as e:
-        raise ImportError(
-            'backend="ray" needs Ray with Tune: pip install "ganpso_rs[ray]" (or pip install "ray[tune]")'
-        ) from e
-    return ray, tune, Searcher
+    from .sweep import require_ray
+
+    ray = require_ray(tune=True)
+    return ray, ray.tune, ray.tune.search.Searcher
 
 
 def assigned_cpus(default: int = 1) -> int:
@@ -61,10 +56,6 @@ def assigned_cpus(default: int = 1) -> int:
     return default
 
 
-def _searcher_base():
-    return _import_ray()[2]
-
-
 class _PsoSearchImpl:
     """Mixin holding the searcher logic; combined with Tune's ``Searcher`` at first use so that
     importing this module does not import Ray."""
@@ -79,7 +70,6 @@ class _PsoSearchImpl:
         self._costs: list[Optional[float]] = []
         self._next = 0  # next particle of the batch to hand out
         self._live: dict[str, tuple[int, int]] = {}  # trial id -> (iteration, particle)
-        self.trials: list[dict[str, Any]] = []  # every scored trial, in completion order
 
     # -- Tune's interface -------------------------------------------------------------------
     def set_search_properties(self, metric, mode, config, **spec):
@@ -114,7 +104,7 @@ class _PsoSearchImpl:
         where = self._live.pop(trial_id, None)
         if where is None or self._batch is None or where[0] != self._swarm.iteration:
             return
-        it, i = where
+        i = where[1]
         cost = math.inf
         if not error and result and self._metric in result:
             v = float(result[self._metric])
@@ -122,8 +112,6 @@ class _PsoSearchImpl:
         if not math.isfinite(cost):
             cost = math.inf
         self._costs[i] = cost
-        self.trials.append({"iteration": it, "particle": i, "position": self._batch[i].tolist(),
-                            "cost": cost, **({k: result[k] for k in ("lr", "width") if result and k in result})})
         if all(c is not None for c in self._costs):
             self._swarm.tell(np.array(self._costs, dtype=float))
             self._batch = None
@@ -141,22 +129,18 @@ class _PsoSearchImpl:
     # -- Saving: Tune calls these with the experiment's checkpoints --------------------------
     def get_state(self) -> dict:
         return {"swarm": self._swarm.to_json(), "batch": self._batch, "costs": self._costs,
-                "next": self._next, "live": self._live, "trials": self.trials,
-                "metric": self._metric, "mode": self._mode}
+                "next": self._next, "live": self._live, "metric": self._metric, "mode": self._mode}
 
     def set_state(self, state: dict) -> None:
         self._swarm = _core.Swarm.from_json(state["swarm"])
         self._batch, self._costs, self._next = state["batch"], state["costs"], state["next"]
-        self._live, self.trials = state["live"], state["trials"]
+        self._live = state["live"]
         self._metric, self._mode = state["metric"], state["mode"]
 
     def save(self, checkpoint_path: str) -> None:
-        tmp = f"{checkpoint_path}.tmp{os.getpid()}"
-        with open(tmp, "wb") as f:
-            pickle.dump({"state": self.get_state(), "decode": self._decode}, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, checkpoint_path)
+        from .analysis import write_bytes
+
+        write_bytes(checkpoint_path, pickle.dumps({"state": self.get_state(), "decode": self._decode}))
 
     def restore(self, checkpoint_path: str) -> None:
         with open(checkpoint_path, "rb") as f:
@@ -171,7 +155,7 @@ _CLASS = None
 def _search_class():
     global _CLASS
     if _CLASS is None:
-        _CLASS = type("PsoSearch", (_PsoSearchImpl, _searcher_base()), {"__module__": __name__})
+        _CLASS = type("PsoSearch", (_PsoSearchImpl, _import_ray()[2]), {"__module__": __name__})
     return _CLASS
 
 
@@ -284,15 +268,15 @@ def _check_fingerprint(path: str, stamp: dict) -> None:
     import json
 
     from . import errors
+    from .analysis import changed_keys
 
-    f = os.path.join(path, "ganpso_tune.json")
     try:
-        with open(f) as fh:
+        with open(os.path.join(path, "ganpso_tune.json")) as fh:
             old = json.load(fh)
     except (OSError, ValueError):
         old = None
-    if old != json.loads(json.dumps(stamp)):
-        diff = sorted(k for k in stamp if old is None or old.get(k) != json.loads(json.dumps(stamp[k])))
+    diff = changed_keys(old, stamp)
+    if diff:
         raise errors.ConfigError(
             f"the Tune experiment {path} was started with other arguments ({', '.join(diff)} differ"
             f"{'' if old is not None else '; or it is not a ganpso_rs tuning'}): use another name, or resume=False")

@@ -95,9 +95,8 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     stamp_path = os.path.join(trial_dir, "trial.json")
     if os.path.exists(stamp_path):
         with open(stamp_path) as f:
-            old = json.load(f)
-        if old != json.loads(json.dumps(stamp)):
-            diff = sorted(k for k in stamp if old.get(k) != json.loads(json.dumps(stamp[k])))
+            diff = analysis.changed_keys(json.load(f), stamp)
+        if diff:
             return {"status": "failed", "config": tc.to_dict(),
                     "error": f"{trial_dir} holds a different trial ({', '.join(diff)} differ): "
                              "use another name or remove that directory"}
@@ -175,10 +174,7 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
             results.append(_run_trial(c, os.path.join(out_dir, n), **args))
             report(n, results[-1])
     else:
-        try:
-            import ray
-        except ImportError as e:
-            raise ImportError('backend="ray" needs Ray: pip install "ganpso_rs[ray]" (or pip install ray)') from e
+        ray = require_ray()
         started = _connect(ray, address)
         try:
             task = ray.remote(num_cpus=cpus_per_trial, max_retries=max_retries,
@@ -207,6 +203,21 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
     analysis.write_json(os.path.join(out_dir, "summary.json"), rows)
     analysis.write_text(os.path.join(out_dir, "summary.md"), summary_table(rows))
     return rows
+
+
+def require_ray(tune: bool = False):
+    """The ``ray`` module (with Ray Tune importable if ``tune``), or an ImportError saying what
+    to install."""
+    try:
+        import ray
+
+        if tune:
+            import ray.tune  # noqa: F401
+            import ray.tune.search  # noqa: F401
+    except ImportError as e:
+        what = "Ray with Tune" if tune else "Ray"
+        raise ImportError(f'backend="ray" needs {what}: pip install "ganpso_rs[ray]" (or pip install "ray[tune]")') from e
+    return ray
 
 
 class _Progress:

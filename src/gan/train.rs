@@ -237,10 +237,10 @@ fn batch_step(
     // Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
     let fill_noise = |gin: &mut [Float], sub: u64| {
         for (r, &i) in idx.iter().enumerate() {
+            let noise = stream(cfg.seed ^ TAG_NOISE, step, sub * 1_000_003 + r as u64);
             for c in 0..g {
-                let mut rng = stream(cfg.seed ^ TAG_NOISE, step, sub * 1_000_003 + r as u64);
                 let row = &mut gin[(r * g + c) * nin_g..(r * g + c + 1) * nin_g];
-                fill_row(row, &train.x[3 * i..3 * i + 3], scale, codes, c, &mut rng);
+                fill_row(row, &train.x[3 * i..3 * i + 3], scale, codes, c, &mut noise.clone());
             }
         }
     };
@@ -389,7 +389,7 @@ fn batch_step(
             let dist = |c: usize| -> f64 {
                 (0..d).map(|j| wrap_angle(q[(r * g + c) * d + j] - qr[j]).powi(2)).sum()
             };
-            let win = (0..g).min_by(|&a, &b| dist(a).total_cmp(&dist(b))).unwrap_or(0);
+            let win = (0..g).map(|c| (dist(c), c)).min_by(|a, b| a.0.total_cmp(&b.0)).map_or(0, |(_, c)| c);
             let row = r * g + win;
             for j in 0..d {
                 let diff = wrap_angle(q[row * d + j] - qr[j]);
@@ -438,13 +438,11 @@ pub fn train_checkpointed(
     let (mut model, mut state) = if checkpoint.exists() {
         let (m, s) = super::checkpoint::load(checkpoint)?;
         let s = s.ok_or_else(|| Error::file(checkpoint, "not a checkpoint (no training state)"))?;
-        let mut mc = m.config.clone();
-        mc.epochs = cfg.epochs;
-        if mc != *cfg || m.robot.name() != robot.name() {
+        let mut m = m;
+        m.config.epochs = cfg.epochs; // the one field a resumed run may change
+        if m.config != *cfg || m.robot.name() != robot.name() {
             return Err(Error::file(checkpoint, "checkpoint was written for a different robot or config"));
         }
-        let mut m = m;
-        m.config.epochs = cfg.epochs;
         (m, s)
     } else {
         (IkModel::new(robot, cfg)?, TrainState::new(cfg))

@@ -121,29 +121,33 @@ pub fn refine_one(
 ) -> Refined {
     let d = robot.dof();
     let p = cfg.pso.particles;
-    let mut init = Vec::with_capacity(p * d);
-    init.extend_from_slice(q0);
-    bounds.clamp(&mut init[..d]);
+    let mut start = q0.to_vec();
+    bounds.clamp(&mut start);
+    // Seed rows: the sample, its polish, then normal draws around the sample — unless the
+    // spread asks for a global search, where every particle starts uniform.
+    let seeded = cfg.spread < std::f64::consts::PI;
+    let mut init = Vec::with_capacity(if seeded { p * d } else { 0 });
+    if seeded {
+        init.extend_from_slice(&start);
+    }
     if cfg.polish_first && cfg.polish_iters > 0 {
-        let mut q = init[..d].to_vec();
+        let mut q = start;
         let error = dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol);
         let clearance = robot.clearance(&q);
         if error <= cfg.exact_tol && clearance >= 0.0 {
             return Refined { q, error, clearance, evaluations: 0 };
         }
-        if p > 1 {
-            // The polished point joins the swarm as its second particle.
-            init.extend_from_slice(&q);
+        if seeded && p > 1 {
+            init.extend_from_slice(&q); // the polished point is the second particle
         }
     }
-    let mut r = stream(cfg.pso.seed ^ 0x005E_ED0F_5EED, swarm, 1);
-    while init.len() < p * d && cfg.spread < std::f64::consts::PI {
-        for &v in q0 {
-            init.push(v + cfg.spread * normal(&mut r));
+    if seeded {
+        let mut r = stream(cfg.pso.seed ^ 0x005E_ED0F_5EED, swarm, 1);
+        while init.len() < p * d {
+            for &v in q0 {
+                init.push(v + cfg.spread * normal(&mut r));
+            }
         }
-    }
-    if cfg.spread >= std::f64::consts::PI {
-        init.clear();
     }
     let mut pso = cfg.pso.clone();
     pso.target_cost = Some(cfg.accept);

@@ -60,6 +60,11 @@ fn from_json_py<'py>(py: Python<'py>, v: &impl Serialize) -> PyResult<Bound<'py,
     py.import("json")?.call_method1("loads", (s,))
 }
 
+/// A value from JSON; a parse error is a ConfigError naming `what`.
+pub(super) fn parse_json<T: DeserializeOwned>(s: &str, what: &str) -> PyResult<T> {
+    serde_json::from_str(s).map_err(|e| to_pyerr(Error::Config { key: what.into(), reason: e.to_string() }))
+}
+
 fn unknown_key(msg: &str) -> String {
     // serde says: unknown field `x`, expected one of ...
     msg.split('`').nth(1).unwrap_or("?").to_string()
@@ -171,9 +176,7 @@ impl PyTrainConfig {
     /// Rebuilds a config from its JSON (used by pickle).
     #[staticmethod]
     fn _from_json(s: &str) -> PyResult<Self> {
-        let inner: TrainConfig = serde_json::from_str(s).map_err(|e| {
-            to_pyerr(crate::Error::Config { key: "TrainConfig JSON".into(), reason: e.to_string() })
-        })?;
+        let inner: TrainConfig = parse_json(s, "TrainConfig JSON")?;
         inner.validate().py()?;
         Ok(PyTrainConfig { inner })
     }
@@ -225,9 +228,7 @@ impl PyPsoConfig {
     /// Rebuilds a config from its JSON (used by pickle).
     #[staticmethod]
     fn _from_json(s: &str) -> PyResult<Self> {
-        let inner: PsoConfig = serde_json::from_str(s).map_err(|e| {
-            to_pyerr(crate::Error::Config { key: "PsoConfig JSON".into(), reason: e.to_string() })
-        })?;
+        let inner: PsoConfig = parse_json(s, "PsoConfig JSON")?;
         inner.validate().py()?;
         Ok(PyPsoConfig { inner })
     }

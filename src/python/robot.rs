@@ -403,8 +403,7 @@ impl PyRobot {
     /// Rebuilds a robot from its JSON description (used by pickle).
     #[staticmethod]
     fn _from_json(s: &str) -> PyResult<Self> {
-        let spec: k::RobotSpec = serde_json::from_str(s)
-            .map_err(|e| to_pyerr(Error::Config { key: "Robot JSON".into(), reason: e.to_string() }))?;
+        let spec: k::RobotSpec = super::config::parse_json(s, "Robot JSON")?;
         Ok(PyRobot { inner: k::Robot::from_spec(&spec).py()? })
     }
     /// Pickle support: the full description (DH, limits, base/tool, collision model,
