@@ -2,7 +2,7 @@
 //! ≤ 300 ns; a 96 000-sample collision-free dataset ≤ 0.2 s.
 use criterion::{criterion_group, criterion_main, Criterion};
 use ganpso_rs::dataset::Dataset;
-use ganpso_rs::kinematics::preset;
+use ganpso_rs::robot::preset;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {

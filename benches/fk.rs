@@ -1,7 +1,8 @@
 //! Kinematics latency and throughput: single FK (pose and position), batch FK, Jacobian,
 //! analytic IK of paper-arm. Goals (issue 2): single FK ≤ 100 ns, analytic IK ≤ 200 ns.
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use ganpso_rs::kinematics::{paper_arm_ik, position_batch, preset};
+use ganpso_rs::kinematics::{paper_arm_ik, position_batch};
+use ganpso_rs::robot::preset;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {

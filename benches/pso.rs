@@ -5,9 +5,8 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ganpso_rs::dataset::Dataset;
 use ganpso_rs::preset;
-use ganpso_rs::pso::{
-    builtin_bounds, minimize, minimize_many, refine_many, Builtin, Problem, PsoConfig, RefineConfig,
-};
+use ganpso_rs::pso::{builtin_bounds, minimize, minimize_many, Builtin, Problem, PsoConfig};
+use ganpso_rs::refine::{RefineConfig, Refiner};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -43,8 +42,9 @@ fn bench(c: &mut Criterion) {
     let q0: Vec<f64> =
         ds.q.iter().enumerate().map(|(i, v)| v + if i % 2 == 0 { 0.3 } else { -0.3 }).collect();
     let rc = RefineConfig { polish_first: false, ..RefineConfig::default() };
+    let refiner = Refiner::new(&arm, &rc, 0).unwrap();
     g.bench_function("refine/paper-arm/1000", |b| {
-        b.iter(|| black_box(refine_many(&arm, &ds.x, &q0, &rc).unwrap().len()))
+        b.iter(|| black_box(refiner.refine_many(&ds.x, &q0).unwrap().len()))
     });
     g.finish();
 }

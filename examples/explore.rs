@@ -1,7 +1,7 @@
 //! Scratch experiment: train on paper-arm and print per-epoch figures.
 use ganpso_rs::dataset::Dataset;
 use ganpso_rs::gan::{train, Mode, TrainConfig};
-use ganpso_rs::kinematics::preset;
+use ganpso_rs::robot::preset;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -53,8 +53,8 @@ fn main() {
         let sol = ganpso_rs::solver::solve(&model, &test.x, &sc).unwrap();
         let dt = t1.elapsed().as_secs_f64();
         let errs: Vec<f64> = sol.error.iter().zip(&sol.valid).filter(|(_, v)| **v).map(|(e, _)| *e).collect();
-        let st = ganpso_rs::gan::error_stats(&errs);
-        let cov = ganpso_rs::gan::branch_coverage(&robot, &test.x, &sol.q, 0.1, 1e-3).unwrap();
+        let st = ganpso_rs::metrics::error_stats(&errs);
+        let cov = ganpso_rs::metrics::branch_coverage(&robot, &test.x, &sol.q, 0.1, 1e-3).unwrap();
         let reach = sol.reachable.iter().filter(|r| **r).count();
         let colliding_unflagged = sol
             .q

@@ -1,7 +1,7 @@
 //! Scratch: training on the redundant panda arm.
 use ganpso_rs::dataset::Dataset;
 use ganpso_rs::gan::{raw_errors, train, Mode, TrainConfig};
-use ganpso_rs::kinematics::preset;
+use ganpso_rs::robot::preset;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let epochs: usize = a[1].parse().unwrap();

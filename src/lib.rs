@@ -1,20 +1,35 @@
 #![doc = include_str!("../README.md")]
-#![allow(clippy::too_many_arguments)]
+// The layers, lowest first. A module may use only modules of earlier layers; `|` separates
+// peers of one layer, which do not use each other. `tests/layers.rs` reads this line and
+// fails on any import against it (ARCHITECTURE.md explains each layer).
+// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
 
-pub mod collision;
-pub mod dataset;
+// Layer 0: foundations.
 pub mod error;
-pub mod gan;
 pub mod io;
+pub mod rng;
+// Layer 1: independent cores.
 pub mod kinematics;
 pub mod nn;
+// Layer 2-3: geometry, then the robot (chain + geometry).
+pub mod collision;
+pub mod robot;
+// Layer 4: data and metrics.
+pub mod dataset;
+pub mod metrics;
+// Layer 5-6: the generic swarm, then IK refinement on top of it.
 pub mod pso;
-pub mod rng;
+pub mod refine;
+// Layer 7-8: the learned model, then the solver.
+pub mod gan;
 pub mod solver;
+// Layer 9: what uses the solver.
+pub mod evaluate;
 pub mod trajectory;
+pub mod tune;
 
 pub use error::{Error, Result};
-pub use kinematics::{preset, Robot};
+pub use robot::{preset, Robot};
 
 #[cfg(feature = "python")]
 mod python;

@@ -4,6 +4,50 @@
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 
+/// Stream tags: every random process of the crate, in one table, so two processes never
+/// draw from the same stream by accident. A tag is mixed into the seed (`seed ^ TAG`) or
+/// used as a stream index, as each process's doc says; the values are fixed forever (they
+/// define what a seed means — changing one changes every result of that process).
+pub mod tag {
+    /// Dataset sampling: stream `(seed, block, DATASET)`.
+    pub const DATASET: u64 = 0xDA7A;
+    /// Generator / discriminator weight initialisation: stream `(seed, 0, INIT_*)`.
+    pub const INIT_GENERATOR: u64 = 0x6E4;
+    pub const INIT_DISCRIMINATOR: u64 = 0xD15;
+    /// `IkModel::predict` noise: stream `(seed ^ PREDICT, target, sample)`.
+    pub const PREDICT: u64 = 0x9E01;
+    /// Training: epoch permutation, minibatch noise, validation noise, refinement swarms.
+    pub const TRAIN_PERMUTATION: u64 = 0x7E4A;
+    pub const TRAIN_NOISE: u64 = 0x2015;
+    pub const TRAIN_VALIDATION: u64 = 0x7A1;
+    pub const TRAIN_REFINE: u64 = 0x4EF1;
+    /// Solver: generator samples, their refinement, the wide fallback swarm, exploration.
+    pub const SOLVE_SAMPLE: u64 = 0x501E;
+    pub const SOLVE_REFINE: u64 = 0x5E1F;
+    pub const SOLVE_FALLBACK: u64 = 0xFA11;
+    pub const SOLVE_EXPLORE: u64 = 0xE4_9103;
+    /// Refinement: the seed particles drawn around a sample.
+    pub const REFINE_SEEDS: u64 = 0x005E_ED0F_5EED;
+
+    /// Every tag, for the distinctness test.
+    pub const ALL: [u64; 14] = [
+        DATASET,
+        INIT_GENERATOR,
+        INIT_DISCRIMINATOR,
+        PREDICT,
+        TRAIN_PERMUTATION,
+        TRAIN_NOISE,
+        TRAIN_VALIDATION,
+        TRAIN_REFINE,
+        SOLVE_SAMPLE,
+        SOLVE_REFINE,
+        SOLVE_FALLBACK,
+        SOLVE_EXPLORE,
+        REFINE_SEEDS,
+        0, // the swarm's own streams `(seed, swarm, particle)` use the seed unmixed
+    ];
+}
+
 /// The project's one generator type: portable across platforms and rand releases.
 pub type Rng = Xoshiro256PlusPlus;
 
@@ -38,6 +82,14 @@ pub fn normal(rng: &mut Rng) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stream_tags_are_distinct() {
+        let mut t = tag::ALL.to_vec();
+        t.sort_unstable();
+        t.dedup();
+        assert_eq!(t.len(), tag::ALL.len());
+    }
 
     #[test]
     fn streams_are_reproducible_and_distinct() {

@@ -186,3 +186,46 @@ pub fn trajectory(model: &IkModel, path: &[f64], cfg: &TrajectoryConfig) -> Resu
     }
     Ok(Trajectory { q, qdot, error, collision, switches, max_step })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gan::testing::trained;
+    use crate::metrics::joint_distance;
+
+    #[test]
+    fn trajectories_on_a_line_and_a_circle_are_continuous_exact_and_free() {
+        let m = trained();
+        let t_n = 200;
+        let line: Vec<f64> = (0..t_n)
+            .flat_map(|t| {
+                let s = t as f64 / (t_n - 1) as f64;
+                [0.08, -0.05 + 0.1 * s, 0.08]
+            })
+            .collect();
+        let circle: Vec<f64> = (0..t_n)
+            .flat_map(|t| {
+                let a = std::f64::consts::TAU * t as f64 / (t_n - 1) as f64;
+                [0.09 + 0.03 * a.cos(), 0.03 * a.sin(), 0.07]
+            })
+            .collect();
+        for (name, path) in [("line", line), ("circle", circle)] {
+            let tr = trajectory(m, &path, &TrajectoryConfig::default()).unwrap();
+            assert!(tr.switches.is_empty(), "{name}: switches at {:?}", tr.switches);
+            assert!(tr.max_step <= 0.2, "{name}: step {}", tr.max_step);
+            for t in 0..t_n {
+                assert!(tr.error[t] <= 1e-6, "{name} waypoint {t}: error {}", tr.error[t]);
+                assert!(!tr.collision[t] && !m.robot.in_collision(&tr.q[3 * t..3 * t + 3]));
+            }
+            assert!(tr.qdot.iter().all(|v| v.is_finite()));
+            let jumps =
+                tr.q.chunks_exact(3)
+                    .zip(tr.q.chunks_exact(3).skip(1))
+                    .map(|(a, b)| joint_distance(a, b))
+                    .fold(0.0, f64::max);
+            eprintln!("{name}: largest joint step {jumps:.4} rad");
+        }
+        assert!(trajectory(m, &[0.1, 0.0, 0.05], &TrajectoryConfig::default()).is_err());
+        assert!(trajectory(m, &[1.0, 0.0, 0.0, 1.0, 0.1, 0.0], &TrajectoryConfig::default()).is_err());
+    }
+}

@@ -4,8 +4,9 @@
 
 use clap::{Parser, Subcommand};
 use ganpso_rs::dataset::Dataset;
-use ganpso_rs::gan::{self, evaluate_with, TrainConfig};
-use ganpso_rs::kinematics::preset;
+use ganpso_rs::evaluate::evaluate_with;
+use ganpso_rs::gan::{self, TrainConfig};
+use ganpso_rs::robot::preset;
 use ganpso_rs::solver::{solve, Refine, SolveConfig};
 use ganpso_rs::{Error, Result};
 use serde::{Deserialize, Serialize};

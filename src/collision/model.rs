@@ -1,17 +1,11 @@
 //! The collision geometry of a robot: bodies, the allowed-collision matrix, the environment.
 
+pub use super::distance::FramePoint;
 use crate::error::ensure_finite;
-use crate::kinematics::{DhConvention, Frame, Robot, MAX_DOF};
+use crate::kinematics::{Chain, DhConvention, Frame, MAX_DOF};
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-
-/// A point fixed in DH frame `frame` (0 = base, i = after link i), at `offset` in that frame.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FramePoint {
-    pub frame: usize,
-    pub offset: [f64; 3],
-}
 
 /// A rigid body of the arm: capsules of one radius along segments between frame points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -185,7 +179,7 @@ impl CollisionModel {
     /// pairs are the adjacent ones (links joined through geometry-less links count as
     /// adjacent) plus, like MoveIt's "Default" rule, pairs already touching at the home pose
     /// (zero clamped into the limits) — those are modelling artefacts of capsule geometry.
-    pub fn uniform(robot: &Robot, radii: &[f64]) -> Self {
+    pub fn uniform(robot: &Chain, radii: &[f64]) -> Self {
         let n = robot.dof();
         let mut bodies = Vec::with_capacity(n);
         for (i, row) in robot.dh().iter().enumerate() {
@@ -237,7 +231,7 @@ impl CollisionModel {
         let mut touching = Vec::new();
         for &(a, b) in &m.derived.seg_pairs {
             let (ba, bb) = (m.derived.segs[a].0, m.derived.segs[b].0);
-            if super::query::seg_pair_clearance(&m.derived.segs[a], &m.derived.segs[b], &frames) < 0.0 {
+            if super::distance::seg_pair_clearance(&m.derived.segs[a], &m.derived.segs[b], &frames) < 0.0 {
                 touching.push((ba.min(bb), ba.max(bb)));
             }
         }
@@ -250,7 +244,7 @@ impl CollisionModel {
 
     /// The default model for a robot built from a DH table: zero-radius link segments,
     /// ground on (see [`CollisionModel::uniform`]).
-    pub fn default_for(robot: &Robot) -> Self {
+    pub fn default_for(robot: &Chain) -> Self {
         Self::uniform(robot, &vec![0.0; robot.dof()])
     }
 

@@ -1,51 +1,14 @@
 //! Clearance and collision queries. The hot path works on flat pair lists built by
 //! [`CollisionModel::rebuild`](super::CollisionModel) and stack-allocated frames.
 
-use super::model::{FramePoint, ObstacleShape};
+use super::distance::{seg_pair_clearance, to_p, world};
+use super::model::ObstacleShape;
 use super::CollisionModel;
-use crate::kinematics::{check_batch, Frame, Robot, MAX_DOF};
-use crate::Result;
+use crate::kinematics::Frame;
 use nalgebra::Vector3;
 use parry3d_f64::math::{Matrix as PMat3, Pose, Rot3, Vector as PVec};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Segment};
-use rayon::prelude::*;
-
-#[inline(always)]
-fn to_p(v: &Vector3<f64>) -> PVec {
-    PVec::new(v[0], v[1], v[2])
-}
-
-#[inline(always)]
-fn world(frames: &[Frame], p: &FramePoint) -> Vector3<f64> {
-    let f = &frames[p.frame];
-    if p.offset == [0.0; 3] {
-        f.pos
-    } else {
-        f.apply(&Vector3::from(p.offset))
-    }
-}
-
-/// Distance between segments `a0–a1` and `b0–b1` (metres), computed by parry.
-#[inline]
-pub fn segment_distance(a0: &Vector3<f64>, a1: &Vector3<f64>, b0: &Vector3<f64>, b1: &Vector3<f64>) -> f64 {
-    let s1 = Segment::new(to_p(a0), to_p(a1));
-    let s2 = Segment::new(to_p(b0), to_p(b1));
-    query::details::distance_segment_segment(&Pose::IDENTITY, &s1, &s2)
-}
-
-type Seg = (usize, FramePoint, FramePoint, f64);
-
-#[inline]
-pub(crate) fn seg_pair_clearance(a: &Seg, b: &Seg, frames: &[Frame]) -> f64 {
-    let d = segment_distance(
-        &world(frames, &a.1),
-        &world(frames, &a.2),
-        &world(frames, &b.1),
-        &world(frames, &b.2),
-    );
-    d - a.3 - b.3
-}
 
 /// Which checked pair is the closest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -159,79 +122,4 @@ impl CollisionModel {
         });
         hit
     }
-}
-
-impl Robot {
-    #[inline]
-    fn with_frames<T>(&self, q: &[f64], f: impl FnOnce(&[Frame]) -> T) -> T {
-        let n = self.dof();
-        let mut frames = [Frame::identity(); MAX_DOF + 1];
-        self.frames(q, &mut frames[..n + 1]);
-        f(&frames[..n + 1])
-    }
-
-    /// Signed clearance of configuration `q` (m): minimum over checked pairs, `+inf` if
-    /// nothing is checked. `q.len()` must equal `dof` (use [`Robot::check_q`] first).
-    #[inline]
-    pub fn clearance(&self, q: &[f64]) -> f64 {
-        self.with_frames(q, |f| self.collision.contact_at(f).clearance)
-    }
-
-    /// End-effector position and signed clearance from one forward pass.
-    #[inline]
-    pub fn position_and_clearance(&self, q: &[f64]) -> (Vector3<f64>, f64) {
-        self.with_frames(q, |f| {
-            (f[f.len() - 1].apply(&self.tool().pos), self.collision.contact_at(f).clearance)
-        })
-    }
-
-    /// Smallest clearance and the pair it is on.
-    pub fn contact(&self, q: &[f64]) -> Contact {
-        self.with_frames(q, |f| self.collision.contact_at(f))
-    }
-
-    /// Whether `q` collides (self, ground or obstacle).
-    #[inline]
-    pub fn in_collision(&self, q: &[f64]) -> bool {
-        self.with_frames(q, |f| self.collision.collides_at(f))
-    }
-
-    /// Human-readable names of a pair.
-    pub fn pair_names(&self, p: ClosestPair) -> (String, String) {
-        let b = |i: usize| self.collision.bodies[i].name.clone();
-        match p {
-            ClosestPair::None => (String::new(), String::new()),
-            ClosestPair::Bodies(i, j) => (b(i), b(j)),
-            ClosestPair::Ground(i) => (b(i), "ground".into()),
-            ClosestPair::Obstacle(i, k) => (b(i), self.collision.obstacles[k].name.clone()),
-        }
-    }
-}
-
-/// Collision flags of a batch `q` (N×dof), in parallel chunks.
-pub fn in_collision_batch(robot: &Robot, q: &[f64]) -> Result<Vec<bool>> {
-    let d = robot.dof();
-    let n = check_batch("q", q, d)?;
-    let mut out = vec![false; n];
-    let chunk = crate::kinematics::PAR_CHUNK;
-    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
-        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
-            *o = robot.in_collision(qi);
-        }
-    });
-    Ok(out)
-}
-
-/// Signed clearances of a batch `q` (N×dof), in parallel chunks.
-pub fn clearance_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
-    let d = robot.dof();
-    let n = check_batch("q", q, d)?;
-    let mut out = vec![0.0; n];
-    let chunk = crate::kinematics::PAR_CHUNK;
-    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
-        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
-            *o = robot.clearance(qi);
-        }
-    });
-    Ok(out)
 }

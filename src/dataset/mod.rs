@@ -5,8 +5,8 @@ mod npz;
 
 pub use npz::{read_npz, write_npz, NpyArray};
 
-use crate::kinematics::Robot;
-use crate::rng::{stream, uniform};
+use crate::rng::{stream, tag, uniform};
+use crate::robot::Robot;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -77,7 +77,7 @@ impl Dataset {
         let d = robot.dof();
         let lim = robot.limits();
         let block = |b: usize| -> (Vec<f64>, Vec<f64>) {
-            let mut r = stream(seed, b as u64, 0xDA7A);
+            let mut r = stream(seed, b as u64, tag::DATASET);
             let mut q = Vec::with_capacity(BLOCK * d);
             let mut x = Vec::with_capacity(BLOCK * 3);
             let mut qi = vec![0.0; d];

@@ -1,5 +1,5 @@
 use super::*;
-use crate::kinematics::preset;
+use crate::robot::preset;
 
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("ganpso_ds_{}", std::process::id()));

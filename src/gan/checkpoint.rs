@@ -4,9 +4,9 @@
 
 use super::config::TrainConfig;
 use super::model::{History, IkModel};
-use super::train::TrainState;
-use crate::kinematics::{Robot, RobotSpec};
+use super::state::TrainState;
 use crate::nn::{Activation, Adam, Float, Mlp, Tensor};
+use crate::robot::{Robot, RobotSpec};
 use crate::{Error, Result};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use std::collections::HashMap;

@@ -1,6 +1,6 @@
 //! Training configuration (defaults from the paper's Table 2 and Algorithm 1).
 
-use crate::pso::RefineConfig;
+use crate::refine::RefineConfig;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 

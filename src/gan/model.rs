@@ -2,9 +2,9 @@
 //! robot it belongs to, its config and training history.
 
 use super::config::TrainConfig;
-use crate::kinematics::Robot;
 use crate::nn::{Activation, Float, Init, Mlp};
-use crate::rng::{normal, stream, Rng};
+use crate::rng::{normal, stream, tag, Rng};
+use crate::robot::Robot;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -44,7 +44,6 @@ mod nan_as_null {
 }
 
 /// Stream tags, so the noise of predict, training and validation never overlap.
-pub(crate) const TAG_PREDICT: u64 = 0x9E01;
 
 /// Writes a generator input row: `x·scale`, one-hot(code % codes), standard-normal noise.
 #[inline]
@@ -104,8 +103,8 @@ impl IkModel {
         let mut ds = vec![3 + 2 * d];
         ds.extend(&config.hidden);
         ds.push(1);
-        let mut rg: Rng = stream(config.seed, 0, 0x6E4);
-        let mut rd: Rng = stream(config.seed, 0, 0xD15);
+        let mut rg: Rng = stream(config.seed, 0, tag::INIT_GENERATOR);
+        let mut rd: Rng = stream(config.seed, 0, tag::INIT_DISCRIMINATOR);
         Ok(IkModel {
             robot: robot.clone(),
             config: config.clone(),
@@ -156,7 +155,7 @@ impl IkModel {
         input.par_chunks_mut(chunk * n_samples * din).enumerate().for_each(|(c, block)| {
             for (k, row) in block.chunks_exact_mut(din).enumerate() {
                 let (i, s) = (c * chunk + k / n_samples, k % n_samples);
-                let mut r = stream(seed ^ TAG_PREDICT, i as u64, s as u64);
+                let mut r = stream(seed ^ tag::PREDICT, i as u64, s as u64);
                 self.fill_input(&x[3 * i..3 * i + 3], s, &mut r, row);
             }
         });

@@ -1,31 +1,7 @@
+use super::testing::{data, quick_cfg, tmp, trained};
 use super::*;
 use crate::dataset::Dataset;
-use crate::kinematics::preset;
-use crate::solver::{solve, Refine, SolveConfig};
-use std::sync::OnceLock;
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ganpso_gan_{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
-fn data() -> &'static Dataset {
-    static D: OnceLock<Dataset> = OnceLock::new();
-    D.get_or_init(|| Dataset::generate(&preset("paper-arm").unwrap(), 7200, 0, true).unwrap())
-}
-
-fn quick_cfg(epochs: usize, mode: Mode) -> TrainConfig {
-    TrainConfig { epochs, mode, ..TrainConfig::default() }
-}
-
-/// A short GAN-PSO training shared by several tests.
-fn trained() -> &'static IkModel {
-    static M: OnceLock<IkModel> = OnceLock::new();
-    M.get_or_init(|| {
-        train(&preset("paper-arm").unwrap(), data(), &quick_cfg(30, Mode::GanPso), &mut |_| true).unwrap()
-    })
-}
+use crate::robot::preset;
 
 #[test]
 fn training_cuts_the_validation_error_by_a_large_factor() {
@@ -129,56 +105,6 @@ fn model_files_round_trip_bit_exactly_and_reject_garbage() {
 }
 
 #[test]
-fn solver_returns_distinct_exact_collision_free_solutions() {
-    let m = trained();
-    let robot = &m.robot;
-    let test = Dataset::generate(robot, 200, 77, true).unwrap();
-    let sol = solve(m, &test.x, &SolveConfig { n_solutions: 8, ..Default::default() }).unwrap();
-    let (k, d) = (8, 3);
-    for i in 0..200 {
-        assert!(sol.reachable[i], "target {i} unsolved");
-        let mut prev = -1.0;
-        for s in 0..k {
-            let r = i * k + s;
-            let q = &sol.q[r * d..(r + 1) * d];
-            if q[0].is_nan() {
-                assert!(!sol.valid[r]);
-                continue;
-            }
-            assert!(sol.valid[r] && sol.error[r] <= 1e-6 && !robot.in_collision(q));
-            assert!(sol.error[r] >= prev);
-            prev = sol.error[r];
-            for t in 0..s {
-                let o = &sol.q[(i * k + t) * d..(i * k + t + 1) * d];
-                if !o[0].is_nan() {
-                    assert!(joint_distance(q, o) >= 0.1);
-                }
-            }
-        }
-    }
-    // Unreachable target → reported, NaN target → error.
-    let far = solve(m, &[1.0, 0.0, 0.0, test.x[0], test.x[1], test.x[2]], &SolveConfig::default()).unwrap();
-    assert!(!far.reachable[0] && far.reachable[1]);
-    assert!(far.q[..24].iter().all(|v| v.is_nan()));
-    assert!(solve(m, &[f64::NAN, 0.0, 0.0], &SolveConfig::default()).is_err());
-    // Determinism of solve across threads.
-    let run = |t: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| solve(m, &test.x, &SolveConfig::default()).unwrap())
-    };
-    let (a, b) = (run(1), run(2));
-    assert_eq!(
-        a.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-        b.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-    );
-    let raw = solve(m, &test.x[..30], &SolveConfig { refine: Refine::None, ..Default::default() }).unwrap();
-    assert!(raw.error.iter().filter(|e| !e.is_nan()).all(|e| *e > 0.0));
-}
-
-#[test]
 fn bad_configs_and_foreign_data_are_typed_errors() {
     let robot = preset("paper-arm").unwrap();
     let checks: [(TrainConfig, &str); 6] = [
@@ -211,41 +137,4 @@ fn trains_on_a_redundant_arm() {
     let (e0, e1) = (mean(raw_errors(&untrained, x, 3).unwrap()), mean(raw_errors(&m, x, 3).unwrap()));
     eprintln!("panda raw error: untrained {:.1} mm, trained {:.1} mm", e0 * 1e3, e1 * 1e3);
     assert!(e1 < e0 / 2.0);
-}
-
-#[test]
-fn trajectories_on_a_line_and_a_circle_are_continuous_exact_and_free() {
-    use crate::trajectory::{trajectory, TrajectoryConfig};
-    let m = trained();
-    let t_n = 200;
-    let line: Vec<f64> = (0..t_n)
-        .flat_map(|t| {
-            let s = t as f64 / (t_n - 1) as f64;
-            [0.08, -0.05 + 0.1 * s, 0.08]
-        })
-        .collect();
-    let circle: Vec<f64> = (0..t_n)
-        .flat_map(|t| {
-            let a = std::f64::consts::TAU * t as f64 / (t_n - 1) as f64;
-            [0.09 + 0.03 * a.cos(), 0.03 * a.sin(), 0.07]
-        })
-        .collect();
-    for (name, path) in [("line", line), ("circle", circle)] {
-        let tr = trajectory(m, &path, &TrajectoryConfig::default()).unwrap();
-        assert!(tr.switches.is_empty(), "{name}: switches at {:?}", tr.switches);
-        assert!(tr.max_step <= 0.2, "{name}: step {}", tr.max_step);
-        for t in 0..t_n {
-            assert!(tr.error[t] <= 1e-6, "{name} waypoint {t}: error {}", tr.error[t]);
-            assert!(!tr.collision[t] && !m.robot.in_collision(&tr.q[3 * t..3 * t + 3]));
-        }
-        assert!(tr.qdot.iter().all(|v| v.is_finite()));
-        let jumps =
-            tr.q.chunks_exact(3)
-                .zip(tr.q.chunks_exact(3).skip(1))
-                .map(|(a, b)| joint_distance(a, b))
-                .fold(0.0, f64::max);
-        eprintln!("{name}: largest joint step {jumps:.4} rad");
-    }
-    assert!(trajectory(m, &[0.1, 0.0, 0.05], &TrajectoryConfig::default()).is_err());
-    assert!(trajectory(m, &[1.0, 0.0, 0.0, 1.0, 0.1, 0.0], &TrajectoryConfig::default()).is_err());
 }

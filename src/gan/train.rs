@@ -5,11 +5,13 @@
 
 use super::config::{Mode, TrainConfig};
 use super::model::{encode_q, fill_row, History, IkModel};
+use super::state::TrainState;
 use crate::dataset::Dataset;
-use crate::kinematics::{wrap_angle, Robot, MAX_DOF};
-use crate::nn::{bce_with_logits_label, Adam, Cache, Float, Grads};
-use crate::pso::{refine_many, Refined};
-use crate::rng::{stream, Rng};
+use crate::kinematics::{wrap_angle, MAX_DOF};
+use crate::nn::{bce_with_logits_label, Cache, Float, Grads};
+use crate::refine::{Refined, Refiner};
+use crate::rng::{stream, tag, Rng};
+use crate::robot::Robot;
 use crate::{Error, Result};
 use rand::RngExt;
 use std::time::Instant;
@@ -26,30 +28,6 @@ pub struct EpochReport {
     pub elapsed: f64,
 }
 
-/// Optimiser state, kept so that a training can be resumed bit-exactly.
-#[derive(Clone, Debug)]
-pub struct TrainState {
-    pub epoch: usize,
-    pub opt_g: Adam<Float>,
-    pub opt_d: Adam<Float>,
-}
-
-impl TrainState {
-    /// A fresh state (epoch 0, Adam with the config's learning rates and β1, β2 = 0.999).
-    pub fn new(cfg: &TrainConfig) -> Self {
-        TrainState {
-            epoch: 0,
-            opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-            opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
-        }
-    }
-}
-
-const TAG_PERM: u64 = 0x7E4A;
-const TAG_NOISE: u64 = 0x2015;
-const TAG_VAL: u64 = 0x7A1;
-const TAG_REFINE: u64 = 0x4EF1;
-
 fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
     let mut p: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
@@ -62,7 +40,7 @@ fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
 /// Raw-generator position errors (m) on `x` (N×3), one sample per target with fixed noise.
 pub fn raw_errors(model: &IkModel, x: &[f64], seed: u64) -> Result<Vec<f64>> {
     let d = model.dof();
-    let q = model.predict(x, 1, seed ^ TAG_VAL)?;
+    let q = model.predict(x, 1, seed ^ tag::TRAIN_VALIDATION)?;
     Ok(q.chunks_exact(d)
         .zip(x.chunks_exact(3))
         .map(|(qi, xi)| {
@@ -165,7 +143,7 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
         let e = state.epoch;
-        let perm = permutation(n, &mut stream(cfg.seed ^ TAG_PERM, e as u64, 0));
+        let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
         let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
         for b in 0..nb {
             let idx = &perm[b * bs..((b + 1) * bs).min(n)];
@@ -237,7 +215,7 @@ fn batch_step(
     // Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
     let fill_noise = |gin: &mut [Float], sub: u64| {
         for (r, &i) in idx.iter().enumerate() {
-            let noise = stream(cfg.seed ^ TAG_NOISE, step, sub * 1_000_003 + r as u64);
+            let noise = stream(cfg.seed ^ tag::TRAIN_NOISE, step, sub * 1_000_003 + r as u64);
             for c in 0..g {
                 let row = &mut gin[(r * g + c) * nin_g..(r * g + c + 1) * nin_g];
                 fill_row(row, &train.x[3 * i..3 * i + 3], scale, codes, c, &mut noise.clone());
@@ -271,9 +249,8 @@ fn batch_step(
                 }
             }
         }
-        let mut rc = cfg.refine.clone();
-        rc.pso.seed = cfg.seed ^ TAG_REFINE ^ step.wrapping_mul(0x9E37_79B9);
-        Some(refine_many(robot, &targets, &q0, &rc)?)
+        let seed = cfg.seed ^ tag::TRAIN_REFINE ^ step.wrapping_mul(0x9E37_79B9);
+        Some(Refiner::new(robot, &cfg.refine, seed)?.refine_many(&targets, &q0)?)
     } else {
         None
     };

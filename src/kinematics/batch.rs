@@ -2,7 +2,7 @@
 //! results never depend on the number of threads).
 
 use super::ik::paper_arm_ik;
-use super::Robot;
+use super::Chain;
 use crate::error::ensure_finite;
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -42,7 +42,7 @@ where
 }
 
 /// End-effector poses of `q` (N×dof) as row-major 4×4 matrices (N×16).
-pub fn fk_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
+pub fn fk_batch(robot: &Chain, q: &[f64]) -> Result<Vec<f64>> {
     let n = check_batch("q", q, robot.dof())?;
     let mut out = vec![0.0; n * 16];
     map_rows(q, robot.dof(), &mut out, 16, |qi, o| robot.fk(qi).write_row_major(o));
@@ -50,7 +50,7 @@ pub fn fk_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
 }
 
 /// End-effector positions of `q` (N×dof) → N×3.
-pub fn position_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
+pub fn position_batch(robot: &Chain, q: &[f64]) -> Result<Vec<f64>> {
     let n = check_batch("q", q, robot.dof())?;
     let mut out = vec![0.0; n * 3];
     map_rows(q, robot.dof(), &mut out, 3, |qi, o| o.copy_from_slice(robot.position(qi).as_slice()));
@@ -58,7 +58,7 @@ pub fn position_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
 }
 
 /// Geometric Jacobians of `q` (N×dof) → N×6×dof (linear rows first).
-pub fn jacobian_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
+pub fn jacobian_batch(robot: &Chain, q: &[f64]) -> Result<Vec<f64>> {
     let d = robot.dof();
     let n = check_batch("q", q, d)?;
     let mut out = vec![0.0; n * 6 * d];
@@ -70,7 +70,7 @@ pub fn jacobian_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
 
 /// Analytic IK of a `paper-arm`-structured robot for targets `x` (N×3) → N×4×3, NaN rows
 /// for absent branches. Errors if the robot does not have that structure.
-pub fn analytic_ik_batch(robot: &Robot, x: &[f64]) -> Result<Vec<f64>> {
+pub fn analytic_ik_batch(robot: &Chain, x: &[f64]) -> Result<Vec<f64>> {
     if !robot.is_paper_arm_structure() {
         return Err(Error::invalid(
             "analytic_ik",

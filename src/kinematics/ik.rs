@@ -1,8 +1,8 @@
 //! Closed-form IK of `paper-arm`, damped least-squares numeric IK, and differential
 //! kinematics (paper eq. 24, made valid at singularities by damping).
 
-use super::robot::{wrap_angle, MAX_DOF};
-use super::Robot;
+use super::chain::{wrap_angle, MAX_DOF};
+use super::Chain;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -15,7 +15,7 @@ pub const PAPER_ARM_BRANCHES: usize = 4;
 /// into `out` (4×3); absent branches (unreachable, outside the limits, or duplicates at
 /// the workspace boundary) are NaN. Returns how many branches are present.
 /// On the z axis q1 is free; the convention is q1 = 0 for the front pair (π for the back).
-pub fn paper_arm_ik(robot: &Robot, x: &Vector3<f64>, out: &mut [f64; 12]) -> usize {
+pub fn paper_arm_ik(robot: &Chain, x: &Vector3<f64>, out: &mut [f64; 12]) -> usize {
     use std::f64::consts::PI;
     let dh = robot.dh();
     let (d1, a2, a3) = (dh[0].d, dh[1].a, dh[2].a);
@@ -71,7 +71,7 @@ pub fn into_limits(v: f64, l: [f64; 2]) -> f64 {
 /// Damped least-squares position IK from `q` (updated in place): Levenberg–Marquardt
 /// steps `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, kept in the joint limits by [`into_limits`]. Returns the final position
 /// error (m). Stops when the error is below `tol` or after `iters` steps.
-pub fn dls_position(robot: &Robot, target: &Vector3<f64>, q: &mut [f64], iters: usize, tol: f64) -> f64 {
+pub fn dls_position(robot: &Chain, target: &Vector3<f64>, q: &mut [f64], iters: usize, tol: f64) -> f64 {
     let n = robot.dof();
     let mut jbuf = [0.0; 3 * MAX_DOF];
     let j = &mut jbuf[..3 * n];
@@ -123,7 +123,7 @@ pub fn dls_position(robot: &Robot, target: &Vector3<f64>, q: &mut [f64], iters: 
 /// `xdot` has 3 entries (linear velocity only, m/s) or 6 (linear then angular, rad/s).
 /// Damping: λ² = (1 − (σ_min/ε)²)·λ_max² when the smallest singular value σ_min < ε, else 0,
 /// with ε = 1e-2·reach and λ_max = 1e-2·reach (Nakamura & Hanafusa's scheme).
-pub fn joint_velocities(robot: &Robot, q: &[f64], xdot: &[f64]) -> Result<Vec<f64>> {
+pub fn joint_velocities(robot: &Chain, q: &[f64], xdot: &[f64]) -> Result<Vec<f64>> {
     robot.check_q(q)?;
     crate::error::ensure_finite("xdot", xdot)?;
     let n = robot.dof();

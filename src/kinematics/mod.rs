@@ -4,20 +4,18 @@
 //! Units are metres and radians; batches are row-major `(N, dof)` slices.
 
 mod batch;
+mod chain;
 mod dh;
 mod frame;
 mod ik;
 mod presets;
-mod robot;
-mod spec;
 
 pub use batch::{analytic_ik_batch, check_batch, fk_batch, jacobian_batch, position_batch, PAR_CHUNK};
+pub use chain::{wrap_angle, Chain, MAX_DOF};
 pub use dh::{DhConvention, DhRow};
 pub use frame::Frame;
 pub use ik::{dls_position, into_limits, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
-pub use presets::{preset, PRESETS};
-pub use robot::{wrap_angle, Robot, MAX_DOF};
-pub use spec::RobotSpec;
+pub use presets::{preset_chain, PRESETS};
 
 #[cfg(test)]
 mod tests;

@@ -4,7 +4,7 @@ use approx::assert_abs_diff_eq;
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
 
-fn random_q(robot: &Robot, seed: u64, i: u64) -> Vec<f64> {
+fn random_q(robot: &Chain, seed: u64, i: u64) -> Vec<f64> {
     let mut r = stream(seed, i, 0);
     robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect()
 }
@@ -19,7 +19,7 @@ fn paper_fk(q: &[f64]) -> Vector3<f64> {
 
 #[test]
 fn paper_arm_fk_matches_closed_form() {
-    let robot = preset("paper-arm").unwrap();
+    let robot = preset_chain("paper-arm").unwrap();
     for i in 0..10_000 {
         let q = random_q(&robot, 1, i);
         let p = robot.position(&q);
@@ -42,13 +42,13 @@ fn known_poses_of_presets() {
         ("puma560", [0.4521, -0.15005, 0.4318]),
     ];
     for (name, p) in cases {
-        let r = preset(name).unwrap();
+        let r = preset_chain(name).unwrap();
         let q = vec![0.0; r.dof()];
         let got = r.position(&q);
         assert!((got - Vector3::from(p)).norm() < 1e-9, "{name}: {got}");
     }
     // Panda at its home pose points the flange down: z axis of the tool = -z.
-    let panda = preset("panda").unwrap();
+    let panda = preset_chain("panda").unwrap();
     let f = panda.fk(&[0.0; 7]);
     assert_abs_diff_eq!(f.rot.column(2).into_owned(), Vector3::new(0.0, 0.0, -1.0), epsilon = 1e-12);
 }
@@ -84,8 +84,8 @@ fn standard_table_equals_its_modified_twin() {
         }
         let last = std_rows[n - 1];
         let tool = Frame { rot: rot_x(last.alpha), pos: Vector3::new(last.a, 0.0, 0.0) };
-        let rs = Robot::new("s", DhConvention::Standard, std_rows, None, None, None).unwrap();
-        let rm = Robot::new("m", DhConvention::Modified, mod_rows, None, None, Some(tool)).unwrap();
+        let rs = Chain::new("s", DhConvention::Standard, std_rows, None, None, None).unwrap();
+        let rm = Chain::new("m", DhConvention::Modified, mod_rows, None, None, Some(tool)).unwrap();
         for i in 0..50 {
             let q = random_q(&rs, seed, i);
             let (fs, fm) = (rs.fk(&q), rm.fk(&q));
@@ -111,7 +111,7 @@ fn vee_skew(m: &Matrix3<f64>) -> Vector3<f64> {
 fn jacobian_matches_central_differences_for_every_preset() {
     let h = 1e-6;
     for name in PRESETS {
-        let robot = preset(name).unwrap();
+        let robot = preset_chain(name).unwrap();
         let n = robot.dof();
         for i in 0..30 {
             let q = random_q(&robot, 7, i);
@@ -144,7 +144,7 @@ fn angle_dist(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn analytic_ik_round_trip_100k() {
-    let robot = preset("paper-arm").unwrap();
+    let robot = preset_chain("paper-arm").unwrap();
     let mut worst = 0.0f64;
     let mut total_branches = 0usize;
     for i in 0..100_000 {
@@ -173,7 +173,7 @@ fn analytic_ik_round_trip_100k() {
 
 #[test]
 fn analytic_ik_singular_cases() {
-    let robot = preset("paper-arm").unwrap();
+    let robot = preset_chain("paper-arm").unwrap();
     let mut out = [0.0; 12];
     // Unreachable: beyond the reach.
     assert_eq!(paper_arm_ik(&robot, &Vector3::new(0.2, 0.0, 0.03), &mut out), 0);
@@ -198,7 +198,7 @@ fn analytic_ik_singular_cases() {
 
 #[test]
 fn joint_velocities_solve_eq24_and_stay_bounded() {
-    let robot = preset("paper-arm").unwrap();
+    let robot = preset_chain("paper-arm").unwrap();
     for i in 0..200 {
         let q = random_q(&robot, 3, i);
         let mut j = vec![0.0; 18];
@@ -224,7 +224,7 @@ fn joint_velocities_solve_eq24_and_stay_bounded() {
 
 #[test]
 fn dls_reaches_targets_from_nearby_starts() {
-    let robot = preset("panda").unwrap();
+    let robot = preset_chain("panda").unwrap();
     for i in 0..50 {
         // Interior configurations, so the clamped steps do not stall at a limit.
         let mut r = stream(5, i, 0);
@@ -239,33 +239,33 @@ fn dls_reaches_targets_from_nearby_starts() {
 #[test]
 fn validation_errors_name_the_problem() {
     let row = DhRow { theta_offset: 0.0, d: 0.0, a: 0.1, alpha: 0.0 };
-    let e = Robot::new("x", DhConvention::Standard, vec![], None, None, None).unwrap_err();
+    let e = Chain::new("x", DhConvention::Standard, vec![], None, None, None).unwrap_err();
     assert!(e.to_string().contains("dh"), "{e}");
     let bad = DhRow { d: f64::NAN, ..row };
-    let e = Robot::new("x", DhConvention::Standard, vec![row, bad], None, None, None).unwrap_err();
+    let e = Chain::new("x", DhConvention::Standard, vec![row, bad], None, None, None).unwrap_err();
     assert!(matches!(e, crate::Error::NonFinite { .. }) && e.to_string().contains("row 1"), "{e}");
     let e =
-        Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[1.0, -1.0]]), None, None).unwrap_err();
+        Chain::new("x", DhConvention::Standard, vec![row], Some(vec![[1.0, -1.0]]), None, None).unwrap_err();
     assert!(e.to_string().contains("min 1 > max -1"), "{e}");
-    let e = Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[0.0, 1.0]; 2]), None, None)
+    let e = Chain::new("x", DhConvention::Standard, vec![row], Some(vec![[0.0, 1.0]; 2]), None, None)
         .unwrap_err();
     assert!(matches!(e, crate::Error::Shape { .. }), "{e}");
-    let e = preset("kuka").unwrap_err();
+    let e = preset_chain("kuka").unwrap_err();
     assert!(e.to_string().contains("paper-arm, puma560, ur5, panda"), "{e}");
-    let r = preset("paper-arm").unwrap();
+    let r = preset_chain("paper-arm").unwrap();
     assert!(matches!(
         r.check_limits(&[0.0, 0.0, 3.0]).unwrap_err(),
         crate::Error::JointLimit { joint: 2, .. }
     ));
     assert!(matches!(r.check_q(&[0.0, 0.0]).unwrap_err(), crate::Error::Shape { .. }));
     assert!(fk_batch(&r, &[0.0; 4]).is_err());
-    assert!(analytic_ik_batch(&preset("ur5").unwrap(), &[0.1, 0.0, 0.0]).is_err());
+    assert!(analytic_ik_batch(&preset_chain("ur5").unwrap(), &[0.1, 0.0, 0.0]).is_err());
     assert!("weird".parse::<DhConvention>().is_err());
 }
 
 #[test]
 fn batches_equal_single_calls_and_are_thread_independent() {
-    let robot = preset("ur5").unwrap();
+    let robot = preset_chain("ur5").unwrap();
     let n = 5000;
     let q: Vec<f64> = (0..n).flat_map(|i| random_q(&robot, 2, i as u64)).collect();
     let run = |t: usize| {
@@ -294,7 +294,7 @@ mod props {
         #![proptest_config(ProptestConfig::with_cases(256))]
         #[test]
         fn ik_round_trip(q1 in -PI..PI, q2 in -PI..PI, q3 in -2.79..2.79f64) {
-            let robot = preset("paper-arm").unwrap();
+            let robot = preset_chain("paper-arm").unwrap();
             let x = robot.position(&[q1, q2, q3]);
             let mut out = [0.0; 12];
             let n = paper_arm_ik(&robot, &x, &mut out);
@@ -308,7 +308,7 @@ mod props {
 
         #[test]
         fn fk_is_rigid(q in proptest::collection::vec(-PI..PI, 6)) {
-            let robot = preset("puma560").unwrap();
+            let robot = preset_chain("puma560").unwrap();
             let f = robot.fk(&q);
             prop_assert!((f.rot.transpose() * f.rot - Matrix3::identity()).abs().max() < 1e-12);
             prop_assert!((f.rot.determinant() - 1.0).abs() < 1e-12);
@@ -316,7 +316,7 @@ mod props {
 
         #[test]
         fn non_finite_q_is_rejected(i in 0usize..3, v in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY)]) {
-            let robot = preset("paper-arm").unwrap();
+            let robot = preset_chain("paper-arm").unwrap();
             let mut q = vec![0.1; 6];
             q[i] = v;
             let e = position_batch(&robot, &q).unwrap_err();
@@ -327,7 +327,7 @@ mod props {
         #[test]
         fn bad_limits_are_rejected(lo in -3.0..3.0f64, gap in 0.001..2.0f64) {
             let row = DhRow { theta_offset: 0.0, d: 0.0, a: 0.1, alpha: 0.0 };
-            let r = Robot::new("x", DhConvention::Standard, vec![row], Some(vec![[lo + gap, lo]]), None, None);
+            let r = Chain::new("x", DhConvention::Standard, vec![row], Some(vec![[lo + gap, lo]]), None, None);
             prop_assert!(r.is_err());
         }
     }

@@ -32,8 +32,3 @@ mod tests;
 pub use config::{Bounds, PsoConfig, PsoResult};
 pub use objectives::{builtin_bounds, BatchFn, BatchObjective, Builtin, PerParticle};
 pub use swarm::{minimize, minimize_many, minimize_many_with, minimize_seq, Problem, Swarm};
-
-mod refine;
-pub use refine::{ik_cost, joint_box, refine_many, refine_one, RefineConfig, Refined};
-mod tuner;
-pub use tuner::{score_trial, tune, Trial, TuneConfig, TuneResult};

@@ -3,7 +3,6 @@
 use super::conv::rows;
 use super::errors::IntoPy;
 use super::robot::PyRobot;
-use crate::gan;
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -24,7 +23,7 @@ fn q_rows(q: &Bound<'_, PyAny>, dof: usize) -> PyResult<Vec<f64>> {
 /// Statistics of position errors (metres): dict with count, mean, median, p95, max, rmse.
 #[pyfunction]
 pub fn error_stats<'py>(py: Python<'py>, errors: Vec<f64>) -> PyResult<Bound<'py, PyDict>> {
-    let s = gan::error_stats(&errors);
+    let s = crate::metrics::error_stats(&errors);
     let d = PyDict::new(py);
     d.set_item("count", s.count)?;
     d.set_item("mean", s.mean)?;
@@ -38,7 +37,7 @@ pub fn error_stats<'py>(py: Python<'py>, errors: Vec<f64>) -> PyResult<Bound<'py
 /// GRMSE % = 100 · RMSE(errors) / reach.
 #[pyfunction]
 pub fn grmse_percent(errors: Vec<f64>, reach: f64) -> f64 {
-    gan::grmse_percent(&errors, reach)
+    crate::metrics::grmse_percent(&errors, reach)
 }
 
 /// Branch coverage of paper-arm solutions q (N, k, 3) for targets x (N, 3).
@@ -53,7 +52,7 @@ pub fn branch_coverage(
 ) -> PyResult<f64> {
     let (x, _) = rows(x, "x", 3)?;
     let q = q_rows(q, robot.inner.dof())?;
-    gan::branch_coverage(&robot.inner, &x, &q, tol_q, tol_x).py()
+    crate::metrics::branch_coverage(&robot.inner, &x, &q, tol_q, tol_x).py()
 }
 
 /// Distance (m) between the centroid of FK(q) and the centroid of the targets (paper Fig. 7).
@@ -61,12 +60,12 @@ pub fn branch_coverage(
 pub fn centroid_gap(robot: &PyRobot, x: &Bound<'_, PyAny>, q: &Bound<'_, PyAny>) -> PyResult<f64> {
     let (x, _) = rows(x, "x", 3)?;
     let q = q_rows(q, robot.inner.dof())?;
-    Ok(gan::centroid_gap(&robot.inner, &x, &q))
+    Ok(crate::metrics::centroid_gap(&robot.inner, &x, &q))
 }
 
 /// Fraction of (non-NaN) configurations in collision.
 #[pyfunction]
 pub fn collision_rate(robot: &PyRobot, q: &Bound<'_, PyAny>) -> PyResult<f64> {
     let q = q_rows(q, robot.inner.dof())?;
-    Ok(gan::collision_rate(&robot.inner, &q))
+    Ok(crate::metrics::collision_rate(&robot.inner, &q))
 }

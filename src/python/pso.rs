@@ -4,7 +4,8 @@
 use super::config::PyPsoConfig;
 use super::conv::{as_f64, to_array};
 use super::errors::{to_pyerr, IntoPy};
-use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm, TuneConfig};
+use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm};
+use crate::tune::TuneConfig;
 use crate::Error;
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -274,7 +275,7 @@ pub fn tune<'py>(
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
-    let cfg = crate::pso::TuneConfig {
+    let cfg = crate::tune::TuneConfig {
         pso: PsoConfig { particles, iterations, seed, ..PsoConfig::default() },
         epochs,
         lr_min,
@@ -284,8 +285,8 @@ pub fn tune<'py>(
     };
     cfg.pso.validate().py()?;
     let (r, d) = (&robot.inner, &dataset.inner);
-    let res = py.detach(|| crate::pso::tune(r, d, &base, &cfg)).py()?;
-    let trial = |t: &crate::pso::Trial| -> PyResult<Bound<'py, PyDict>> {
+    let res = py.detach(|| crate::tune::tune(r, d, &base, &cfg)).py()?;
+    let trial = |t: &crate::tune::Trial| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("lr", t.lr)?;
         d.set_item("width", t.width)?;
@@ -355,7 +356,7 @@ pub fn tune_trial(
         return Err(to_pyerr(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() }));
     }
     d.check_robot(r).py()?;
-    let run = || crate::pso::score_trial(r, d, &base, epochs, lr, width);
+    let run = || crate::tune::score_trial(r, d, &base, epochs, lr, width);
     let t = match threads {
         None => py.detach(run),
         Some(0) => return Err(to_pyerr(Error::invalid("threads", "must be >= 1, got 0"))),

@@ -3,8 +3,9 @@
 
 use super::conv::{as_f64, batch, exact, out_shape, rows, to_array};
 use super::errors::{to_pyerr, IntoPy};
-use crate::collision::{clearance_batch, in_collision_batch, Obstacle, ObstacleShape};
+use crate::collision::{Obstacle, ObstacleShape};
 use crate::kinematics::{self as k, DhConvention, DhRow, Frame};
+use crate::robot::{clearance_batch, in_collision_batch};
 use crate::Error;
 use nalgebra::{Matrix3, Vector3};
 use numpy::PyUntypedArrayMethods;
@@ -15,7 +16,7 @@ use pyo3::types::PyAny;
 #[pyclass(name = "Robot", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]
 pub struct PyRobot {
-    pub inner: k::Robot,
+    pub inner: crate::robot::Robot,
 }
 
 fn frame_from(obj: Option<&Bound<'_, PyAny>>, what: &str) -> PyResult<Option<Frame>> {
@@ -69,7 +70,7 @@ impl PyRobot {
     /// A built-in robot: "paper-arm", "puma560", "ur5" or "panda".
     #[staticmethod]
     fn preset(name: &str) -> PyResult<Self> {
-        Ok(PyRobot { inner: k::preset(name).py()? })
+        Ok(PyRobot { inner: crate::robot::preset(name).py()? })
     }
 
     /// Names of the built-in robots.
@@ -120,9 +121,15 @@ impl PyRobot {
             }
             _ => None,
         };
-        let mut r =
-            k::Robot::new(name, conv, table, limits, frame_from(base, "base")?, frame_from(tool, "tool")?)
-                .py()?;
+        let mut r = crate::robot::Robot::new(
+            name,
+            conv,
+            table,
+            limits,
+            frame_from(base, "base")?,
+            frame_from(tool, "tool")?,
+        )
+        .py()?;
         if let Some(reach) = reach {
             r = r.with_reach(reach).py()?;
         }
@@ -403,8 +410,8 @@ impl PyRobot {
     /// Rebuilds a robot from its JSON description (used by pickle).
     #[staticmethod]
     fn _from_json(s: &str) -> PyResult<Self> {
-        let spec: k::RobotSpec = super::config::parse_json(s, "Robot JSON")?;
-        Ok(PyRobot { inner: k::Robot::from_spec(&spec).py()? })
+        let spec: crate::robot::RobotSpec = super::config::parse_json(s, "Robot JSON")?;
+        Ok(PyRobot { inner: crate::robot::Robot::from_spec(&spec).py()? })
     }
     /// Pickle support: the full description (DH, limits, base/tool, collision model,
     /// obstacles) as JSON, so robots travel to Ray workers unchanged.

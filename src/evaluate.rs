@@ -1,10 +1,10 @@
 //! One evaluation of a model on held-out targets: the raw generator and the refined solver,
 //! with the metrics of the design (errors in mm in the report).
 
-use super::metrics::{
+use crate::gan::IkModel;
+use crate::metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, position_errors, ErrorStats,
 };
-use super::IkModel;
 use crate::solver::{solve, Refine, SolveConfig};
 use crate::Result;
 use serde::{Deserialize, Serialize};

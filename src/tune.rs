@@ -2,10 +2,10 @@
 //! learning rate (searched as log10) and the hidden width — scored by the validation error
 //! of a short training. The trainings of one swarm iteration run in parallel.
 
-use super::{minimize, BatchFn, Bounds, PsoConfig};
 use crate::dataset::Dataset;
 use crate::gan::{raw_errors, split_for_training, train, TrainConfig};
-use crate::kinematics::Robot;
+use crate::pso::{minimize, BatchFn, Bounds, PsoConfig};
+use crate::robot::Robot;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -159,7 +159,7 @@ pub fn tune(robot: &Robot, data: &Dataset, base: &TrainConfig, cfg: &TuneConfig)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::preset;
+    use crate::robot::preset;
 
     #[test]
     fn tuner_finds_a_better_setting_than_a_bad_one_and_is_deterministic() {

@@ -1,9 +1,9 @@
-//! The serial arm: a validated DH table with limits, base and tool, and its forward
-//! kinematics and geometric Jacobian.
+//! The kinematic chain of a serial arm: a validated DH table with limits, base and tool, and
+//! its forward kinematics and geometric Jacobian. Geometry for collisions lives a layer up
+//! (`crate::collision`), and [`crate::Robot`] joins the two.
 
 use super::dh::{DhCached, DhConvention, DhRow};
 use super::Frame;
-use crate::collision::CollisionModel;
 use crate::error::ensure_finite;
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -12,9 +12,9 @@ use std::f64::consts::PI;
 /// Most joints a robot may have; fixes stack buffers in the hot paths.
 pub const MAX_DOF: usize = 16;
 
-/// A serial arm of revolute joints described by a DH table.
+/// A serial chain of revolute joints described by a DH table.
 #[derive(Clone, Debug)]
-pub struct Robot {
+pub struct Chain {
     name: String,
     convention: DhConvention,
     dh: Vec<DhRow>,
@@ -23,11 +23,10 @@ pub struct Robot {
     base: Frame,
     tool: Frame,
     reach: f64,
-    pub(crate) collision: CollisionModel,
 }
 
-impl Robot {
-    /// Builds a robot from a DH table.
+impl Chain {
+    /// Builds a chain from a DH table.
     ///
     /// `limits` are `[min, max]` per joint in radians (default `[-π, π]`); `base` and `tool`
     /// default to the identity. Errors: empty table, more than [`MAX_DOF`] joints,
@@ -70,19 +69,7 @@ impl Robot {
         let tool = tool.unwrap_or_default();
         let reach = dh.iter().map(|r| r.a.hypot(r.d)).sum::<f64>() + tool.pos.norm();
         let cached = dh.iter().map(DhCached::new).collect();
-        let mut robot = Robot {
-            name: name.into(),
-            convention,
-            dh,
-            cached,
-            limits,
-            base,
-            tool,
-            reach,
-            collision: CollisionModel::empty(n),
-        };
-        robot.collision = CollisionModel::default_for(&robot);
-        Ok(robot)
+        Ok(Chain { name: name.into(), convention, dh, cached, limits, base, tool, reach })
     }
 
     pub fn name(&self) -> &str {
@@ -117,20 +104,6 @@ impl Robot {
         }
         self.reach = reach;
         Ok(self)
-    }
-    /// The collision model (link capsules, allowed pairs, environment).
-    pub fn collision(&self) -> &CollisionModel {
-        &self.collision
-    }
-    /// Mutable access to the collision model, to add obstacles or change pairs.
-    pub fn collision_mut(&mut self) -> &mut CollisionModel {
-        &mut self.collision
-    }
-    /// Replaces the collision model (validated against this robot's dof).
-    pub fn set_collision(&mut self, model: CollisionModel) -> Result<()> {
-        model.check_dof(self.dof())?;
-        self.collision = model;
-        Ok(())
     }
 
     /// Checks a configuration against the joint limits; names the first joint outside.

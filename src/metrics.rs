@@ -1,6 +1,8 @@
 //! Evaluation metrics, defined once and used by tests, benches, the CLI and Python.
 
-use crate::kinematics::{paper_arm_ik, wrap_angle, Robot};
+use crate::kinematics::{paper_arm_ik, wrap_angle};
+
+use crate::robot::Robot;
 use crate::{Error, Result};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -148,7 +150,7 @@ pub fn branch_coverage(robot: &Robot, x: &[f64], q: &[f64], tol_q: f64, tol_x: f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::preset;
+    use crate::robot::preset;
 
     #[test]
     fn stats_and_grmse() {

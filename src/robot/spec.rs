@@ -1,7 +1,8 @@
 //! A serialisable description of a robot (for model files and configs).
 
-use super::{DhConvention, DhRow, Frame, Robot};
+use super::Robot;
 use crate::collision::CollisionModel;
+use crate::kinematics::{DhConvention, DhRow, Frame};
 use crate::Result;
 use serde::{Deserialize, Serialize};
 

@@ -1,5 +1,5 @@
 use super::*;
-use crate::kinematics::{preset, Robot};
+use crate::collision::*;
 use crate::rng::{stream, uniform};
 use nalgebra::{Matrix3, Vector3};
 

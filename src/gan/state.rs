@@ -1,0 +1,23 @@
+//! The optimiser state of a training, kept so that it can be resumed bit-exactly.
+
+use super::config::TrainConfig;
+use crate::nn::{Adam, Float};
+
+/// Optimiser state, kept so that a training can be resumed bit-exactly.
+#[derive(Clone, Debug)]
+pub struct TrainState {
+    pub epoch: usize,
+    pub opt_g: Adam<Float>,
+    pub opt_d: Adam<Float>,
+}
+
+impl TrainState {
+    /// A fresh state (epoch 0, Adam with the config's learning rates and β1, β2 = 0.999).
+    pub fn new(cfg: &TrainConfig) -> Self {
+        TrainState {
+            epoch: 0,
+            opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
+            opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
+        }
+    }
+}

@@ -1,0 +1,219 @@
+//! Joint-space refinement W(G(z)) of the paper (eq. 37): for a target `x`, a swarm seeded
+//! around a generator sample minimises position error + a collision penalty from the signed
+//! clearance (joint limits are the swarm's box); a damped least-squares polish with the
+//! Jacobian then takes the best particle to machine precision.
+
+use crate::kinematics::dls_position;
+use crate::pso::{minimize_seq, Bounds, PerParticle, PsoConfig};
+use crate::rng::{normal, stream, tag};
+use crate::robot::Robot;
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the refinement W.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefineConfig {
+    /// The swarm (paper: 50 or 100 particles, c_p = 0.5, c_g = 0.9).
+    pub pso: PsoConfig,
+    /// Standard deviation (rad) of the particles seeded around the generator sample; at π or
+    /// more every particle starts uniform over the joint box (a global search that ignores
+    /// the sample, so a colliding sample cannot capture the swarm).
+    pub spread: f64,
+    /// Weight of the collision penalty `max(0, margin − clearance)` (both over the reach).
+    pub collision_weight: f64,
+    /// Clearance (m) the swarm aims to keep, so the polish does not slide into contact.
+    pub margin: f64,
+    /// Swarm stops once its best cost (position error / reach + penalty) is below this.
+    pub accept: f64,
+    /// Damped least-squares iterations after the swarm (0 = no polish).
+    pub polish_iters: usize,
+    /// Polish stops at this position error (m).
+    pub polish_tol: f64,
+    /// Try the polish alone first; the swarm runs only when the polished sample is not exact
+    /// (error > `exact_tol`) or collides. Cuts the cost when the generator is already close.
+    pub polish_first: bool,
+    /// Position error (m) below which a polished sample counts as exact.
+    pub exact_tol: f64,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        RefineConfig {
+            pso: PsoConfig { particles: 50, iterations: 30, velocity_clamp: 0.05, ..PsoConfig::default() },
+            spread: 0.05,
+            collision_weight: 100.0,
+            margin: 5e-4,
+            accept: 0.02,
+            polish_iters: 30,
+            polish_tol: 1e-13,
+            polish_first: true,
+            exact_tol: 1e-9,
+        }
+    }
+}
+
+impl RefineConfig {
+    pub fn validate(&self) -> Result<()> {
+        self.pso.validate()?;
+        let nonneg = |what: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    format!("RefineConfig.{what}"),
+                    format!("must be finite and >= 0, got {v}"),
+                ))
+            }
+        };
+        nonneg("spread", self.spread)?;
+        nonneg("collision_weight", self.collision_weight)?;
+        nonneg("margin", self.margin)?;
+        nonneg("accept", self.accept)?;
+        nonneg("polish_tol", self.polish_tol)?;
+        nonneg("exact_tol", self.exact_tol)
+    }
+}
+
+/// One refined configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refined {
+    pub q: Vec<f64>,
+    /// Position error (m) after refinement.
+    pub error: f64,
+    /// Signed clearance (m); negative = the configuration collides.
+    pub clearance: f64,
+    /// Objective evaluations the swarm used.
+    pub evaluations: usize,
+}
+
+/// The joint limits as a PSO box.
+pub fn joint_box(robot: &Robot) -> Bounds {
+    let (lo, hi): (Vec<f64>, Vec<f64>) = robot.limits().iter().map(|l| (l[0], l[1])).unzip();
+    Bounds::new(lo, hi).expect("robot limits are validated")
+}
+
+/// Cost of `q` for target `x`: position error and collision penalty, both over the reach.
+#[inline]
+pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -> f64 {
+    if cfg.collision_weight == 0.0 {
+        return (robot.position(q) - x).norm() / robot.reach();
+    }
+    // One pass over the frames gives both the tip and the clearance.
+    let (p, cl) = robot.position_and_clearance(q);
+    let mut c = (p - x).norm() / robot.reach();
+    if cl < cfg.margin {
+        c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
+    }
+    c
+}
+
+/// The refinement W for one robot, one validated config and one seed: build it once, then
+/// refine any number of samples ([`Refiner::refine`]) in any order or thread — the result
+/// of a sample depends only on (seed, its `swarm` index).
+#[derive(Clone, Debug)]
+pub struct Refiner<'a> {
+    robot: &'a Robot,
+    bounds: Bounds,
+    cfg: RefineConfig,
+}
+
+impl<'a> Refiner<'a> {
+    /// Validates `cfg` and fixes the swarm's seed to `seed` (`cfg.pso.seed` is not used).
+    pub fn new(robot: &'a Robot, cfg: &RefineConfig, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        let mut cfg = cfg.clone();
+        cfg.pso.seed = seed;
+        cfg.pso.target_cost = Some(cfg.accept);
+        Ok(Refiner { robot, bounds: joint_box(robot), cfg })
+    }
+
+    /// The joint box the swarm searches.
+    pub fn bounds(&self) -> &Bounds {
+        &self.bounds
+    }
+
+    /// The polish alone: damped least squares from `q` (in place); returns the error (m).
+    pub fn polish(&self, x: &Vector3<f64>, q: &mut [f64]) -> f64 {
+        dls_position(self.robot, x, q, self.cfg.polish_iters.max(1), self.cfg.polish_tol)
+    }
+
+    /// Refines one sample `q0` towards target `x`; `swarm` selects the random streams.
+    pub fn refine(&self, x: &Vector3<f64>, q0: &[f64], swarm: u64) -> Refined {
+        let (robot, cfg) = (self.robot, &self.cfg);
+        let mut start = q0.to_vec();
+        self.bounds.clamp(&mut start);
+        // Seed rows: the sample, its polish, then normal draws around the sample — unless the
+        // spread asks for a global search, where every particle starts uniform.
+        let seeded = cfg.spread < std::f64::consts::PI;
+        let mut init = Vec::with_capacity(if seeded { cfg.pso.particles * robot.dof() } else { 0 });
+        if seeded {
+            init.extend_from_slice(&start);
+        }
+        if cfg.polish_first && cfg.polish_iters > 0 {
+            let mut q = start;
+            let error = dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol);
+            let clearance = robot.clearance(&q);
+            if error <= cfg.exact_tol && clearance >= 0.0 {
+                return Refined { q, error, clearance, evaluations: 0 };
+            }
+            if seeded && cfg.pso.particles > 1 {
+                init.extend_from_slice(&q); // the polished point is the second particle
+            }
+        }
+        if seeded {
+            self.fill_seeds(q0, swarm, &mut init);
+        }
+        let obj = PerParticle(|q: &[f64]| ik_cost(robot, x, q, cfg));
+        let seeds = if init.is_empty() { None } else { Some(init.as_slice()) };
+        let (mut q, evals) = match minimize_seq(&obj, &self.bounds, &cfg.pso, seeds, swarm) {
+            Ok(res) => (res.best_x, res.evaluations),
+            // The objective cannot fail and the config is validated: keep the sample.
+            Err(_) => (q0.to_vec(), 0),
+        };
+        let error = if cfg.polish_iters > 0 {
+            dls_position(robot, x, &mut q, cfg.polish_iters, cfg.polish_tol)
+        } else {
+            (robot.position(&q) - x).norm()
+        };
+        let clearance = robot.clearance(&q);
+        Refined { q, error, clearance, evaluations: evals }
+    }
+
+    /// Normal draws around `q0` until `init` holds one row per particle.
+    fn fill_seeds(&self, q0: &[f64], swarm: u64, init: &mut Vec<f64>) {
+        let mut r = stream(self.cfg.pso.seed ^ tag::REFINE_SEEDS, swarm, 1);
+        while init.len() < self.cfg.pso.particles * self.robot.dof() {
+            for &v in q0 {
+                init.push(v + self.cfg.spread * normal(&mut r));
+            }
+        }
+    }
+
+    /// Refines many samples in parallel: row i of `q0` (N×dof) towards target
+    /// `targets[i / per]` (`targets` M×3, `per = N / M` samples per target), row i with
+    /// swarm index i.
+    pub fn refine_many(&self, targets: &[f64], q0: &[f64]) -> Result<Vec<Refined>> {
+        let d = self.robot.dof();
+        let n = q0.len() / d;
+        let m = targets.len() / 3;
+        if m == 0 || !n.is_multiple_of(m) {
+            return Err(Error::shape(
+                "refine samples",
+                format!("a multiple of {m} rows"),
+                format!("{n} rows"),
+            ));
+        }
+        let per = n / m;
+        Ok((0..n)
+            .into_par_iter()
+            .with_min_len(4)
+            .map(|i| {
+                let t = &targets[3 * (i / per)..3 * (i / per) + 3];
+                self.refine(&Vector3::new(t[0], t[1], t[2]), &q0[i * d..(i + 1) * d], i as u64)
+            })
+            .collect())
+    }
+}

@@ -1,0 +1,163 @@
+//! A robot: a kinematic [`Chain`] and the [`CollisionModel`] posed by its frames — the
+//! layer where kinematics and collision geometry meet. Everything above (datasets, the
+//! swarm refinement, the generator, the solver) takes a `&Robot`.
+//!
+//! `Robot` dereferences to its chain, so `robot.fk(q)`, `robot.dof()` and friends are the
+//! chain's methods; the collision queries are defined here.
+
+mod presets;
+mod spec;
+
+#[cfg(test)]
+mod collision_tests;
+
+pub use presets::preset;
+pub use spec::RobotSpec;
+
+use crate::collision::{ClosestPair, CollisionModel, Contact};
+use crate::kinematics::{check_batch, Chain, DhConvention, DhRow, Frame, MAX_DOF, PAR_CHUNK};
+use crate::Result;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+/// A serial arm: its kinematic chain and its collision model.
+#[derive(Clone, Debug)]
+pub struct Robot {
+    chain: Chain,
+    collision: CollisionModel,
+}
+
+impl std::ops::Deref for Robot {
+    type Target = Chain;
+    #[inline(always)]
+    fn deref(&self) -> &Chain {
+        &self.chain
+    }
+}
+
+impl Robot {
+    /// Builds a robot from a DH table (see [`Chain::new`]) with the default collision model
+    /// (zero-radius link segments, adjacent pairs allowed, no ground).
+    pub fn new(
+        name: impl Into<String>,
+        convention: DhConvention,
+        dh: Vec<DhRow>,
+        limits: Option<Vec<[f64; 2]>>,
+        base: Option<Frame>,
+        tool: Option<Frame>,
+    ) -> Result<Self> {
+        Ok(Robot::from_chain(Chain::new(name, convention, dh, limits, base, tool)?))
+    }
+
+    /// A robot of `chain` with the default collision model.
+    pub fn from_chain(chain: Chain) -> Self {
+        let collision = CollisionModel::default_for(&chain);
+        Robot { chain, collision }
+    }
+
+    /// A robot of `chain` and `collision` (validated against the chain's dof).
+    pub fn with_collision(chain: Chain, collision: CollisionModel) -> Result<Self> {
+        collision.check_dof(chain.dof())?;
+        Ok(Robot { chain, collision })
+    }
+
+    /// The kinematic chain.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// Overrides the reach (must be finite and > 0).
+    pub fn with_reach(self, reach: f64) -> Result<Self> {
+        Ok(Robot { chain: self.chain.with_reach(reach)?, collision: self.collision })
+    }
+
+    /// The collision model (link capsules, allowed pairs, environment).
+    pub fn collision(&self) -> &CollisionModel {
+        &self.collision
+    }
+    /// Mutable access to the collision model, to add obstacles or change pairs.
+    pub fn collision_mut(&mut self) -> &mut CollisionModel {
+        &mut self.collision
+    }
+    /// Replaces the collision model (validated against this robot's dof).
+    pub fn set_collision(&mut self, model: CollisionModel) -> Result<()> {
+        model.check_dof(self.dof())?;
+        self.collision = model;
+        Ok(())
+    }
+}
+
+impl Robot {
+    #[inline]
+    fn with_frames<T>(&self, q: &[f64], f: impl FnOnce(&[Frame]) -> T) -> T {
+        let n = self.dof();
+        let mut frames = [Frame::identity(); MAX_DOF + 1];
+        self.frames(q, &mut frames[..n + 1]);
+        f(&frames[..n + 1])
+    }
+
+    /// Signed clearance of configuration `q` (m): minimum over checked pairs, `+inf` if
+    /// nothing is checked. `q.len()` must equal `dof` (use [`Robot::check_q`] first).
+    #[inline]
+    pub fn clearance(&self, q: &[f64]) -> f64 {
+        self.with_frames(q, |f| self.collision.contact_at(f).clearance)
+    }
+
+    /// End-effector position and signed clearance from one forward pass.
+    #[inline]
+    pub fn position_and_clearance(&self, q: &[f64]) -> (Vector3<f64>, f64) {
+        self.with_frames(q, |f| {
+            (f[f.len() - 1].apply(&self.tool().pos), self.collision.contact_at(f).clearance)
+        })
+    }
+
+    /// Smallest clearance and the pair it is on.
+    pub fn contact(&self, q: &[f64]) -> Contact {
+        self.with_frames(q, |f| self.collision.contact_at(f))
+    }
+
+    /// Whether `q` collides (self, ground or obstacle).
+    #[inline]
+    pub fn in_collision(&self, q: &[f64]) -> bool {
+        self.with_frames(q, |f| self.collision.collides_at(f))
+    }
+
+    /// Human-readable names of a pair.
+    pub fn pair_names(&self, p: ClosestPair) -> (String, String) {
+        let b = |i: usize| self.collision.bodies[i].name.clone();
+        match p {
+            ClosestPair::None => (String::new(), String::new()),
+            ClosestPair::Bodies(i, j) => (b(i), b(j)),
+            ClosestPair::Ground(i) => (b(i), "ground".into()),
+            ClosestPair::Obstacle(i, k) => (b(i), self.collision.obstacles[k].name.clone()),
+        }
+    }
+}
+
+/// Collision flags of a batch `q` (N×dof), in parallel chunks.
+pub fn in_collision_batch(robot: &Robot, q: &[f64]) -> Result<Vec<bool>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let mut out = vec![false; n];
+    let chunk = PAR_CHUNK;
+    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
+        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
+            *o = robot.in_collision(qi);
+        }
+    });
+    Ok(out)
+}
+
+/// Signed clearances of a batch `q` (N×dof), in parallel chunks.
+pub fn clearance_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let mut out = vec![0.0; n];
+    let chunk = PAR_CHUNK;
+    q.par_chunks(chunk * d).zip(out.par_chunks_mut(chunk)).for_each(|(qc, oc)| {
+        for (qi, o) in qc.chunks_exact(d).zip(oc.iter_mut()) {
+            *o = robot.clearance(qi);
+        }
+    });
+    Ok(out)
+}

@@ -1,0 +1,348 @@
+//! The solver: generator samples → swarm refinement W(G(z)) + polish → collision filter →
+//! distinct solutions sorted by error. Parallel over targets; deterministic per seed.
+
+use crate::gan::{decode_q, IkModel};
+
+use crate::kinematics::check_batch;
+use crate::metrics::joint_distance;
+use crate::nn::{Float, Workspace1};
+use crate::refine::{RefineConfig, Refiner};
+use crate::rng::{normal, stream, tag};
+use crate::{Error, Result};
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How generator samples are turned into solutions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Refine {
+    /// Raw generator samples, flagged (no refinement).
+    None,
+    /// Swarm refinement plus damped least-squares polish; only valid solutions are returned.
+    Pso,
+}
+
+impl std::str::FromStr for Refine {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "none" => Ok(Refine::None),
+            "pso" => Ok(Refine::Pso),
+            _ => Err(Error::invalid("refine", format!("unknown refine {s:?}; valid: \"pso\", \"none\""))),
+        }
+    }
+}
+
+/// Options of [`solve`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolveConfig {
+    pub n_solutions: usize,
+    pub refine: Refine,
+    /// Generator samples tried per target (0 = 4 · n_solutions, at least 4).
+    pub candidates: usize,
+    pub seed: u64,
+    /// Largest position error (m) of a valid solution.
+    pub tol: f64,
+    /// Two solutions closer than this (largest wrapped joint difference, rad) are one.
+    pub distinct: f64,
+    /// Refinement settings (None = the model's training refinement).
+    pub refine_config: Option<RefineConfig>,
+    /// Local exploration (refine = pso): seeds drawn around every solution found, polished;
+    /// finds neighbouring branches the samples missed (e.g. elbow up/down near the workspace
+    /// boundary, where the two are close). 0 = off.
+    pub explore: usize,
+    /// Standard deviation (rad) of the exploration seeds.
+    pub explore_spread: f64,
+}
+
+impl Default for SolveConfig {
+    fn default() -> Self {
+        SolveConfig {
+            n_solutions: 8,
+            refine: Refine::Pso,
+            candidates: 0,
+            seed: 0,
+            tol: 1e-6,
+            distinct: 0.1,
+            refine_config: None,
+            explore: 8,
+            explore_spread: 0.5,
+        }
+    }
+}
+
+/// Solutions of a batch of N targets, k per target (row-major N×k(×dof)).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solutions {
+    pub n: usize,
+    pub k: usize,
+    pub dof: usize,
+    /// N×k×dof; NaN rows where fewer than k distinct solutions exist.
+    pub q: Vec<f64>,
+    /// N×k position errors (m), NaN for absent rows.
+    pub error: Vec<f64>,
+    /// N×k: whether the row collides (false for absent rows).
+    pub collision: Vec<bool>,
+    /// N×k: error ≤ tol and collision-free.
+    pub valid: Vec<bool>,
+    /// N: at least one valid solution was found.
+    pub reachable: Vec<bool>,
+    /// Swarm evaluations spent (all targets).
+    pub evaluations: usize,
+}
+
+/// Wide-swarm restarts tried when no generator sample refined to a valid solution.
+const FALLBACK_TRIES: usize = 4;
+
+struct Cand {
+    q: Vec<f64>,
+    error: f64,
+    collision: bool,
+}
+
+impl SolveConfig {
+    /// Checks every option; [`solve`] calls it once where the options enter.
+    pub fn validate(&self) -> Result<()> {
+        if self.n_solutions == 0 {
+            return Err(Error::invalid("n_solutions", "must be >= 1"));
+        }
+        if !(self.explore_spread.is_finite() && self.explore_spread >= 0.0) {
+            return Err(Error::invalid(
+                "explore_spread",
+                format!("must be finite and >= 0, got {}", self.explore_spread),
+            ));
+        }
+        if !(self.tol.is_finite() && self.tol > 0.0 && self.distinct.is_finite() && self.distinct >= 0.0) {
+            return Err(Error::invalid(
+                "solve",
+                format!("tol {} must be > 0 and distinct {} >= 0", self.tol, self.distinct),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Generator samples tried per target.
+    fn samples(&self) -> usize {
+        if self.candidates == 0 {
+            (4 * self.n_solutions).max(4)
+        } else {
+            self.candidates
+        }
+    }
+}
+
+/// Solves IK for targets `x` (N×3). An unreachable target yields NaN rows and
+/// `reachable = false`; a NaN target is an error.
+pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions> {
+    let n = check_batch("x", x, 3)?;
+    if n == 0 {
+        return Err(Error::shape("x", "(N, 3) with N >= 1", "(0, 3)"));
+    }
+    cfg.validate()?;
+    let search = Search::new(model, cfg)?;
+    let per_target: Vec<(Vec<Cand>, usize)> = (0..n)
+        .into_par_iter()
+        .map_init(
+            || Sampler::new(model, cfg.seed),
+            |sampler, i| search.target(&x[3 * i..3 * i + 3], i, sampler),
+        )
+        .collect();
+    Ok(collect(per_target, model.dof(), cfg))
+}
+
+/// The per-target candidates into the N×k arrays of [`Solutions`].
+fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &SolveConfig) -> Solutions {
+    let (n, k) = (per_target.len(), cfg.n_solutions);
+    let mut out = Solutions {
+        n,
+        k,
+        dof: d,
+        q: vec![f64::NAN; n * k * d],
+        error: vec![f64::NAN; n * k],
+        collision: vec![false; n * k],
+        valid: vec![false; n * k],
+        reachable: vec![false; n],
+        evaluations: 0,
+    };
+    for (i, (cands, evals)) in per_target.into_iter().enumerate() {
+        out.evaluations += evals;
+        for (s, c) in cands.into_iter().enumerate() {
+            let r = i * k + s;
+            out.q[r * d..(r + 1) * d].copy_from_slice(&c.q);
+            out.error[r] = c.error;
+            out.collision[r] = c.collision;
+            out.valid[r] = c.error <= cfg.tol && !c.collision;
+            out.reachable[i] |= out.valid[r];
+        }
+    }
+    out
+}
+
+/// Generator samples of one thread: sample `s` of target `i` uses code `s % codes` and the
+/// noise stream `(seed ^ SOLVE_SAMPLE, i, s)`.
+struct Sampler<'a> {
+    model: &'a IkModel,
+    seed: u64,
+    ws: Workspace1<Float>,
+    input: Vec<Float>,
+}
+
+impl<'a> Sampler<'a> {
+    fn new(model: &'a IkModel, seed: u64) -> Self {
+        let input = vec![0.0 as Float; model.generator.input_dim()];
+        Sampler { model, seed, ws: model.generator.workspace1(), input }
+    }
+
+    #[inline]
+    fn sample(&mut self, x: &[f64; 3], i: usize, s: usize, q: &mut [f64]) {
+        let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
+        self.model.fill_input(x, s, &mut r, &mut self.input);
+        decode_q(self.model.generator.forward_one(&self.input, &mut self.ws), self.model.robot.limits(), q);
+    }
+}
+
+/// One solve call's settings, validated, shared by every target.
+struct Search<'a> {
+    model: &'a IkModel,
+    cfg: &'a SolveConfig,
+    /// Refinement of the generator samples.
+    refiner: Refiner<'a>,
+    /// The wide swarm tried when no sample refines.
+    fallback: Refiner<'a>,
+    samples: usize,
+}
+
+impl<'a> Search<'a> {
+    fn new(model: &'a IkModel, cfg: &'a SolveConfig) -> Result<Self> {
+        let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
+        let refiner = Refiner::new(&model.robot, rc, cfg.seed ^ tag::SOLVE_REFINE)?;
+        let mut wide = rc.clone();
+        wide.spread = std::f64::consts::PI;
+        wide.polish_first = false;
+        wide.accept = wide.accept.min(1e-4);
+        wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
+        wide.pso.iterations = wide.pso.iterations.max(100);
+        let fallback = Refiner::new(&model.robot, &wide, cfg.seed ^ tag::SOLVE_FALLBACK)?;
+        Ok(Search { model, cfg, refiner, fallback, samples: cfg.samples() })
+    }
+
+    fn valid(&self, c: &Cand) -> bool {
+        c.error <= self.cfg.tol && !c.collision
+    }
+
+    /// Every candidate of target `i`, best first, at most `n_solutions`; and the swarm
+    /// evaluations spent.
+    fn target(&self, x: &[f64], i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
+        let target = Vector3::new(x[0], x[1], x[2]);
+        let xa = [x[0], x[1], x[2]];
+        let (mut cands, mut evals) = self.from_samples(&target, &xa, i, sampler);
+        if self.cfg.refine == Refine::Pso && cands.is_empty() {
+            evals += self.wide_search(&target, &xa, i, sampler, &mut cands);
+        }
+        if self.cfg.refine == Refine::Pso && self.cfg.explore > 0 && cands.len() < self.cfg.n_solutions {
+            self.explore(&target, i, &mut cands);
+        }
+        // Valid first, then by error; ties by order of discovery (stable sort).
+        cands.sort_by(|a, b| self.valid(b).cmp(&self.valid(a)).then(a.error.total_cmp(&b.error)));
+        cands.truncate(self.cfg.n_solutions);
+        (cands, evals)
+    }
+
+    /// Generator samples, refined (or raw when `refine = none`), one representative per
+    /// distinct solution.
+    fn from_samples(
+        &self,
+        target: &Vector3<f64>,
+        xa: &[f64; 3],
+        i: usize,
+        sampler: &mut Sampler,
+    ) -> (Vec<Cand>, usize) {
+        let (cfg, robot) = (self.cfg, &self.model.robot);
+        let mut cands: Vec<Cand> = Vec::with_capacity(self.samples);
+        let mut evals = 0;
+        let mut q = vec![0.0; self.model.dof()];
+        for s in 0..self.samples {
+            sampler.sample(xa, i, s, &mut q);
+            let c = match cfg.refine {
+                Refine::None => Cand {
+                    error: (robot.position(&q) - target).norm(),
+                    collision: robot.in_collision(&q),
+                    q: q.clone(),
+                },
+                Refine::Pso => {
+                    let rf = self.refiner.refine(target, &q, (i * self.samples + s) as u64);
+                    evals += rf.evaluations;
+                    Cand { q: rf.q, error: rf.error, collision: rf.clearance < 0.0 }
+                }
+            };
+            if cfg.refine == Refine::Pso && !self.valid(&c) {
+                continue;
+            }
+            // Keep one representative per solution: the better of two close candidates.
+            if let Some(j) = cands.iter().position(|o| joint_distance(&o.q, &c.q) < cfg.distinct) {
+                if c.error < cands[j].error {
+                    cands[j] = c;
+                }
+            } else {
+                cands.push(c);
+            }
+            if cfg.refine == Refine::Pso && cands.len() >= cfg.n_solutions {
+                break;
+            }
+        }
+        (cands, evals)
+    }
+
+    /// Fallback when no sample refined to a valid solution: global swarms (one particle at a
+    /// generator sample, the rest uniform over the joint box) — slower, but a reachable target
+    /// should not be reported unsolved. Returns the evaluations spent.
+    fn wide_search(
+        &self,
+        target: &Vector3<f64>,
+        xa: &[f64; 3],
+        i: usize,
+        sampler: &mut Sampler,
+        cands: &mut Vec<Cand>,
+    ) -> usize {
+        let mut evals = 0;
+        let mut q = vec![0.0; self.model.dof()];
+        for s in 0..FALLBACK_TRIES {
+            sampler.sample(xa, i, s, &mut q);
+            let rf = self.fallback.refine(target, &q, (i * FALLBACK_TRIES + s) as u64);
+            evals += rf.evaluations;
+            if rf.error <= self.cfg.tol && rf.clearance >= 0.0 {
+                cands.push(Cand { q: rf.q, error: rf.error, collision: false });
+                break;
+            }
+        }
+        evals
+    }
+
+    /// Seeds drawn around the solutions found before exploring (those added here are not
+    /// explored), polished; keeps the new distinct, exact, collision-free ones.
+    fn explore(&self, target: &Vector3<f64>, i: usize, cands: &mut Vec<Cand>) {
+        let (cfg, robot) = (self.cfg, &self.model.robot);
+        for fi in 0..cands.len() {
+            for e in 0..cfg.explore {
+                let mut r = stream(cfg.seed ^ tag::SOLVE_EXPLORE, i as u64, (fi * cfg.explore + e) as u64);
+                let mut seed: Vec<f64> =
+                    cands[fi].q.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
+                self.refiner.bounds().clamp(&mut seed);
+                let error = self.refiner.polish(target, &mut seed);
+                if error > cfg.tol || robot.in_collision(&seed) {
+                    continue;
+                }
+                if cands.iter().all(|o| joint_distance(&o.q, &seed) >= cfg.distinct) {
+                    cands.push(Cand { q: seed, error, collision: false });
+                    if cands.len() >= cfg.n_solutions {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
