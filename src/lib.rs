@@ -1,4 +1,5 @@
 #![doc = include_str!("../README.md")]
+#![deny(clippy::too_many_lines, clippy::too_many_arguments)]
 // The layers, lowest first. A module may use only modules of earlier layers; `|` separates
 // peers of one layer, which do not use each other. `tests/layers.rs` reads this line and
 // fails on any import against it (ARCHITECTURE.md explains each layer).

@@ -119,8 +119,8 @@ fn sibling_refs(
     let mut rest = code;
     while let Some(i) = rest.find("super::") {
         rest = &rest[i + 7..];
-        let body: String = if rest.starts_with('{') {
-            rest[1..].chars().take_while(|c| *c != '}').collect()
+        let body: String = if let Some(group) = rest.strip_prefix('{') {
+            group.chars().take_while(|c| *c != '}').collect()
         } else {
             rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect()
         };

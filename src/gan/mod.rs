@@ -3,6 +3,7 @@
 
 mod checkpoint;
 mod config;
+mod losses;
 mod model;
 mod state;
 mod train;

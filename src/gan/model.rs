@@ -43,8 +43,6 @@ mod nan_as_null {
     }
 }
 
-/// Stream tags, so the noise of predict, training and validation never overlap.
-
 /// Writes a generator input row: `x·scale`, one-hot(code % codes), standard-normal noise.
 #[inline]
 pub(crate) fn fill_row(row: &mut [Float], x: &[f64], scale: f64, codes: usize, code: usize, r: &mut Rng) {

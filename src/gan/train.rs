@@ -4,10 +4,10 @@
 //! per-row independent.
 
 use super::config::{Mode, TrainConfig};
+use super::losses;
 use super::model::{encode_q, fill_row, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
-use crate::kinematics::{wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Cache, Float, Grads};
 use crate::refine::{Refined, Refiner};
 use crate::rng::{stream, tag, Rng};
@@ -65,18 +65,18 @@ fn median(v: &[f64]) -> f64 {
 }
 
 /// The training loop's buffers.
-struct Work {
-    gin: Vec<Float>,
-    din_real: Vec<Float>,
-    din_fake: Vec<Float>,
-    gcache: Cache<Float>,
-    dcache: Cache<Float>,
-    gg: Grads<Float>,
-    dg: Grads<Float>,
-    dscratch: Grads<Float>,
-    dlogit_grad: Vec<Float>,
-    dinput_grad: Vec<Float>,
-    graw: Vec<Float>,
+pub(super) struct Work {
+    pub gin: Vec<Float>,
+    pub din_real: Vec<Float>,
+    pub din_fake: Vec<Float>,
+    pub gcache: Cache<Float>,
+    pub dcache: Cache<Float>,
+    pub gg: Grads<Float>,
+    pub dg: Grads<Float>,
+    pub dscratch: Grads<Float>,
+    pub dlogit_grad: Vec<Float>,
+    pub dinput_grad: Vec<Float>,
+    pub graw: Vec<Float>,
 }
 
 /// Trains a model on `data` (checked to belong to `robot`). `progress` is called after every
@@ -119,7 +119,7 @@ pub fn train_from(
     let (train, val) = split_for_training(data, &cfg)?;
     let d = robot.dof();
     let g = cfg.rows_per_sample();
-    let (nz, nin_g, nin_d) = (cfg.noise_dim, 3 + cfg.codes + cfg.noise_dim, 3 + 2 * d);
+    let (nin_g, nin_d) = (3 + cfg.codes + cfg.noise_dim, 3 + 2 * d);
     let n = train.len();
     let bs = cfg.batch_size.min(n);
     let scale = 1.0 / robot.reach();
@@ -148,8 +148,20 @@ pub fn train_from(
         for b in 0..nb {
             let idx = &perm[b * bs..((b + 1) * bs).min(n)];
             let step = (e * nb + b) as u64;
-            let (ls_d, ls_g, refined) =
-                batch_step(model, state, &cfg, &robot, &train, idx, step, &mut w, nz, scale)?;
+            let batch = Batch {
+                cfg: &cfg,
+                robot: &robot,
+                train: &train,
+                idx,
+                step,
+                scale,
+                d,
+                g,
+                nin_g,
+                nin_d,
+                nout: 2 * d,
+            };
+            let (ls_d, ls_g, refined) = batch_step(model, state, &batch, &mut w)?;
             sum_d += ls_d;
             sum_g += ls_g;
             if let Some(r) = refined {
@@ -183,47 +195,79 @@ pub fn train_from(
     Ok(())
 }
 
-/// One minibatch: refinement (gan-pso), k discriminator steps, one generator step.
-/// Each real sample gets `g = codes.max(1)` generator rows (one per code, shared noise).
-/// Returns (D loss, G loss, refined samples).
-fn batch_step(
-    model: &mut IkModel,
-    state: &mut TrainState,
-    cfg: &TrainConfig,
-    robot: &Robot,
-    train: &Dataset,
-    idx: &[usize],
-    step: u64,
-    w: &mut Work,
-    nz: usize,
-    scale: f64,
-) -> Result<(f64, f64, Option<Vec<Refined>>)> {
-    let d = robot.dof();
-    let codes = cfg.codes;
-    let g = cfg.rows_per_sample();
-    let (nin_g, nin_d, nout) = (3 + codes + nz, 3 + 2 * d, 2 * d);
-    let m = idx.len();
-    let mg = m * g;
-    // Real pairs (x, enc(q)).
-    for (r, &i) in idx.iter().enumerate() {
-        let row = &mut w.din_real[r * nin_d..(r + 1) * nin_d];
-        for (v, xi) in row[..3].iter_mut().zip(&train.x[3 * i..3 * i + 3]) {
-            *v = (xi * scale) as Float;
-        }
-        encode_q(&train.q[i * d..(i + 1) * d], &mut row[3..]);
+/// One minibatch's fixed facts: which rows, which step, the sizes derived from the config.
+pub(super) struct Batch<'a> {
+    pub cfg: &'a TrainConfig,
+    pub robot: &'a Robot,
+    pub train: &'a Dataset,
+    pub idx: &'a [usize],
+    pub step: u64,
+    /// 1 / reach: targets are normalised by the reach.
+    pub scale: f64,
+    pub d: usize,
+    /// Generator rows per real sample (one per code).
+    pub g: usize,
+    pub nin_g: usize,
+    pub nin_d: usize,
+    pub nout: usize,
+}
+
+impl Batch<'_> {
+    /// Real samples in the batch.
+    pub fn m(&self) -> usize {
+        self.idx.len()
     }
-    // Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
-    let fill_noise = |gin: &mut [Float], sub: u64| {
-        for (r, &i) in idx.iter().enumerate() {
-            let noise = stream(cfg.seed ^ tag::TRAIN_NOISE, step, sub * 1_000_003 + r as u64);
-            for c in 0..g {
-                let row = &mut gin[(r * g + c) * nin_g..(r * g + c + 1) * nin_g];
-                fill_row(row, &train.x[3 * i..3 * i + 3], scale, codes, c, &mut noise.clone());
-            }
+    /// Generator rows in the batch.
+    pub fn mg(&self) -> usize {
+        self.idx.len() * self.g
+    }
+    /// Target of real sample `r`.
+    pub fn x(&self, r: usize) -> &[f64] {
+        let i = self.idx[r];
+        &self.train.x[3 * i..3 * i + 3]
+    }
+    /// Joints of real sample `r`.
+    pub fn q(&self, r: usize) -> &[f64] {
+        let i = self.idx[r];
+        &self.train.q[i * self.d..(i + 1) * self.d]
+    }
+}
+
+/// The generator's output of one batch: raw (cos, sin) pairs, their unit normalisation and
+/// the decoded joint angles.
+pub(super) struct Fake {
+    pub raw: Vec<Float>,
+    pub unit: Vec<Float>,
+    pub q: Vec<f64>,
+}
+
+/// Real pairs (x, enc(q)) into `w.din_real`.
+fn fill_real(b: &Batch, w: &mut Work) {
+    for r in 0..b.m() {
+        let row = &mut w.din_real[r * b.nin_d..(r + 1) * b.nin_d];
+        for (v, xi) in row[..3].iter_mut().zip(b.x(r)) {
+            *v = (xi * b.scale) as Float;
         }
-    };
-    fill_noise(&mut w.gin[..mg * nin_g], 0);
-    let raw: Vec<Float> = model.generator.forward(&w.gin[..mg * nin_g], mg, &mut w.gcache).to_vec();
+        encode_q(b.q(r), &mut row[3..]);
+    }
+}
+
+/// Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
+fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) {
+    for r in 0..b.m() {
+        let noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
+        for c in 0..b.g {
+            let row = &mut gin[(r * b.g + c) * b.nin_g..(r * b.g + c + 1) * b.nin_g];
+            fill_row(row, b.x(r), b.scale, b.cfg.codes, c, &mut noise.clone());
+        }
+    }
+}
+
+/// The generator forward pass of the batch (caching activations for the backward pass).
+fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
+    let (mg, d, nout) = (b.mg(), b.d, b.nout);
+    fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
+    let raw: Vec<Float> = model.generator.forward(&w.gin[..mg * b.nin_g], mg, &mut w.gcache).to_vec();
     let mut q = vec![0.0f64; mg * d];
     let mut unit = vec![0.0 as Float; mg * nout];
     for r in 0..mg {
@@ -235,36 +279,68 @@ fn batch_step(
             q[r * d + j] = s.atan2(c);
         }
     }
-    // W(G(z)) on a deterministic subset of the batch (all codes of the first k samples).
-    let refined = if cfg.mode == Mode::GanPso && cfg.refine_fraction > 0.0 {
-        let k = ((m as f64 * cfg.refine_fraction).ceil() as usize).clamp(1, m);
-        let mut targets = Vec::with_capacity(3 * k);
-        let mut q0 = Vec::with_capacity(k * g * d);
-        let lim = robot.limits();
-        for r in 0..k {
-            targets.extend_from_slice(&train.x[3 * idx[r]..3 * idx[r] + 3]);
-            for c in 0..g {
-                for j in 0..d {
-                    q0.push(q[(r * g + c) * d + j].clamp(lim[j][0], lim[j][1]));
-                }
+    Fake { raw, unit, q }
+}
+
+/// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples).
+fn refine_subset(b: &Batch, q: &[f64]) -> Result<Option<Vec<Refined>>> {
+    let cfg = b.cfg;
+    if !(cfg.mode == Mode::GanPso && cfg.refine_fraction > 0.0) {
+        return Ok(None);
+    }
+    let (m, g, d) = (b.m(), b.g, b.d);
+    let k = ((m as f64 * cfg.refine_fraction).ceil() as usize).clamp(1, m);
+    let mut targets = Vec::with_capacity(3 * k);
+    let mut q0 = Vec::with_capacity(k * g * d);
+    let lim = b.robot.limits();
+    for r in 0..k {
+        targets.extend_from_slice(b.x(r));
+        for c in 0..g {
+            for j in 0..d {
+                q0.push(q[(r * g + c) * d + j].clamp(lim[j][0], lim[j][1]));
             }
         }
-        let seed = cfg.seed ^ tag::TRAIN_REFINE ^ step.wrapping_mul(0x9E37_79B9);
-        Some(Refiner::new(robot, &cfg.refine, seed)?.refine_many(&targets, &q0)?)
-    } else {
-        None
-    };
+    }
+    let seed = cfg.seed ^ tag::TRAIN_REFINE ^ b.step.wrapping_mul(0x9E37_79B9);
+    Ok(Some(Refiner::new(b.robot, &cfg.refine, seed)?.refine_many(&targets, &q0)?))
+}
 
-    // ---- Discriminator steps (eq. 39): real → 1, fake (G(z) or W(G(z))) → 0. Each real
-    // row is matched by one generator row, its code cycling with the step.
+/// One minibatch: refinement (gan-pso), k discriminator steps, one generator step.
+/// Each real sample gets `g = codes.max(1)` generator rows (one per code, shared noise).
+/// Returns (D loss, G loss, refined samples).
+fn batch_step(
+    model: &mut IkModel,
+    state: &mut TrainState,
+    b: &Batch,
+    w: &mut Work,
+) -> Result<(f64, f64, Option<Vec<Refined>>)> {
+    fill_real(b, w);
+    let fake = generate(model, b, w);
+    let refined = refine_subset(b, &fake.q)?;
+    let d_loss = discriminator_steps(model, state, b, w, &fake, refined.as_deref());
+    let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref());
+    Ok((d_loss, g_loss, refined))
+}
+
+/// The k discriminator steps (eq. 39): real → 1, fake (G(z) or W(G(z))) → 0. Each real row
+/// is matched by one generator row, its code cycling with the step. Returns the mean loss.
+fn discriminator_steps(
+    model: &mut IkModel,
+    state: &mut TrainState,
+    b: &Batch,
+    w: &mut Work,
+    fake: &Fake,
+    refined: Option<&[Refined]>,
+) -> f64 {
+    let (cfg, m, mg, nin_d, nout) = (b.cfg, b.m(), b.mg(), b.nin_d, b.nout);
     let mut d_loss = 0.0;
     for k in 0..cfg.d_steps {
         let fake_unit: Vec<Float> = if k == 0 {
-            unit.clone()
+            fake.unit.clone()
         } else {
-            fill_noise(&mut w.gin[..mg * nin_g], k as u64);
+            fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
             let mut buf = vec![0.0 as Float; mg * nout];
-            model.generator.predict_batch(&w.gin[..mg * nin_g], mg, &mut buf);
+            model.generator.predict_batch(&w.gin[..mg * b.nin_g], mg, &mut buf);
             for p in buf.chunks_exact_mut(2) {
                 let n = ((p[0] as f64).hypot(p[1] as f64)).max(1e-6) as Float;
                 p[0] /= n;
@@ -273,13 +349,13 @@ fn batch_step(
             buf
         };
         for r in 0..m {
-            let gr = r * g + (step as usize + r + k) % g;
-            let (real, fake) =
+            let gr = r * b.g + (b.step as usize + r + k) % b.g;
+            let (real, fk) =
                 (&w.din_real[r * nin_d..(r + 1) * nin_d], &mut w.din_fake[r * nin_d..(r + 1) * nin_d]);
-            fake[..3].copy_from_slice(&real[..3]);
-            match (&refined, cfg.d_sees_refined) {
-                (Some(rf), true) if gr < rf.len() => encode_q(&rf[gr].q, &mut fake[3..]),
-                _ => fake[3..].copy_from_slice(&fake_unit[gr * nout..(gr + 1) * nout]),
+            fk[..3].copy_from_slice(&real[..3]);
+            match (refined, cfg.d_sees_refined) {
+                (Some(rf), true) if gr < rf.len() => encode_q(&rf[gr].q, &mut fk[3..]),
+                _ => fk[3..].copy_from_slice(&fake_unit[gr * nout..(gr + 1) * nout]),
             }
         }
         w.dg.zero();
@@ -294,109 +370,36 @@ fn batch_step(
         }
         state.opt_d.step(&mut model.discriminator, &w.dg);
     }
-    d_loss /= cfg.d_steps as f64;
+    d_loss / cfg.d_steps as f64
+}
 
-    // ---- Generator step: adversarial (eq. 33) + FK consistency + pull to W(G(z)) +
-    // winner-takes-all over codes. Every term is a mean over the m·g generator rows.
+/// The generator step: the loss terms of [`super::losses`] (each a mean over the m·g
+/// generator rows), back through the generator, one Adam step. Returns the G loss.
+fn generator_step(
+    model: &mut IkModel,
+    state: &mut TrainState,
+    b: &Batch,
+    w: &mut Work,
+    fake: &Fake,
+    refined: Option<&[Refined]>,
+) -> f64 {
+    let mg = b.mg();
     let mut g_loss = 0.0;
-    w.graw[..mg * nout].fill(0.0);
-    if cfg.adv_weight > 0.0 {
-        for r in 0..mg {
-            let fake = &mut w.din_fake[r * nin_d..(r + 1) * nin_d];
-            fake[..3].copy_from_slice(&w.din_real[(r / g) * nin_d..(r / g) * nin_d + 3]);
-            fake[3..].copy_from_slice(&unit[r * nout..(r + 1) * nout]);
-        }
-        let logits = model.discriminator.forward(&w.din_fake[..mg * nin_d], mg, &mut w.dcache);
-        g_loss += cfg.adv_weight * bce_with_logits_label(logits, 1.0, &mut w.dlogit_grad[..mg]);
-        for gv in w.dlogit_grad[..mg].iter_mut() {
-            *gv *= cfg.adv_weight as Float;
-        }
-        model.discriminator.backward_input(
-            &w.dcache,
-            &w.dlogit_grad[..mg],
-            &mut w.dscratch,
-            &mut w.dinput_grad[..mg * nin_d],
-        );
-        // Through the unit normalisation: dL/dv = (g − u (u·g)) / |v|.
-        for r in 0..mg {
-            for j in 0..d {
-                let o = r * nout + 2 * j;
-                let (c, s) = (raw[o] as f64, raw[o + 1] as f64);
-                let nrm = (c * c + s * s).sqrt().max(1e-6);
-                let (uc, us) = (c / nrm, s / nrm);
-                let gi = r * nin_d + 3 + 2 * j;
-                let (gc, gs) = (w.dinput_grad[gi] as f64, w.dinput_grad[gi + 1] as f64);
-                let dot = uc * gc + us * gs;
-                w.graw[o] += ((gc - uc * dot) / nrm) as Float;
-                w.graw[o + 1] += ((gs - us * dot) / nrm) as Float;
-            }
-        }
-    }
+    w.graw[..mg * b.nout].fill(0.0);
+    losses::adversarial(model, b, w, fake, &mut g_loss);
     // Joint-space gradients of the FK, pull and WTA terms, then through q = atan2(s, c).
-    let mut gq = vec![0.0f64; mg * d];
-    let inv = 1.0 / mg as f64;
-    if cfg.fk_weight > 0.0 {
-        let mut jac = [0.0; 3 * MAX_DOF];
-        for r in 0..mg {
-            let qi = &q[r * d..(r + 1) * d];
-            let p = robot.position_jacobian(qi, &mut jac[..3 * d]);
-            let xi = &train.x[3 * idx[r / g]..3 * idx[r / g] + 3];
-            let res = [(p[0] - xi[0]) * scale, (p[1] - xi[1]) * scale, (p[2] - xi[2]) * scale];
-            g_loss += cfg.fk_weight * inv * (res[0] * res[0] + res[1] * res[1] + res[2] * res[2]);
-            for j in 0..d {
-                let jt: f64 = (0..3).map(|k| jac[k * d + j] * res[k]).sum();
-                gq[r * d + j] += 2.0 * cfg.fk_weight * inv * jt * scale;
-            }
-        }
-    }
-    if let (Some(rf), true) = (&refined, cfg.pull_weight > 0.0) {
-        for (r, rr) in rf.iter().enumerate() {
-            for j in 0..d {
-                let diff = wrap_angle(q[r * d + j] - rr.q[j]);
-                g_loss += cfg.pull_weight * inv * diff * diff;
-                gq[r * d + j] += 2.0 * cfg.pull_weight * inv * diff;
-            }
-        }
-    }
-    if codes > 0 && cfg.wta_weight > 0.0 {
-        // Multiple-choice learning: only the code nearest to the data's q is pulled to it,
-        // so the codes spread over the branches instead of averaging them.
-        for (r, &i) in idx.iter().enumerate() {
-            let qr = &train.q[i * d..(i + 1) * d];
-            let dist = |c: usize| -> f64 {
-                (0..d).map(|j| wrap_angle(q[(r * g + c) * d + j] - qr[j]).powi(2)).sum()
-            };
-            let win = (0..g).map(|c| (dist(c), c)).min_by(|a, b| a.0.total_cmp(&b.0)).map_or(0, |(_, c)| c);
-            let row = r * g + win;
-            for j in 0..d {
-                let diff = wrap_angle(q[row * d + j] - qr[j]);
-                g_loss += cfg.wta_weight * inv * diff * diff;
-                gq[row * d + j] += 2.0 * cfg.wta_weight * inv * diff;
-            }
-        }
-    }
-    // Keep |(c, s)| near 1 so atan2 stays well conditioned.
-    const NORM_W: f64 = 0.1;
-    for r in 0..mg {
-        for j in 0..d {
-            let o = r * nout + 2 * j;
-            let (c, s) = (raw[o] as f64, raw[o + 1] as f64);
-            let n2 = (c * c + s * s).max(1e-12);
-            let nrm = n2.sqrt();
-            let gj = gq[r * d + j];
-            let gn = 2.0 * NORM_W * inv * (nrm - 1.0) / nrm;
-            g_loss += NORM_W * inv * (nrm - 1.0) * (nrm - 1.0);
-            w.graw[o] += (gj * (-s / n2) + gn * c) as Float;
-            w.graw[o + 1] += (gj * (c / n2) + gn * s) as Float;
-        }
-    }
+    let mut gq = vec![0.0f64; mg * b.d];
+    losses::fk_consistency(b, fake, &mut gq, &mut g_loss);
+    losses::pull_to_refined(b, fake, refined, &mut gq, &mut g_loss);
+    losses::winner_takes_all(b, fake, &mut gq, &mut g_loss);
+    losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
     w.gg.zero();
-    model.generator.backward(&w.gcache, &w.graw[..mg * nout], &mut w.gg, None);
-    if cfg.grad_clip > 0.0 {
-        w.gg.clip_norm(cfg.grad_clip);
+    model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg, None);
+    if b.cfg.grad_clip > 0.0 {
+        w.gg.clip_norm(b.cfg.grad_clip);
     }
     state.opt_g.step(&mut model.generator, &w.gg);
-    Ok((d_loss, g_loss, refined))
+    g_loss
 }
 
 /// Trains with a checkpoint file (the CLI's `--resume` and the sweeps use this): resumes

@@ -236,7 +236,7 @@ impl<'a> Search<'a> {
     fn target(&self, x: &[f64], i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
         let target = Vector3::new(x[0], x[1], x[2]);
         let xa = [x[0], x[1], x[2]];
-        let (mut cands, mut evals) = self.from_samples(&target, &xa, i, sampler);
+        let (mut cands, mut evals) = self.refine_samples(&target, &xa, i, sampler);
         if self.cfg.refine == Refine::Pso && cands.is_empty() {
             evals += self.wide_search(&target, &xa, i, sampler, &mut cands);
         }
@@ -251,7 +251,7 @@ impl<'a> Search<'a> {
 
     /// Generator samples, refined (or raw when `refine = none`), one representative per
     /// distinct solution.
-    fn from_samples(
+    fn refine_samples(
         &self,
         target: &Vector3<f64>,
         xa: &[f64; 3],

@@ -1,0 +1,144 @@
+//! The generator's loss terms, one function each: adversarial (eq. 33), FK consistency, the
+//! pull towards W(G(z)) (eqs. 37–38), winner-takes-all over the mode codes, and the unit-norm
+//! term that also carries the joint-space gradients back through q = atan2(s, c).
+//!
+//! Every term is a mean over the m·g generator rows of the batch, adds its value to `loss`
+//! and its gradient to the joint-space buffer `gq` (N×dof) or, for the adversarial and norm
+//! terms, to the raw-output buffer `graw` (N×2·dof). Adding a term is adding one function
+//! here and one call in `train::generator_step`.
+
+use super::model::IkModel;
+use super::train::{Batch, Fake, Work};
+use crate::kinematics::{wrap_angle, MAX_DOF};
+use crate::nn::{bce_with_logits_label, Float};
+use crate::refine::Refined;
+
+/// Weight of the unit-norm term: keeps |(c, s)| near 1 so atan2 stays well conditioned.
+const NORM_WEIGHT: f64 = 0.1;
+
+/// Non-saturating adversarial loss −log D(x, G(z)), back through D's input and the unit
+/// normalisation of each (cos, sin) pair into `w.graw`.
+pub(super) fn adversarial(model: &mut IkModel, b: &Batch, w: &mut Work, fake: &Fake, loss: &mut f64) {
+    let weight = b.cfg.adv_weight;
+    if weight <= 0.0 {
+        return;
+    }
+    let (mg, nin_d, nout, d) = (b.mg(), b.nin_d, b.nout, b.d);
+    for r in 0..mg {
+        let row = &mut w.din_fake[r * nin_d..(r + 1) * nin_d];
+        row[..3].copy_from_slice(&w.din_real[(r / b.g) * nin_d..(r / b.g) * nin_d + 3]);
+        row[3..].copy_from_slice(&fake.unit[r * nout..(r + 1) * nout]);
+    }
+    let logits = model.discriminator.forward(&w.din_fake[..mg * nin_d], mg, &mut w.dcache);
+    *loss += weight * bce_with_logits_label(logits, 1.0, &mut w.dlogit_grad[..mg]);
+    for gv in w.dlogit_grad[..mg].iter_mut() {
+        *gv *= weight as Float;
+    }
+    model.discriminator.backward_input(
+        &w.dcache,
+        &w.dlogit_grad[..mg],
+        &mut w.dscratch,
+        &mut w.dinput_grad[..mg * nin_d],
+    );
+    // Through the unit normalisation: dL/dv = (g − u (u·g)) / |v|.
+    for r in 0..mg {
+        for j in 0..d {
+            let o = r * nout + 2 * j;
+            let (c, s) = (fake.raw[o] as f64, fake.raw[o + 1] as f64);
+            let nrm = (c * c + s * s).sqrt().max(1e-6);
+            let (uc, us) = (c / nrm, s / nrm);
+            let gi = r * nin_d + 3 + 2 * j;
+            let (gc, gs) = (w.dinput_grad[gi] as f64, w.dinput_grad[gi + 1] as f64);
+            let dot = uc * gc + us * gs;
+            w.graw[o] += ((gc - uc * dot) / nrm) as Float;
+            w.graw[o + 1] += ((gs - us * dot) / nrm) as Float;
+        }
+    }
+}
+
+/// ‖FK(G(x, z)) − x‖² / reach²; its gradient is 2·Jᵥᵀ·(FK(q) − x) / reach².
+pub(super) fn fk_consistency(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let weight = b.cfg.fk_weight;
+    if weight <= 0.0 {
+        return;
+    }
+    let (mg, d, scale) = (b.mg(), b.d, b.scale);
+    let inv = 1.0 / mg as f64;
+    let mut jac = [0.0; 3 * MAX_DOF];
+    for r in 0..mg {
+        let qi = &fake.q[r * d..(r + 1) * d];
+        let p = b.robot.position_jacobian(qi, &mut jac[..3 * d]);
+        let xi = b.x(r / b.g);
+        let res = [(p[0] - xi[0]) * scale, (p[1] - xi[1]) * scale, (p[2] - xi[2]) * scale];
+        *loss += weight * inv * (res[0] * res[0] + res[1] * res[1] + res[2] * res[2]);
+        for j in 0..d {
+            let jt: f64 = (0..3).map(|k| jac[k * d + j] * res[k]).sum();
+            gq[r * d + j] += 2.0 * weight * inv * jt * scale;
+        }
+    }
+}
+
+/// Pull of each refined row towards its W(G(z)) (wrapped joint differences squared).
+pub(super) fn pull_to_refined(
+    b: &Batch,
+    fake: &Fake,
+    refined: Option<&[Refined]>,
+    gq: &mut [f64],
+    loss: &mut f64,
+) {
+    let weight = b.cfg.pull_weight;
+    let Some(rf) = refined else { return };
+    if weight <= 0.0 {
+        return;
+    }
+    let (d, inv) = (b.d, 1.0 / b.mg() as f64);
+    for (r, rr) in rf.iter().enumerate() {
+        for j in 0..d {
+            let diff = wrap_angle(fake.q[r * d + j] - rr.q[j]);
+            *loss += weight * inv * diff * diff;
+            gq[r * d + j] += 2.0 * weight * inv * diff;
+        }
+    }
+}
+
+/// Multiple-choice learning: only the code nearest to the data's q is pulled to it, so the
+/// codes spread over the branches instead of averaging them.
+pub(super) fn winner_takes_all(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let weight = b.cfg.wta_weight;
+    if b.cfg.codes == 0 || weight <= 0.0 {
+        return;
+    }
+    let (d, g, inv) = (b.d, b.g, 1.0 / b.mg() as f64);
+    for r in 0..b.m() {
+        let qr = b.q(r);
+        let dist = |c: usize| -> f64 {
+            (0..d).map(|j| wrap_angle(fake.q[(r * g + c) * d + j] - qr[j]).powi(2)).sum()
+        };
+        let win = (0..g).map(|c| (dist(c), c)).min_by(|a, b| a.0.total_cmp(&b.0)).map_or(0, |(_, c)| c);
+        let row = r * g + win;
+        for j in 0..d {
+            let diff = wrap_angle(fake.q[row * d + j] - qr[j]);
+            *loss += weight * inv * diff * diff;
+            gq[row * d + j] += 2.0 * weight * inv * diff;
+        }
+    }
+}
+
+/// (|(c, s)| − 1)², plus the chain rule of the joint-space gradients `gq` through
+/// q = atan2(s, c), both into `graw`.
+pub(super) fn unit_norm_and_chain(b: &Batch, fake: &Fake, gq: &[f64], graw: &mut [Float], loss: &mut f64) {
+    let (mg, d, nout, inv) = (b.mg(), b.d, b.nout, 1.0 / b.mg() as f64);
+    for r in 0..mg {
+        for j in 0..d {
+            let o = r * nout + 2 * j;
+            let (c, s) = (fake.raw[o] as f64, fake.raw[o + 1] as f64);
+            let n2 = (c * c + s * s).max(1e-12);
+            let nrm = n2.sqrt();
+            let gj = gq[r * d + j];
+            let gn = 2.0 * NORM_WEIGHT * inv * (nrm - 1.0) / nrm;
+            *loss += NORM_WEIGHT * inv * (nrm - 1.0) * (nrm - 1.0);
+            graw[o] += (gj * (-s / n2) + gn * c) as Float;
+            graw[o + 1] += (gj * (c / n2) + gn * s) as Float;
+        }
+    }
+}
