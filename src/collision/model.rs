@@ -122,6 +122,48 @@ pub(crate) struct Derived {
     pub ground_segs: Vec<usize>,
 }
 
+/// The segments of every link: along the DH segments (an L-shaped pair where a link has both
+/// d and a), or straight from one joint frame's origin to the next for general joints.
+fn link_segments(robot: &Chain) -> Vec<Vec<[FramePoint; 2]>> {
+    let Some(conv) = robot.convention() else {
+        let mut frames = [Frame::identity(); MAX_DOF + 1];
+        let n = robot.dof();
+        let home: Vec<f64> = robot.limits().iter().map(|l| 0.0f64.clamp(l[0], l[1])).collect();
+        robot.frames(&home, &mut frames[..n + 1]);
+        return (0..n)
+            .map(|i| {
+                let gap = (frames[i + 1].pos - frames[i].pos).norm();
+                if gap > 1e-12 {
+                    vec![[fp(i, 0.0, 0.0, 0.0), fp(i + 1, 0.0, 0.0, 0.0)]]
+                } else {
+                    Vec::new()
+                }
+            })
+            .collect();
+    };
+    robot
+        .dh()
+        .iter()
+        .enumerate()
+        .map(|(i, row)| {
+            // Link i+1 runs from origin of frame i to origin of frame i+1 through a corner.
+            let (corner, l1, l2) = match conv {
+                DhConvention::Standard => (fp(i, 0.0, 0.0, row.d), row.d.abs(), row.a.abs()),
+                DhConvention::Modified => (fp(i, row.a, 0.0, 0.0), row.a.abs(), row.d.abs()),
+            };
+            let (start, end) = (fp(i, 0.0, 0.0, 0.0), fp(i + 1, 0.0, 0.0, 0.0));
+            let mut segments = Vec::new();
+            if l1 > 1e-12 {
+                segments.push([start, corner]);
+            }
+            if l2 > 1e-12 {
+                segments.push([corner, end]);
+            }
+            segments
+        })
+        .collect()
+}
+
 fn fp(frame: usize, x: f64, y: f64, z: f64) -> FramePoint {
     FramePoint { frame, offset: [x, y, z] }
 }
@@ -181,33 +223,16 @@ impl CollisionModel {
     /// (zero clamped into the limits) — those are modelling artefacts of capsule geometry.
     pub fn uniform(robot: &Chain, radii: &[f64]) -> Self {
         let n = robot.dof();
-        let mut bodies = Vec::with_capacity(n);
-        for (i, row) in robot.dh().iter().enumerate() {
-            // Link i+1 runs from origin of frame i to origin of frame i+1 through a corner.
-            let corner = match robot.convention() {
-                DhConvention::Standard => fp(i, 0.0, 0.0, row.d),
-                DhConvention::Modified => fp(i, row.a, 0.0, 0.0),
-            };
-            let start = fp(i, 0.0, 0.0, 0.0);
-            let end = fp(i + 1, 0.0, 0.0, 0.0);
-            let mut segments = Vec::new();
-            let (l1, l2) = match robot.convention() {
-                DhConvention::Standard => (row.d.abs(), row.a.abs()),
-                DhConvention::Modified => (row.a.abs(), row.d.abs()),
-            };
-            if l1 > 1e-12 {
-                segments.push([start, corner]);
-            }
-            if l2 > 1e-12 {
-                segments.push([corner, end]);
-            }
-            bodies.push(Body {
+        let bodies = link_segments(robot)
+            .into_iter()
+            .enumerate()
+            .map(|(i, segments)| Body {
                 name: format!("link{}", i + 1),
                 segments,
                 radius: radii.get(i).copied().unwrap_or(0.0),
                 ground_exempt: i == 0,
-            });
-        }
+            })
+            .collect();
         let mut m = CollisionModel {
             dof: n,
             bodies,

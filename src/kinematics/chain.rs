@@ -6,23 +6,149 @@ use super::dh::{DhCached, DhConvention, DhRow};
 use super::Frame;
 use crate::error::ensure_finite;
 use crate::{Error, Result};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// Most joints a robot may have; fixes stack buffers in the hot paths.
 pub const MAX_DOF: usize = 16;
 
-/// A serial chain of revolute joints described by a DH table.
+/// How a joint moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointType {
+    /// Rotation (rad) within limits.
+    Revolute,
+    /// Rotation (rad) without limits: values wrap; the search box is [-π, π].
+    Continuous,
+    /// Translation (m) within limits.
+    Prismatic,
+}
+
+impl JointType {
+    /// Whether the joint value is an angle (revolute or continuous).
+    pub fn is_angle(self) -> bool {
+        self != JointType::Prismatic
+    }
+}
+
+/// One movable joint of a general chain: a fixed origin transform (from the previous joint's
+/// frame; URDF `xyz` + `rpy` with fixed joints folded in), then a motion about or along the
+/// unit `axis` of the joint frame. The joint's child frame is the frame after the motion.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointDef {
+    pub name: String,
+    pub kind: JointType,
+    /// Row-major 4×4 origin transform.
+    pub origin: Vec<f64>,
+    pub axis: [f64; 3],
+    /// `[min, max]` (rad or m); ignored for continuous joints (the box is [-π, π]).
+    pub limits: [f64; 2],
+}
+
+/// The joint transform of the hot loop: DH rows in their closed form (exact, as published),
+/// axis joints as origin ∘ motion.
+#[derive(Clone, Copy, Debug)]
+enum Link {
+    Dh(DhConvention, DhCached),
+    Revolute { origin: Frame, axis: Vector3<f64> },
+    Prismatic { origin: Frame, axis: Vector3<f64> },
+}
+
+impl Link {
+    #[inline(always)]
+    fn transform(&self, q: f64) -> Frame {
+        match self {
+            Link::Dh(conv, row) => row.transform(*conv, q),
+            Link::Revolute { origin, axis } => {
+                Frame { rot: origin.rot * axis_rotation(axis, q), pos: origin.pos }
+            }
+            Link::Prismatic { origin, axis } => {
+                Frame { rot: origin.rot, pos: origin.rot * (axis * q) + origin.pos }
+            }
+        }
+    }
+
+    /// The joint axis in world coordinates and a point on it, from the frames before
+    /// (`prev`) and after (`next`) this joint.
+    #[inline(always)]
+    fn world_axis(&self, prev: &Frame, next: &Frame) -> (Vector3<f64>, Vector3<f64>) {
+        match self {
+            // Standard DH: the joint turns about z of the frame before it.
+            Link::Dh(DhConvention::Standard, _) => (prev.rot.column(2).into_owned(), prev.pos),
+            // Modified DH: about z of its own frame.
+            Link::Dh(DhConvention::Modified, _) => (next.rot.column(2).into_owned(), next.pos),
+            Link::Revolute { axis, .. } | Link::Prismatic { axis, .. } => (next.rot * axis, next.pos),
+        }
+    }
+}
+
+/// Rotation by `q` about the unit `axis` (Rodrigues).
+#[inline(always)]
+fn axis_rotation(axis: &Vector3<f64>, q: f64) -> Matrix3<f64> {
+    let (s, c) = q.sin_cos();
+    let t = 1.0 - c;
+    let (x, y, z) = (axis[0], axis[1], axis[2]);
+    Matrix3::new(
+        t * x * x + c,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        t * y * y + c,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        t * z * z + c,
+    )
+}
+
+/// How a chain was described (kept so it can be written back exactly).
+#[derive(Clone, Debug, PartialEq)]
+enum Description {
+    Dh(DhConvention, Vec<DhRow>),
+    Joints(Vec<JointDef>),
+}
+
+/// A serial chain of joints: a DH table (standard or modified) or general joints (origin +
+/// axis, e.g. from a URDF), with limits, base and tool transforms.
 #[derive(Clone, Debug)]
 pub struct Chain {
     name: String,
-    convention: DhConvention,
-    dh: Vec<DhRow>,
-    cached: Vec<DhCached>,
+    description: Description,
+    links: Vec<Link>,
+    joint_names: Vec<String>,
+    joint_types: Vec<JointType>,
     limits: Vec<[f64; 2]>,
     base: Frame,
     tool: Frame,
     reach: f64,
+}
+
+fn check_limits_table(limits: &[[f64; 2]], n: usize) -> Result<()> {
+    if limits.len() != n {
+        return Err(Error::shape("joint_limits", format!("({n}, 2)"), format!("({}, 2)", limits.len())));
+    }
+    for (i, l) in limits.iter().enumerate() {
+        ensure_finite(&format!("joint_limits row {i}"), l)?;
+        if l[0] > l[1] {
+            return Err(Error::invalid(
+                format!("joint_limits row {i}"),
+                format!("min {} > max {}", l[0], l[1]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_dof(n: usize, what: &str) -> Result<()> {
+    if n == 0 {
+        return Err(Error::shape(what, "n >= 1 joints", "0 joints"));
+    }
+    if n > MAX_DOF {
+        return Err(Error::shape(what, format!("n <= {MAX_DOF} joints"), format!("{n} joints")));
+    }
+    Ok(())
 }
 
 impl Chain {
@@ -53,36 +179,107 @@ impl Chain {
             )?;
         }
         let limits = limits.unwrap_or_else(|| vec![[-PI, PI]; n]);
-        if limits.len() != n {
-            return Err(Error::shape("joint_limits", format!("({n}, 2)"), format!("({}, 2)", limits.len())));
-        }
-        for (i, l) in limits.iter().enumerate() {
-            ensure_finite(&format!("joint_limits row {i}"), l)?;
-            if l[0] > l[1] {
-                return Err(Error::invalid(
-                    format!("joint_limits row {i}"),
-                    format!("min {} > max {}", l[0], l[1]),
-                ));
-            }
-        }
+        check_limits_table(&limits, n)?;
         let base = base.unwrap_or_default();
         let tool = tool.unwrap_or_default();
         let reach = dh.iter().map(|r| r.a.hypot(r.d)).sum::<f64>() + tool.pos.norm();
-        let cached = dh.iter().map(DhCached::new).collect();
-        Ok(Chain { name: name.into(), convention, dh, cached, limits, base, tool, reach })
+        let links = dh.iter().map(|r| Link::Dh(convention, DhCached::new(r))).collect();
+        Ok(Chain {
+            name: name.into(),
+            description: Description::Dh(convention, dh),
+            links,
+            joint_names: (1..=n).map(|i| format!("joint{i}")).collect(),
+            joint_types: vec![JointType::Revolute; n],
+            limits,
+            base,
+            tool,
+            reach,
+        })
+    }
+
+    /// Builds a general chain from joints (origin transform + motion axis each), e.g. a URDF
+    /// path with its fixed joints folded into the next origin (or the tool). Errors: no or too
+    /// many joints, a non-rigid origin, a zero or non-finite axis, bad limits.
+    pub fn from_joints(
+        name: impl Into<String>,
+        joints: Vec<JointDef>,
+        base: Option<Frame>,
+        tool: Option<Frame>,
+    ) -> Result<Self> {
+        check_dof(joints.len(), "joints")?;
+        let mut links = Vec::with_capacity(joints.len());
+        let mut limits = Vec::with_capacity(joints.len());
+        let tool = tool.unwrap_or_default();
+        let mut reach = tool.pos.norm();
+        for j in &joints {
+            let what = format!("joint {:?}", j.name);
+            let origin = Frame::from_row_major(&format!("{what} origin"), &j.origin)?;
+            ensure_finite(&format!("{what} axis"), &j.axis)?;
+            let axis = Vector3::from(j.axis);
+            let norm = axis.norm();
+            if !(norm > 1e-12) {
+                return Err(Error::invalid(format!("{what} axis"), "must not be zero"));
+            }
+            let axis = axis / norm;
+            reach += origin.pos.norm();
+            let l = if j.kind == JointType::Continuous { [-PI, PI] } else { j.limits };
+            if j.kind == JointType::Prismatic {
+                reach += l[0].abs().max(l[1].abs());
+            }
+            limits.push(l);
+            links.push(match j.kind {
+                JointType::Prismatic => Link::Prismatic { origin, axis },
+                _ => Link::Revolute { origin, axis },
+            });
+        }
+        check_limits_table(&limits, joints.len())?;
+        Ok(Chain {
+            name: name.into(),
+            joint_names: joints.iter().map(|j| j.name.clone()).collect(),
+            joint_types: joints.iter().map(|j| j.kind).collect(),
+            description: Description::Joints(joints),
+            links,
+            limits,
+            base: base.unwrap_or_default(),
+            tool,
+            reach,
+        })
     }
 
     pub fn name(&self) -> &str {
         &self.name
     }
     pub fn dof(&self) -> usize {
-        self.dh.len()
+        self.links.len()
     }
-    pub fn convention(&self) -> DhConvention {
-        self.convention
+    /// The DH convention of a chain built from a DH table (`None` for general joints).
+    pub fn convention(&self) -> Option<DhConvention> {
+        match &self.description {
+            Description::Dh(c, _) => Some(*c),
+            Description::Joints(_) => None,
+        }
     }
+    /// The DH table (empty for a chain of general joints).
     pub fn dh(&self) -> &[DhRow] {
-        &self.dh
+        match &self.description {
+            Description::Dh(_, rows) => rows,
+            Description::Joints(_) => &[],
+        }
+    }
+    /// The general joints (empty for a DH chain).
+    pub fn joints(&self) -> &[JointDef] {
+        match &self.description {
+            Description::Dh(..) => &[],
+            Description::Joints(j) => j,
+        }
+    }
+    /// Joint names (`joint1`… for DH tables, the file's names for URDF chains).
+    pub fn joint_names(&self) -> &[String] {
+        &self.joint_names
+    }
+    /// Joint types (all revolute for DH tables).
+    pub fn joint_types(&self) -> &[JointType] {
+        &self.joint_types
     }
     pub fn limits(&self) -> &[[f64; 2]] {
         &self.limits
@@ -110,7 +307,7 @@ impl Chain {
     pub fn check_limits(&self, q: &[f64]) -> Result<()> {
         self.check_q(q)?;
         for (j, (&v, l)) in q.iter().zip(&self.limits).enumerate() {
-            if v < l[0] || v > l[1] {
+            if self.joint_types[j] != JointType::Continuous && (v < l[0] || v > l[1]) {
                 return Err(Error::JointLimit { joint: j, value: v, min: l[0], max: l[1] });
             }
         }
@@ -132,8 +329,8 @@ impl Chain {
         debug_assert_eq!(q.len(), self.dof());
         debug_assert_eq!(out.len(), self.dof() + 1);
         out[0] = self.base;
-        for (i, (row, &qi)) in self.cached.iter().zip(q).enumerate() {
-            out[i + 1] = out[i].mul(&row.transform(self.convention, qi));
+        for (i, (link, &qi)) in self.links.iter().zip(q).enumerate() {
+            out[i + 1] = out[i].mul(&link.transform(qi));
         }
     }
 
@@ -142,8 +339,8 @@ impl Chain {
     pub fn fk(&self, q: &[f64]) -> Frame {
         debug_assert_eq!(q.len(), self.dof());
         let mut f = self.base;
-        for (row, &qi) in self.cached.iter().zip(q) {
-            f = f.mul(&row.transform(self.convention, qi));
+        for (link, &qi) in self.links.iter().zip(q) {
+            f = f.mul(&link.transform(qi));
         }
         f.mul(&self.tool)
     }
@@ -154,11 +351,11 @@ impl Chain {
         debug_assert_eq!(q.len(), self.dof());
         let n = self.dof();
         let mut f = self.base;
-        for (row, &qi) in self.cached[..n - 1].iter().zip(q) {
-            f = f.mul(&row.transform(self.convention, qi));
+        for (link, &qi) in self.links[..n - 1].iter().zip(q) {
+            f = f.mul(&link.transform(qi));
         }
         // Last link: only its rotation is needed for the tool offset.
-        let last = self.cached[n - 1].transform(self.convention, q[n - 1]);
+        let last = self.links[n - 1].transform(q[n - 1]);
         let tip = last.apply(&self.tool.pos);
         f.apply(&tip)
     }
@@ -172,16 +369,16 @@ impl Chain {
         self.frames(q, &mut frames[..n + 1]);
         let ee = frames[n].mul(&self.tool);
         for j in 0..n {
-            // Standard DH: joint j+1 turns about z of frame j; modified: about z of frame j+1.
-            let f = match self.convention {
-                DhConvention::Standard => &frames[j],
-                DhConvention::Modified => &frames[j + 1],
+            let (z, p) = self.links[j].world_axis(&frames[j], &frames[j + 1]);
+            // Revolute: v = z × (ee − p), ω = z; prismatic: v = z, ω = 0.
+            let (lin, ang) = if self.joint_types[j] == JointType::Prismatic {
+                (z, Vector3::zeros())
+            } else {
+                (z.cross(&(ee.pos - p)), z)
             };
-            let z = f.rot.column(2).into_owned();
-            let lin = z.cross(&(ee.pos - f.pos));
             for r in 0..3 {
                 out[r * n + j] = lin[r];
-                out[(r + 3) * n + j] = z[r];
+                out[(r + 3) * n + j] = ang[r];
             }
         }
         ee
@@ -195,12 +392,8 @@ impl Chain {
         self.frames(q, &mut frames[..n + 1]);
         let p = frames[n].apply(&self.tool.pos);
         for j in 0..n {
-            let f = match self.convention {
-                DhConvention::Standard => &frames[j],
-                DhConvention::Modified => &frames[j + 1],
-            };
-            let z = f.rot.column(2).into_owned();
-            let lin = z.cross(&(p - f.pos));
+            let (z, o) = self.links[j].world_axis(&frames[j], &frames[j + 1]);
+            let lin = if self.joint_types[j] == JointType::Prismatic { z } else { z.cross(&(p - o)) };
             for r in 0..3 {
                 out[r * n + j] = lin[r];
             }
@@ -220,8 +413,8 @@ impl Chain {
 
     /// Whether this robot has the kinematic structure of `paper-arm` (for analytic IK).
     pub fn is_paper_arm_structure(&self) -> bool {
-        let d = &self.dh;
-        self.convention == DhConvention::Standard
+        let d = self.dh();
+        self.convention() == Some(DhConvention::Standard)
             && d.len() == 3
             && d[0].a == 0.0
             && (d[0].alpha - PI / 2.0).abs() < 1e-12

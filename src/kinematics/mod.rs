@@ -11,7 +11,7 @@ mod ik;
 mod presets;
 
 pub use batch::{analytic_ik_batch, check_batch, fk_batch, jacobian_batch, position_batch, PAR_CHUNK};
-pub use chain::{wrap_angle, Chain, MAX_DOF};
+pub use chain::{wrap_angle, Chain, JointDef, JointType, MAX_DOF};
 pub use dh::{DhConvention, DhRow};
 pub use frame::Frame;
 pub use ik::{dls_position, into_limits, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};

@@ -332,3 +332,134 @@ mod props {
         }
     }
 }
+
+/// A DH chain re-expressed as general joints: joint i's origin is the previous row's fixed
+/// part Tz(d)·Tx(a)·Rx(α) (standard DH) times Rz(theta_offset); the last fixed part is the tool.
+fn as_joints(chain: &Chain) -> Chain {
+    let row_major = |f: &Frame| {
+        let mut m = vec![0.0; 16];
+        f.write_row_major(&mut m);
+        m
+    };
+    let rz = |t: f64| Frame {
+        rot: Matrix3::new(t.cos(), -t.sin(), 0.0, t.sin(), t.cos(), 0.0, 0.0, 0.0, 1.0),
+        pos: Vector3::zeros(),
+    };
+    let post = |r: &DhRow| Frame { rot: rot_x(r.alpha), pos: Vector3::new(r.a, 0.0, r.d) };
+    let mut prev = Frame::identity();
+    let mut joints = Vec::new();
+    for (i, r) in chain.dh().iter().enumerate() {
+        joints.push(JointDef {
+            name: format!("j{i}"),
+            kind: JointType::Revolute,
+            origin: row_major(&prev.mul(&rz(r.theta_offset))),
+            axis: [0.0, 0.0, 1.0],
+            limits: chain.limits()[i],
+        });
+        prev = post(r);
+    }
+    Chain::from_joints("joints", joints, Some(*chain.base()), Some(prev.mul(chain.tool()))).unwrap()
+}
+
+#[test]
+fn general_joints_reproduce_standard_dh_fk_and_jacobian() {
+    for name in ["paper-arm", "puma560", "ur5"] {
+        let dh = preset_chain(name).unwrap();
+        let gj = as_joints(&dh);
+        assert_eq!(gj.convention(), None);
+        assert_eq!(gj.joint_types(), vec![JointType::Revolute; dh.dof()].as_slice());
+        let n = dh.dof();
+        for i in 0..200 {
+            let q = random_q(&dh, 5, i);
+            let (a, b) = (dh.fk(&q), gj.fk(&q));
+            assert!((a.pos - b.pos).norm() < 1e-12 && (a.rot - b.rot).abs().max() < 1e-12, "{name}");
+            assert!((dh.position(&q) - gj.position(&q)).norm() < 1e-12);
+            let (mut ja, mut jb) = (vec![0.0; 6 * n], vec![0.0; 6 * n]);
+            dh.jacobian(&q, &mut ja);
+            gj.jacobian(&q, &mut jb);
+            assert!(ja.iter().zip(&jb).all(|(x, y)| (x - y).abs() < 1e-12), "{name} jacobian");
+        }
+    }
+}
+
+fn prismatic_chain() -> Chain {
+    let t = |x: f64, y: f64, z: f64| {
+        let mut m = vec![0.0; 16];
+        Frame::translation(x, y, z).write_row_major(&mut m);
+        m
+    };
+    let j =
+        |name: &str, kind, origin, axis, limits| JointDef { name: name.into(), kind, origin, axis, limits };
+    Chain::from_joints(
+        "rpc",
+        vec![
+            j("turn", JointType::Revolute, t(0.0, 0.0, 0.1), [0.0, 0.0, 1.0], [-2.0, 2.0]),
+            j("slide", JointType::Prismatic, t(0.0, 0.0, 0.2), [1.0, 0.0, 0.0], [0.0, 0.5]),
+            j("spin", JointType::Continuous, t(0.1, 0.0, 0.0), [0.0, 3.0, 4.0], [0.0, 0.0]),
+        ],
+        None,
+        Some(Frame::translation(0.0, 0.05, 0.0)),
+    )
+    .unwrap()
+}
+
+#[test]
+fn prismatic_and_continuous_joints_move_and_differentiate_correctly() {
+    let c = prismatic_chain();
+    assert_eq!(c.joint_names(), ["turn", "slide", "spin"]);
+    assert_eq!(c.limits()[2], [-PI, PI]); // continuous: the search box
+                                          // The slide moves the tip along x of the turned frame, metre for metre.
+    let (p0, p1) = (c.position(&[0.0, 0.0, 0.0]), c.position(&[0.0, 0.3, 0.0]));
+    assert!(((p1 - p0) - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-12);
+    let (p0, p1) = (c.position(&[PI / 2.0, 0.0, 0.0]), c.position(&[PI / 2.0, 0.3, 0.0]));
+    assert!(((p1 - p0) - Vector3::new(0.0, 0.3, 0.0)).norm() < 1e-12);
+    // Continuous joints are not limit-checked; prismatic ones are.
+    assert!(c.check_limits(&[0.0, 0.1, 40.0]).is_ok());
+    assert!(matches!(
+        c.check_limits(&[0.0, 0.6, 0.0]).unwrap_err(),
+        crate::Error::JointLimit { joint: 1, .. }
+    ));
+    // Jacobian (prismatic column: v = axis, ω = 0) against central differences.
+    let h = 1e-6;
+    for i in 0..50 {
+        let q = random_q(&c, 9, i);
+        let mut j = vec![0.0; 18];
+        let f0 = c.jacobian(&q, &mut j);
+        for k in 0..3 {
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[k] += h;
+            qm[k] -= h;
+            let (fp, fm) = (c.fk(&qp), c.fk(&qm));
+            let dp = (fp.pos - fm.pos) / (2.0 * h);
+            let w = vee_skew(&((fp.rot - fm.rot) / (2.0 * h) * f0.rot.transpose()));
+            for r in 0..3 {
+                assert!((j[r * 3 + k] - dp[r]).abs() < 1e-7, "lin r{r} k{k}");
+                assert!((j[(r + 3) * 3 + k] - w[r]).abs() < 1e-7, "ang r{r} k{k}");
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_general_joints_are_named_errors() {
+    let mut m = vec![0.0; 16];
+    Frame::identity().write_row_major(&mut m);
+    let j = |axis: [f64; 3], origin: Vec<f64>, limits| JointDef {
+        name: "elbow".into(),
+        kind: JointType::Revolute,
+        origin,
+        axis,
+        limits,
+    };
+    let e = Chain::from_joints("x", vec![j([0.0; 3], m.clone(), [-1.0, 1.0])], None, None).unwrap_err();
+    assert!(e.to_string().contains("elbow") && e.to_string().contains("axis"), "{e}");
+    let e = Chain::from_joints("x", vec![j([0.0, 0.0, f64::NAN], m.clone(), [-1.0, 1.0])], None, None)
+        .unwrap_err();
+    assert!(matches!(e, crate::Error::NonFinite { .. }), "{e}");
+    let mut bad = m.clone();
+    bad[0] = 2.0;
+    let e = Chain::from_joints("x", vec![j([0.0, 0.0, 1.0], bad, [-1.0, 1.0])], None, None).unwrap_err();
+    assert!(e.to_string().contains("elbow"), "{e}");
+    assert!(Chain::from_joints("x", vec![j([0.0, 0.0, 1.0], m, [1.0, -1.0])], None, None).is_err());
+    assert!(Chain::from_joints("x", vec![], None, None).is_err());
+}

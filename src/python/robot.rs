@@ -161,8 +161,9 @@ impl PyRobot {
     #[getter]
     fn convention(&self) -> &'static str {
         match self.inner.convention() {
-            DhConvention::Standard => "standard",
-            DhConvention::Modified => "modified",
+            Some(DhConvention::Standard) => "standard",
+            Some(DhConvention::Modified) => "modified",
+            None => "joints",
         }
     }
     /// Characteristic reach (m), used for normalisation and GRMSE %.
@@ -174,7 +175,7 @@ impl PyRobot {
     #[getter]
     fn dh<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let v: Vec<f64> = self.inner.dh().iter().flat_map(|r| [r.theta_offset, r.d, r.a, r.alpha]).collect();
-        to_array(py, v, &[self.inner.dof(), 4])
+        to_array(py, v, &[self.inner.dh().len(), 4])
     }
     /// Joint limits (n, 2): [min, max] in radians.
     #[getter]

@@ -2,7 +2,8 @@
 
 use super::Robot;
 use crate::collision::CollisionModel;
-use crate::kinematics::{DhConvention, DhRow, Frame};
+use crate::kinematics::{Chain, DhConvention, DhRow, Frame, JointDef};
+use crate::Error;
 use crate::Result;
 use serde::{Deserialize, Serialize};
 
@@ -11,8 +12,14 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
     pub name: String,
-    pub convention: DhConvention,
+    /// DH chains: the convention and table. General chains (URDF) leave both out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convention: Option<DhConvention>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub dh: Vec<DhRow>,
+    /// General chains: the joints (origin + axis each).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub joints: Vec<JointDef>,
     pub limits: Vec<[f64; 2]>,
     /// Row-major 4×4.
     pub base: Vec<f64>,
@@ -33,6 +40,7 @@ impl Robot {
             name: self.name().to_string(),
             convention: self.convention(),
             dh: self.dh().to_vec(),
+            joints: self.joints().to_vec(),
             limits: self.limits().to_vec(),
             base,
             tool,
@@ -45,16 +53,43 @@ impl Robot {
     pub fn from_spec(s: &RobotSpec) -> Result<Robot> {
         let base = Frame::from_row_major("base", &s.base)?;
         let tool = Frame::from_row_major("tool", &s.tool)?;
-        let mut r = Robot::new(
-            s.name.clone(),
-            s.convention,
-            s.dh.clone(),
-            Some(s.limits.clone()),
-            Some(base),
-            Some(tool),
-        )?
-        .with_reach(s.reach)?;
+        let chain = match (s.convention, s.joints.is_empty()) {
+            (Some(conv), true) => Chain::new(
+                s.name.clone(),
+                conv,
+                s.dh.clone(),
+                Some(s.limits.clone()),
+                Some(base),
+                Some(tool),
+            )?,
+            (None, false) if s.dh.is_empty() => {
+                Chain::from_joints(s.name.clone(), s.joints.clone(), Some(base), Some(tool))?
+            }
+            _ => {
+                return Err(Error::invalid(
+                    "robot description",
+                    "needs either a DH convention + table or a list of joints, not both",
+                ))
+            }
+        };
+        let mut r = Robot::from_chain(chain).with_reach(s.reach)?;
         r.set_collision(s.collision.clone().validated(r.dof())?)?;
         Ok(r)
+    }
+}
+
+impl RobotSpec {
+    /// A 64-bit FNV-1a hash of the kinematic and collision description (everything but the
+    /// name), hex: two robots with the same hash compute the same FK and collisions.
+    pub fn description_hash(&self) -> String {
+        let mut unnamed = self.clone();
+        unnamed.name.clear();
+        let text = serde_json::to_string(&unnamed).unwrap_or_default();
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in text.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("{h:016x}")
     }
 }
