@@ -3,7 +3,7 @@
 // The layers, lowest first. A module may use only modules of earlier layers; `|` separates
 // peers of one layer, which do not use each other. `tests/layers.rs` reads this line and
 // fails on any import against it (ARCHITECTURE.md explains each layer).
-// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
+// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> urdf -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
 
 // Layer 0: foundations.
 pub mod error;
@@ -15,6 +15,7 @@ pub mod nn;
 // Layer 2-3: geometry, then the robot (chain + geometry).
 pub mod collision;
 pub mod robot;
+pub mod urdf;
 // Layer 4: data and metrics.
 pub mod dataset;
 pub mod metrics;

@@ -29,8 +29,12 @@ pub mod tag {
     /// Refinement: the seed particles drawn around a sample.
     pub const REFINE_SEEDS: u64 = 0x005E_ED0F_5EED;
 
+    /// The allowed-collision pass over random configurations of a URDF robot.
+    pub const NEVER_COLLIDING: u64 = 0xAC_3000;
+
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 14] = [
+    pub const ALL: [u64; 15] = [
+        NEVER_COLLIDING,
         DATASET,
         INIT_GENERATOR,
         INIT_DISCRIMINATOR,

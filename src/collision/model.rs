@@ -7,12 +7,16 @@ use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// A rigid body of the arm: capsules of one radius along segments between frame points.
+/// A rigid body of the arm: capsules along segments between frame points, of one radius or
+/// (fitted geometry) one radius per segment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Body {
     pub name: String,
     pub segments: Vec<[FramePoint; 2]>,
     pub radius: f64,
+    /// Per-segment radii (fitted capsules); empty = every segment has `radius`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub radii: Vec<f64>,
     /// Bodies resting on the ground (the base column, the first link) are not checked
     /// against it.
     pub ground_exempt: bool,
@@ -189,18 +193,21 @@ impl CollisionModel {
                 name: "base".into(),
                 segments: vec![[fp(0, 0.0, 0.0, 0.0), fp(1, 0.0, 0.0, 0.0)]],
                 radius: 0.012,
+                radii: Vec::new(),
                 ground_exempt: true,
             },
             Body {
                 name: "upper_arm".into(),
                 segments: vec![[fp(1, 0.0, 0.0, 0.0), fp(2, 0.0, 0.0, 0.0)]],
                 radius: 0.008,
+                radii: Vec::new(),
                 ground_exempt: false,
             },
             Body {
                 name: "forearm".into(),
                 segments: vec![[fp(2, 0.0, 0.0, 0.0), fp(3, 0.0, 0.0, 0.0)]],
                 radius: 0.006,
+                radii: Vec::new(),
                 ground_exempt: false,
             },
         ];
@@ -230,41 +237,85 @@ impl CollisionModel {
                 name: format!("link{}", i + 1),
                 segments,
                 radius: radii.get(i).copied().unwrap_or(0.0),
+                radii: Vec::new(),
                 ground_exempt: i == 0,
             })
             .collect();
+        let links: Vec<usize> = (0..n).collect();
+        Self::assemble(robot, bodies, &links, Some(0.0))
+    }
+
+    /// A model of `bodies` (body i belongs to link `links[i]`, links numbered along the
+    /// chain) with the default allowed pairs: bodies of one link, adjacent links (links joined
+    /// through geometry-less links count as adjacent) and — MoveIt's "Default" rule — pairs
+    /// already touching at the home pose (zero clamped into the limits).
+    pub fn assemble(robot: &Chain, bodies: Vec<Body>, links: &[usize], ground: Option<f64>) -> Self {
+        let n = robot.dof();
         let mut m = CollisionModel {
             dof: n,
             bodies,
             allowed: Vec::new(),
-            ground: Some(0.0),
+            ground,
             obstacles: Vec::new(),
             derived: Derived::default(),
         };
-        // Adjacent through empty links.
-        for i in 0..n {
-            for j in i + 1..n {
-                if (i + 1..j).all(|k| m.bodies[k].segments.is_empty()) {
+        let has_geometry: Vec<bool> = m.bodies.iter().map(|b| !b.segments.is_empty()).collect();
+        for i in 0..m.bodies.len() {
+            for j in i + 1..m.bodies.len() {
+                let (lo, hi) = (links[i].min(links[j]), links[i].max(links[j]));
+                let between = (0..m.bodies.len()).any(|k| has_geometry[k] && links[k] > lo && links[k] < hi);
+                if !between {
                     m.allowed.push((i, j));
                 }
             }
         }
         m.rebuild();
         let home: Vec<f64> = robot.limits().iter().map(|l| 0.0f64.clamp(l[0], l[1])).collect();
+        let touching = m.colliding_pairs(robot, &home);
+        m.allow_all(touching);
+        m
+    }
+
+    /// Body pairs (i < j) among the checked ones whose capsules penetrate at `q`.
+    pub fn colliding_pairs(&self, robot: &Chain, q: &[f64]) -> Vec<(usize, usize)> {
+        let n = robot.dof();
         let mut frames = [Frame::identity(); MAX_DOF + 1];
-        robot.frames(&home, &mut frames[..n + 1]);
-        let mut touching = Vec::new();
-        for &(a, b) in &m.derived.seg_pairs {
-            let (ba, bb) = (m.derived.segs[a].0, m.derived.segs[b].0);
-            if super::distance::seg_pair_clearance(&m.derived.segs[a], &m.derived.segs[b], &frames) < 0.0 {
-                touching.push((ba.min(bb), ba.max(bb)));
+        robot.frames(q, &mut frames[..n + 1]);
+        let d = &self.derived;
+        let mut out = Vec::new();
+        for &(a, b) in &d.seg_pairs {
+            let (ba, bb) = (d.segs[a].0, d.segs[b].0);
+            if super::distance::seg_pair_clearance(&d.segs[a], &d.segs[b], &frames) < 0.0 {
+                out.push((ba.min(bb), ba.max(bb)));
             }
         }
-        m.allowed.extend(touching);
-        m.allowed.sort_unstable();
-        m.allowed.dedup();
-        m.rebuild();
-        m
+        out
+    }
+
+    /// Adds allowed pairs (i < j) and rebuilds the pair lists.
+    fn allow_all(&mut self, pairs: Vec<(usize, usize)>) {
+        self.allowed.extend(pairs);
+        self.allowed.sort_unstable();
+        self.allowed.dedup();
+        self.rebuild();
+    }
+
+    /// MoveIt Setup Assistant's "never in collision" pass: checked body pairs that collide in
+    /// none of `samples` random configurations (uniform in the limits, stream `seed`) become
+    /// allowed. Returns how many pairs it allowed.
+    pub fn allow_never_colliding(&mut self, robot: &Chain, samples: usize, seed: u64) -> usize {
+        let mut ever = std::collections::BTreeSet::new();
+        for s in 0..samples {
+            let mut r = crate::rng::stream(seed ^ crate::rng::tag::NEVER_COLLIDING, s as u64, 0);
+            let q: Vec<f64> =
+                robot.limits().iter().map(|l| crate::rng::uniform(&mut r, l[0], l[1])).collect();
+            ever.extend(self.colliding_pairs(robot, &q));
+        }
+        let never: Vec<(usize, usize)> =
+            self.checked_pairs().into_iter().filter(|p| !ever.contains(p)).collect();
+        let k = never.len();
+        self.allow_all(never);
+        k
     }
 
     /// The default model for a robot built from a DH table: zero-radius link segments,
@@ -332,6 +383,7 @@ impl CollisionModel {
             ));
         }
         self.bodies[body].radius = radius;
+        self.bodies[body].radii.clear(); // one radius for every capsule of the body now
         self.rebuild();
         Ok(())
     }
@@ -397,8 +449,8 @@ impl CollisionModel {
     pub(crate) fn rebuild(&mut self) {
         let mut d = Derived::default();
         for (bi, b) in self.bodies.iter().enumerate() {
-            for s in &b.segments {
-                d.segs.push((bi, s[0], s[1], b.radius));
+            for (k, s) in b.segments.iter().enumerate() {
+                d.segs.push((bi, s[0], s[1], b.radii.get(k).copied().unwrap_or(b.radius)));
             }
         }
         for a in 0..d.segs.len() {
@@ -419,10 +471,19 @@ impl CollisionModel {
     pub fn validated(mut self, dof: usize) -> Result<Self> {
         self.check_dof(dof)?;
         for b in &self.bodies {
-            if !(b.radius.is_finite() && b.radius >= 0.0) {
+            if let Some(r) = std::iter::once(b.radius)
+                .chain(b.radii.iter().copied())
+                .find(|r| !(r.is_finite() && *r >= 0.0))
+            {
                 return Err(Error::invalid(
                     format!("radius of body {:?}", b.name),
-                    format!("must be finite and >= 0, got {}", b.radius),
+                    format!("must be finite and >= 0, got {r}"),
+                ));
+            }
+            if !b.radii.is_empty() && b.radii.len() != b.segments.len() {
+                return Err(Error::invalid(
+                    format!("body {:?}", b.name),
+                    format!("{} radii for {} segments", b.radii.len(), b.segments.len()),
                 ));
             }
             for s in &b.segments {

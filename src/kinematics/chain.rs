@@ -39,6 +39,9 @@ impl JointType {
 #[serde(deny_unknown_fields)]
 pub struct JointDef {
     pub name: String,
+    /// Name of the joint's child frame (URDF: the child link; empty = `link<i>`).
+    #[serde(default)]
+    pub link: String,
     pub kind: JointType,
     /// Row-major 4×4 origin transform.
     pub origin: Vec<f64>,
@@ -118,6 +121,7 @@ pub struct Chain {
     description: Description,
     links: Vec<Link>,
     joint_names: Vec<String>,
+    link_names: Vec<String>,
     joint_types: Vec<JointType>,
     limits: Vec<[f64; 2]>,
     base: Frame,
@@ -189,6 +193,9 @@ impl Chain {
             description: Description::Dh(convention, dh),
             links,
             joint_names: (1..=n).map(|i| format!("joint{i}")).collect(),
+            link_names: (0..=n)
+                .map(|i| if i == 0 { "base".to_string() } else { format!("link{i}") })
+                .collect(),
             joint_types: vec![JointType::Revolute; n],
             limits,
             base,
@@ -202,6 +209,7 @@ impl Chain {
     /// many joints, a non-rigid origin, a zero or non-finite axis, bad limits.
     pub fn from_joints(
         name: impl Into<String>,
+        base_link: impl Into<String>,
         joints: Vec<JointDef>,
         base: Option<Frame>,
         tool: Option<Frame>,
@@ -236,6 +244,15 @@ impl Chain {
         Ok(Chain {
             name: name.into(),
             joint_names: joints.iter().map(|j| j.name.clone()).collect(),
+            link_names: std::iter::once(base_link.into())
+                .chain(joints.iter().enumerate().map(|(i, j)| {
+                    if j.link.is_empty() {
+                        format!("link{}", i + 1)
+                    } else {
+                        j.link.clone()
+                    }
+                }))
+                .collect(),
             joint_types: joints.iter().map(|j| j.kind).collect(),
             description: Description::Joints(joints),
             links,
@@ -276,6 +293,11 @@ impl Chain {
     /// Joint names (`joint1`… for DH tables, the file's names for URDF chains).
     pub fn joint_names(&self) -> &[String] {
         &self.joint_names
+    }
+    /// Names of the frames `frames()` returns: the base link, then each joint's child link
+    /// (`base`, `link1`… for DH tables).
+    pub fn link_names(&self) -> &[String] {
+        &self.link_names
     }
     /// Joint types (all revolute for DH tables).
     pub fn joint_types(&self) -> &[JointType] {

@@ -351,6 +351,7 @@ fn as_joints(chain: &Chain) -> Chain {
     for (i, r) in chain.dh().iter().enumerate() {
         joints.push(JointDef {
             name: format!("j{i}"),
+            link: String::new(),
             kind: JointType::Revolute,
             origin: row_major(&prev.mul(&rz(r.theta_offset))),
             axis: [0.0, 0.0, 1.0],
@@ -358,7 +359,7 @@ fn as_joints(chain: &Chain) -> Chain {
         });
         prev = post(r);
     }
-    Chain::from_joints("joints", joints, Some(*chain.base()), Some(prev.mul(chain.tool()))).unwrap()
+    Chain::from_joints("joints", "base", joints, Some(*chain.base()), Some(prev.mul(chain.tool()))).unwrap()
 }
 
 #[test]
@@ -388,10 +389,17 @@ fn prismatic_chain() -> Chain {
         Frame::translation(x, y, z).write_row_major(&mut m);
         m
     };
-    let j =
-        |name: &str, kind, origin, axis, limits| JointDef { name: name.into(), kind, origin, axis, limits };
+    let j = |name: &str, kind, origin, axis, limits| JointDef {
+        name: name.into(),
+        link: String::new(),
+        kind,
+        origin,
+        axis,
+        limits,
+    };
     Chain::from_joints(
         "rpc",
+        "base",
         vec![
             j("turn", JointType::Revolute, t(0.0, 0.0, 0.1), [0.0, 0.0, 1.0], [-2.0, 2.0]),
             j("slide", JointType::Prismatic, t(0.0, 0.0, 0.2), [1.0, 0.0, 0.0], [0.0, 0.5]),
@@ -446,20 +454,24 @@ fn bad_general_joints_are_named_errors() {
     Frame::identity().write_row_major(&mut m);
     let j = |axis: [f64; 3], origin: Vec<f64>, limits| JointDef {
         name: "elbow".into(),
+        link: "forearm".into(),
         kind: JointType::Revolute,
         origin,
         axis,
         limits,
     };
-    let e = Chain::from_joints("x", vec![j([0.0; 3], m.clone(), [-1.0, 1.0])], None, None).unwrap_err();
+    let e =
+        Chain::from_joints("x", "base", vec![j([0.0; 3], m.clone(), [-1.0, 1.0])], None, None).unwrap_err();
     assert!(e.to_string().contains("elbow") && e.to_string().contains("axis"), "{e}");
-    let e = Chain::from_joints("x", vec![j([0.0, 0.0, f64::NAN], m.clone(), [-1.0, 1.0])], None, None)
-        .unwrap_err();
+    let e =
+        Chain::from_joints("x", "base", vec![j([0.0, 0.0, f64::NAN], m.clone(), [-1.0, 1.0])], None, None)
+            .unwrap_err();
     assert!(matches!(e, crate::Error::NonFinite { .. }), "{e}");
     let mut bad = m.clone();
     bad[0] = 2.0;
-    let e = Chain::from_joints("x", vec![j([0.0, 0.0, 1.0], bad, [-1.0, 1.0])], None, None).unwrap_err();
+    let e =
+        Chain::from_joints("x", "base", vec![j([0.0, 0.0, 1.0], bad, [-1.0, 1.0])], None, None).unwrap_err();
     assert!(e.to_string().contains("elbow"), "{e}");
-    assert!(Chain::from_joints("x", vec![j([0.0, 0.0, 1.0], m, [1.0, -1.0])], None, None).is_err());
-    assert!(Chain::from_joints("x", vec![], None, None).is_err());
+    assert!(Chain::from_joints("x", "base", vec![j([0.0, 0.0, 1.0], m, [1.0, -1.0])], None, None).is_err());
+    assert!(Chain::from_joints("x", "base", vec![], None, None).is_err());
 }

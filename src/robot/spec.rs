@@ -20,6 +20,9 @@ pub struct RobotSpec {
     /// General chains: the joints (origin + axis each).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub joints: Vec<JointDef>,
+    /// General chains: the name of the base frame.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub base_link: String,
     pub limits: Vec<[f64; 2]>,
     /// Row-major 4×4.
     pub base: Vec<f64>,
@@ -41,6 +44,7 @@ impl Robot {
             convention: self.convention(),
             dh: self.dh().to_vec(),
             joints: self.joints().to_vec(),
+            base_link: if self.joints().is_empty() { String::new() } else { self.link_names()[0].clone() },
             limits: self.limits().to_vec(),
             base,
             tool,
@@ -62,9 +66,13 @@ impl Robot {
                 Some(base),
                 Some(tool),
             )?,
-            (None, false) if s.dh.is_empty() => {
-                Chain::from_joints(s.name.clone(), s.joints.clone(), Some(base), Some(tool))?
-            }
+            (None, false) if s.dh.is_empty() => Chain::from_joints(
+                s.name.clone(),
+                s.base_link.clone(),
+                s.joints.clone(),
+                Some(base),
+                Some(tool),
+            )?,
             _ => {
                 return Err(Error::invalid(
                     "robot description",
