@@ -188,3 +188,76 @@ fn ur5_from_example_robot_data_equals_the_dh_preset_up_to_base_and_tool() {
     let (b, c) = found.expect("UR5 URDF and DH preset differ by more than a base turn and a tool frame");
     eprintln!("UR5: base turn {:?}, tool {:?}", b.rot, c);
 }
+
+/// Every vertex of every collision mesh on the chain, in world coordinates at `q` (URDF FK).
+fn mesh_vertices_world(root: &std::path::Path, file: &str, base: &str, tip: &str, u: &Robot, q: &[f64]) -> Vec<(String, Vector3<f64>)> {
+    use ganpso_rs::urdf::{load_mesh_vertices, parse_chain_file, Geometry};
+    let dirs = PackageDirs::List(vec![root.to_path_buf()]);
+    let chain = parse_chain_file(&root.join("robots").join(file), Some(base), Some(tip), &dirs).unwrap();
+    let mut frames = vec![Frame::identity(); u.dof() + 1];
+    u.frames(q, &mut frames);
+    let mut out = Vec::new();
+    // Link k of the URDF chain sits on chain frame f with pose `pose` (fixed joints folded).
+    let (mut f, mut pose) = (0usize, Frame::identity());
+    for (k, link) in chain.links.iter().enumerate() {
+        if k > 0 {
+            let j = &chain.joints[k - 1];
+            let r = j.origin.rotation();
+            let o = Frame {
+                rot: Matrix3::new(r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]),
+                pos: Vector3::from(j.origin.xyz),
+            };
+            if j.kind == ganpso_rs::urdf::JointKind::Fixed {
+                pose = pose.mul(&o);
+            } else {
+                f += 1;
+                pose = Frame::identity();
+            }
+        }
+        for c in &link.collisions {
+            if let Geometry::Mesh { path, scale } = &c.geometry {
+                for v in load_mesh_vertices(path, *scale).unwrap() {
+                    let local = Vector3::from(c.origin.transform_point(v));
+                    out.push((link.name.clone(), frames[f].apply(&pose.apply(&local))));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The fitted presets cover their meshes: every mesh vertex of link L lies inside one of the
+/// preset's capsules of body L, in random configurations (preset FK, URDF meshes).
+#[test]
+fn fitted_preset_capsules_cover_every_mesh_vertex() {
+    let Some(root) = erd_root() else { return };
+    let cases = [
+        ("panda", "panda_description/urdf/panda.urdf", "panda_link0", "panda_link8", 0.0),
+        ("ur5", "ur_description/urdf/ur5_robot.urdf", "base_link", "tool0", std::f64::consts::PI),
+    ];
+    for (name, file, base, tip, turn) in cases {
+        let u = erd_robot(&root, file, base, tip);
+        let d = preset(name).unwrap();
+        let back = rz(-turn); // URDF world → DH world
+        let mut checked = 0;
+        for i in 0..5 {
+            let q = random_q(&d, 21, i);
+            let mut frames = vec![Frame::identity(); d.dof() + 1];
+            d.frames(&q, &mut frames);
+            for (link, w) in mesh_vertices_world(&root, file, base, tip, &u, &q) {
+                let w = back.rot * w;
+                let k = d.collision().body_index(&link).unwrap();
+                let body = &d.collision().bodies()[k];
+                let inside = body.segments.iter().enumerate().any(|(s, seg)| {
+                    let a = frames[seg[0].frame].apply(&Vector3::from(seg[0].offset));
+                    let b = frames[seg[1].frame].apply(&Vector3::from(seg[1].offset));
+                    let t = ((w - a).dot(&(b - a)) / (b - a).norm_squared().max(1e-300)).clamp(0.0, 1.0);
+                    (w - (a + (b - a) * t)).norm() <= body.radii[s] + 1e-9
+                });
+                assert!(inside, "{name}: a vertex of {link} is outside its capsules");
+                checked += 1;
+            }
+        }
+        eprintln!("{name}: {checked} mesh vertices inside the preset's capsules");
+    }
+}

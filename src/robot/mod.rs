@@ -5,13 +5,14 @@
 //! `Robot` dereferences to its chain, so `robot.fk(q)`, `robot.dof()` and friends are the
 //! chain's methods; the collision queries are defined here.
 
+mod fitted;
 mod presets;
 mod spec;
 
 #[cfg(test)]
 mod collision_tests;
 
-pub use presets::preset;
+pub use presets::{preset, PRESET_ACM_SAMPLES, PRESET_ACM_SEED};
 pub use spec::RobotSpec;
 
 use crate::collision::{ClosestPair, CollisionModel, Contact};

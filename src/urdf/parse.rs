@@ -534,21 +534,22 @@ fn child<'a, 'i>(node: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
 fn parse_joint(ctx: &Ctx, raw: &RawJoint, tree: &Tree) -> Result<UrdfJoint> {
     let owner = format!("joint {:?}", raw.name);
     let what = ctx.what(raw.node, &owner);
-    let kind =
-        match raw.node.attribute("type") {
-            Some("revolute") => JointKind::Revolute,
-            Some("continuous") => JointKind::Continuous,
-            Some("prismatic") => JointKind::Prismatic,
-            Some("fixed") => JointKind::Fixed,
-            Some(t @ ("floating" | "planar")) => return Err(Error::invalid(
+    let kind = match raw.node.attribute("type") {
+        Some("revolute") => JointKind::Revolute,
+        Some("continuous") => JointKind::Continuous,
+        Some("prismatic") => JointKind::Prismatic,
+        Some("fixed") => JointKind::Fixed,
+        Some(t @ ("floating" | "planar")) => {
+            return Err(Error::invalid(
                 what,
                 format!(
                     "{t} joints are not supported on a chain (only revolute, continuous, prismatic, fixed)"
                 ),
-            )),
-            Some(t) => return Err(Error::invalid(what, format!("unknown joint type {t:?}"))),
-            None => return Err(Error::invalid(what, "missing type attribute")),
-        };
+            ))
+        }
+        Some(t) => return Err(Error::invalid(what, format!("unknown joint type {t:?}"))),
+        None => return Err(Error::invalid(what, "missing type attribute")),
+    };
     let origin = parse_origin(ctx, raw.node, &owner)?;
     let axis = match (kind, child(raw.node, "axis")) {
         (JointKind::Fixed, _) | (_, None) => [1.0, 0.0, 0.0],
