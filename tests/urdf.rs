@@ -190,7 +190,14 @@ fn ur5_from_example_robot_data_equals_the_dh_preset_up_to_base_and_tool() {
 }
 
 /// Every vertex of every collision mesh on the chain, in world coordinates at `q` (URDF FK).
-fn mesh_vertices_world(root: &std::path::Path, file: &str, base: &str, tip: &str, u: &Robot, q: &[f64]) -> Vec<(String, Vector3<f64>)> {
+fn mesh_vertices_world(
+    root: &std::path::Path,
+    file: &str,
+    base: &str,
+    tip: &str,
+    u: &Robot,
+    q: &[f64],
+) -> Vec<(String, Vector3<f64>)> {
     use ganpso_rs::urdf::{load_mesh_vertices, parse_chain_file, Geometry};
     let dirs = PackageDirs::List(vec![root.to_path_buf()]);
     let chain = parse_chain_file(&root.join("robots").join(file), Some(base), Some(tip), &dirs).unwrap();
@@ -204,7 +211,9 @@ fn mesh_vertices_world(root: &std::path::Path, file: &str, base: &str, tip: &str
             let j = &chain.joints[k - 1];
             let r = j.origin.rotation();
             let o = Frame {
-                rot: Matrix3::new(r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]),
+                rot: Matrix3::new(
+                    r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+                ),
                 pos: Vector3::from(j.origin.xyz),
             };
             if j.kind == ganpso_rs::urdf::JointKind::Fixed {

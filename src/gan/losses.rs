@@ -7,8 +7,8 @@
 //! terms, to the raw-output buffer `graw` (N×2·dof). Adding a term is adding one function
 //! here and one call in `train::generator_step`.
 
+use super::batch::{Batch, Fake, Work};
 use super::model::IkModel;
-use super::train::{Batch, Fake, Work};
 use crate::kinematics::{wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Float};
 use crate::refine::Refined;

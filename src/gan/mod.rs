@@ -1,6 +1,7 @@
 //! The conditional GAN of the paper: generator G(x, z) → q, discriminator D(x, q) → logit,
 //! the training loop (Algorithm 1 and the GAN-PSO variant), metrics and model files.
 
+mod batch;
 mod checkpoint;
 mod config;
 mod losses;

@@ -1,0 +1,68 @@
+//! One minibatch's data, shared by the training loop and the loss terms: the batch's fixed
+//! facts, the generator's output, and the reusable buffers.
+
+use super::config::TrainConfig;
+use crate::dataset::Dataset;
+use crate::nn::{Cache, Float, Grads};
+use crate::robot::Robot;
+
+/// The training loop's buffers.
+pub(super) struct Work {
+    pub gin: Vec<Float>,
+    pub din_real: Vec<Float>,
+    pub din_fake: Vec<Float>,
+    pub gcache: Cache<Float>,
+    pub dcache: Cache<Float>,
+    pub gg: Grads<Float>,
+    pub dg: Grads<Float>,
+    pub dscratch: Grads<Float>,
+    pub dlogit_grad: Vec<Float>,
+    pub dinput_grad: Vec<Float>,
+    pub graw: Vec<Float>,
+}
+
+/// One minibatch's fixed facts: which rows, which step, the sizes derived from the config.
+pub(super) struct Batch<'a> {
+    pub cfg: &'a TrainConfig,
+    pub robot: &'a Robot,
+    pub train: &'a Dataset,
+    pub idx: &'a [usize],
+    pub step: u64,
+    /// 1 / reach: targets are normalised by the reach.
+    pub scale: f64,
+    pub d: usize,
+    /// Generator rows per real sample (one per code).
+    pub g: usize,
+    pub nin_g: usize,
+    pub nin_d: usize,
+    pub nout: usize,
+}
+
+impl Batch<'_> {
+    /// Real samples in the batch.
+    pub fn m(&self) -> usize {
+        self.idx.len()
+    }
+    /// Generator rows in the batch.
+    pub fn mg(&self) -> usize {
+        self.idx.len() * self.g
+    }
+    /// Target of real sample `r`.
+    pub fn x(&self, r: usize) -> &[f64] {
+        let i = self.idx[r];
+        &self.train.x[3 * i..3 * i + 3]
+    }
+    /// Joints of real sample `r`.
+    pub fn q(&self, r: usize) -> &[f64] {
+        let i = self.idx[r];
+        &self.train.q[i * self.d..(i + 1) * self.d]
+    }
+}
+
+/// The generator's output of one batch: raw (cos, sin) pairs, their unit normalisation and
+/// the decoded joint angles.
+pub(super) struct Fake {
+    pub raw: Vec<Float>,
+    pub unit: Vec<Float>,
+    pub q: Vec<f64>,
+}
