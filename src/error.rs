@@ -71,3 +71,49 @@ pub fn ensure_finite(what: &str, values: &[f64]) -> Result<()> {
         Some(index) => Err(Error::NonFinite { what: what.to_string(), index, value: values[index] }),
     }
 }
+
+/// Declares a unit enum whose variants have string names, and derives from those names
+/// serde (de)serialisation, `FromStr` (an `InvalidValue` error naming `$what` and listing
+/// the valid names), `name()` and `NAMES` — one definition for every string enum.
+macro_rules! named_enum {
+    (
+        $(#[$meta:meta])*
+        $vis:vis enum $name:ident ($what:literal) {
+            $($(#[$vmeta:meta])* $variant:ident = $s:literal),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+        $vis enum $name {
+            $($(#[$vmeta])* #[serde(rename = $s)] $variant),+
+        }
+
+        impl $name {
+            /// Every variant's name, in declaration order.
+            pub const NAMES: &'static [&'static str] = &[$($s),+];
+            /// The variant's name (as in configs, the CLI and the Python API).
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($name::$variant => $s),+
+                }
+            }
+        }
+
+        impl std::str::FromStr for $name {
+            type Err = $crate::Error;
+            fn from_str(s: &str) -> $crate::Result<Self> {
+                match s {
+                    $($s => Ok($name::$variant),)+
+                    other => {
+                        let valid: Vec<String> = Self::NAMES.iter().map(|n| format!("{n:?}")).collect();
+                        Err($crate::Error::invalid(
+                            $what,
+                            format!("unknown {} {other:?}; valid: {}", $what, valid.join(", ")),
+                        ))
+                    }
+                }
+            }
+        }
+    };
+}
+pub(crate) use named_enum;

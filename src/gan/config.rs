@@ -4,38 +4,14 @@ use crate::refine::RefineConfig;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// Which recipe trains the generator.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Mode {
-    /// Plain conditional GAN (Algorithm 1).
-    #[serde(rename = "gan")]
-    Gan,
-    /// GAN-PSO (eqs. 37–39): the discriminator sees the refined W(G(z)) and the generator is
-    /// pulled towards it.
-    #[serde(rename = "gan-pso")]
-    GanPso,
-}
-
-impl std::str::FromStr for Mode {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "gan" => Ok(Mode::Gan),
-            "gan-pso" => Ok(Mode::GanPso),
-            _ => Err(Error::Config {
-                key: "mode".into(),
-                reason: format!("unknown mode {s:?}; valid: \"gan\", \"gan-pso\""),
-            }),
-        }
-    }
-}
-
-impl Mode {
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Gan => "gan",
-            Mode::GanPso => "gan-pso",
-        }
+crate::error::named_enum! {
+    /// Which recipe trains the generator.
+    pub enum Mode("mode") {
+        /// Plain conditional GAN (Algorithm 1).
+        Gan = "gan",
+        /// GAN-PSO (eqs. 37–39): the discriminator sees the refined W(G(z)) and the generator is
+        /// pulled towards it.
+        GanPso = "gan-pso",
     }
 }
 

@@ -1,31 +1,16 @@
 //! Denavit–Hartenberg tables in both conventions.
 
 use super::Frame;
-use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// Which DH convention a table uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DhConvention {
-    /// Classic (distal) DH: `Rz(θ)·Tz(d)·Tx(a)·Rx(α)`; joint i turns about z of frame i−1.
-    Standard,
-    /// Modified (proximal, Craig) DH: `Tx(a)·Rx(α)·Rz(θ)·Tz(d)`; joint i turns about z of frame i.
-    Modified,
-}
-
-impl std::str::FromStr for DhConvention {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "standard" => Ok(DhConvention::Standard),
-            "modified" => Ok(DhConvention::Modified),
-            other => Err(Error::invalid(
-                "convention",
-                format!("unknown DH convention {other:?}; valid: \"standard\", \"modified\""),
-            )),
-        }
+crate::error::named_enum! {
+    /// Which DH convention a table uses.
+    pub enum DhConvention("convention") {
+        /// Classic (distal) DH: `Rz(θ)·Tz(d)·Tx(a)·Rx(α)`; joint i turns about z of frame i−1.
+        Standard = "standard",
+        /// Modified (proximal, Craig) DH: `Tx(a)·Rx(α)·Rz(θ)·Tz(d)`; joint i turns about z of frame i.
+        Modified = "modified",
     }
 }
 

@@ -13,23 +13,15 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// How generator samples are turned into solutions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Refine {
-    /// Raw generator samples, flagged (no refinement).
-    None,
-    /// Swarm refinement plus damped least-squares polish; only valid solutions are returned.
-    Pso,
-}
-
-impl std::str::FromStr for Refine {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "none" => Ok(Refine::None),
-            "pso" => Ok(Refine::Pso),
-            _ => Err(Error::invalid("refine", format!("unknown refine {s:?}; valid: \"pso\", \"none\""))),
-        }
+crate::error::named_enum! {
+    /// How generator samples are turned into solutions.
+    pub enum Refine("refine") {
+        /// Raw generator samples, flagged (no refinement).
+        #[serde(alias = "None")]
+        None = "none",
+        /// Swarm refinement plus damped least-squares polish; only valid solutions are returned.
+        #[serde(alias = "Pso")]
+        Pso = "pso",
     }
 }
 
