@@ -64,11 +64,14 @@ pub fn evaluate(model: &IkModel, x: &[f64], n_solutions: usize, seed: u64) -> Re
     evaluate_with(model, x, &SolveConfig { n_solutions, refine: Refine::Pso, seed, ..Default::default() })
 }
 
-/// [`evaluate`] with explicit solver settings (`refine` must be `Pso`).
+/// [`evaluate`] with explicit solver settings (`refine` must be `Pso`). Errors on no targets.
 pub fn evaluate_with(model: &IkModel, x: &[f64], sc: &SolveConfig) -> Result<Evaluation> {
     let (n_solutions, seed) = (sc.n_solutions, sc.seed);
     let d = model.dof();
     let n = crate::kinematics::check_batch("x", x, 3)?;
+    if n == 0 {
+        return Err(crate::Error::invalid("x", "no targets to evaluate"));
+    }
     let raw1 = model.predict(x, 1, seed)?;
     let rawk = model.predict(x, n_solutions, seed)?;
     let raw = report(model, x, &raw1, &rawk)?;

@@ -122,4 +122,25 @@ impl CollisionModel {
         });
         hit
     }
+
+    /// Number of capsule segments over all bodies (the `S` of [`CollisionModel::segments_at`]).
+    pub fn segment_count(&self) -> usize {
+        self.derived.segs.len()
+    }
+
+    /// Body index and radius (m) of each capsule segment, in segment order.
+    pub fn segments(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.derived.segs.iter().map(|s| (s.0, s.3))
+    }
+
+    /// World-space ends of every capsule segment at `frames` (dof + 1 of them): segment `s`
+    /// goes from `a[3s..3s+3]` to `b[3s..3s+3]` (metres). `a` and `b` hold
+    /// [`CollisionModel::segment_count`] × 3 values.
+    pub fn segments_at(&self, frames: &[Frame], a: &mut [f64], b: &mut [f64]) {
+        for ((seg, pa), pb) in self.derived.segs.iter().zip(a.chunks_exact_mut(3)).zip(b.chunks_exact_mut(3))
+        {
+            pa.copy_from_slice(world(frames, &seg.1).as_slice());
+            pb.copy_from_slice(world(frames, &seg.2).as_slice());
+        }
+    }
 }

@@ -1,8 +1,9 @@
 //! Batched kinematics over row-major arrays, parallel with rayon in fixed-size chunks (so
 //! results never depend on the number of threads).
 
-use super::ik::paper_arm_ik;
+use super::ik::{joint_velocities_into, paper_arm_ik};
 use super::Chain;
+use super::Frame;
 use crate::error::ensure_finite;
 use crate::{Error, Result};
 use nalgebra::Vector3;
@@ -89,4 +90,58 @@ pub fn analytic_ik_batch(robot: &Chain, x: &[f64]) -> Result<Vec<f64>> {
         o.copy_from_slice(&buf);
     });
     Ok(out)
+}
+
+/// Frames of every joint of `q` (N×dof) as row-major 4×4 matrices, N×(dof+1)×16: the base
+/// first, then the frame after each link ([`Chain::frames`]; the tool is not applied).
+pub fn frames_batch(robot: &Chain, q: &[f64]) -> Result<Vec<f64>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let mut out = vec![0.0; n * (d + 1) * 16];
+    map_rows(q, d, &mut out, (d + 1) * 16, |qi, o| {
+        let mut frames = [Frame::identity(); super::MAX_DOF + 1];
+        robot.frames(qi, &mut frames[..d + 1]);
+        for (f, m) in frames[..d + 1].iter().zip(o.chunks_exact_mut(16)) {
+            f.write_row_major(m);
+        }
+    });
+    Ok(out)
+}
+
+/// Joint velocities (paper eq. 24, see [`super::joint_velocities`]) of a batch: `q` (N×dof)
+/// and `xdot` (N×3 linear, or N×6 linear then angular) → N×dof.
+pub fn joint_velocities_batch(robot: &Chain, q: &[f64], xdot: &[f64]) -> Result<Vec<f64>> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let w = if n == 0 { 3 } else { xdot.len() / n };
+    if (w != 3 && w != 6) || xdot.len() != n * w {
+        return Err(Error::shape(
+            "xdot",
+            format!("({n}, 3) or ({n}, 6) to match q"),
+            format!("{} values", xdot.len()),
+        ));
+    }
+    check_batch("xdot", xdot, w)?;
+    let mut out = vec![0.0; n * d];
+    let rows = PAR_CHUNK.min(n.max(1));
+    q.par_chunks(rows * d).zip(xdot.par_chunks(rows * w)).zip(out.par_chunks_mut(rows * d)).for_each(
+        |((qc, xc), oc)| {
+            for ((qi, xi), o) in qc.chunks_exact(d).zip(xc.chunks_exact(w)).zip(oc.chunks_exact_mut(d)) {
+                joint_velocities_into(robot, qi, xi, o);
+            }
+        },
+    );
+    Ok(out)
+}
+
+/// Checks every row of `q` (N×dof) against the joint limits; the error names the first
+/// row's first joint outside (as [`Chain::check_limits`]).
+pub fn check_limits_batch(robot: &Chain, q: &[f64]) -> Result<()> {
+    let d = robot.dof();
+    check_batch("q", q, d)?;
+    let outside = |r: &[f64]| r.iter().zip(robot.limits()).any(|(&v, l)| v < l[0] || v > l[1]);
+    match q.par_chunks_exact(d).position_first(outside) {
+        Some(i) => robot.check_limits(&q[i * d..(i + 1) * d]),
+        None => Ok(()),
+    }
 }

@@ -126,11 +126,20 @@ pub fn dls_position(robot: &Chain, target: &Vector3<f64>, q: &mut [f64], iters: 
 pub fn joint_velocities(robot: &Chain, q: &[f64], xdot: &[f64]) -> Result<Vec<f64>> {
     robot.check_q(q)?;
     crate::error::ensure_finite("xdot", xdot)?;
-    let n = robot.dof();
     let m = xdot.len();
     if m != 3 && m != 6 {
         return Err(Error::shape("xdot", "(3,) or (6,)", format!("({m},)")));
     }
+    let mut out = vec![0.0; robot.dof()];
+    joint_velocities_into(robot, q, xdot, &mut out);
+    Ok(out)
+}
+
+/// [`joint_velocities`] of checked inputs (`q` of length dof, finite `xdot` of 3 or 6),
+/// written into `out` (dof).
+pub(crate) fn joint_velocities_into(robot: &Chain, q: &[f64], xdot: &[f64], out: &mut [f64]) {
+    let n = robot.dof();
+    let m = xdot.len();
     let mut jfull = vec![0.0; 6 * n];
     robot.jacobian(q, &mut jfull);
     let jm = DMatrix::from_row_slice(m, n, &jfull[..m * n]);
@@ -158,5 +167,5 @@ pub fn joint_velocities(robot: &Chain, q: &[f64], xdot: &[f64]) -> Result<Vec<f6
         let coeff = u.column(i).dot(&xd) * w;
         qd += vt.row(i).transpose() * coeff;
     }
-    Ok(qd.iter().cloned().collect())
+    out.copy_from_slice(qd.as_slice());
 }

@@ -10,7 +10,10 @@ mod frame;
 mod ik;
 mod presets;
 
-pub use batch::{analytic_ik_batch, check_batch, fk_batch, jacobian_batch, position_batch, PAR_CHUNK};
+pub use batch::{
+    analytic_ik_batch, check_batch, check_limits_batch, fk_batch, frames_batch, jacobian_batch,
+    joint_velocities_batch, position_batch, PAR_CHUNK,
+};
 pub use chain::{wrap_angle, Chain, MAX_DOF};
 pub use dh::{DhConvention, DhRow};
 pub use frame::Frame;

@@ -332,3 +332,44 @@ mod props {
         }
     }
 }
+
+#[test]
+fn batch_frames_velocities_and_limits_match_rows() {
+    let robot = preset_chain("puma560").unwrap();
+    let d = robot.dof();
+    // More rows than PAR_CHUNK so the parallel path runs too.
+    let n = PAR_CHUNK + 37;
+    let q: Vec<f64> = (0..n as u64).flat_map(|i| random_q(&robot, 7, i)).collect();
+    let frames = frames_batch(&robot, &q).unwrap();
+    assert_eq!(frames.len(), n * (d + 1) * 16);
+    for w in [3, 6] {
+        let xdot: Vec<f64> = (0..n * w).map(|i| ((i % 11) as f64 - 5.0) * 0.01).collect();
+        let batch = joint_velocities_batch(&robot, &q, &xdot).unwrap();
+        for i in [0, 1, n / 2, n - 1] {
+            let row = joint_velocities(&robot, &q[i * d..(i + 1) * d], &xdot[i * w..(i + 1) * w]).unwrap();
+            assert_eq!(&batch[i * d..(i + 1) * d], row.as_slice());
+        }
+    }
+    assert!(joint_velocities_batch(&robot, &q, &[0.0; 4]).is_err());
+    for i in [0, n - 1] {
+        let qi = &q[i * d..(i + 1) * d];
+        let mut last = [0.0; 16];
+        robot.fk(qi).write_row_major(&mut last);
+        let mut f = [Frame::identity(); MAX_DOF + 1];
+        robot.frames(qi, &mut f[..d + 1]);
+        let mut tip = [0.0; 16];
+        f[d].mul(robot.tool()).write_row_major(&mut tip);
+        assert_eq!(&frames[(i * (d + 1) + d) * 16..(i * (d + 1) + d + 1) * 16], &tip);
+        for (a, b) in tip.iter().zip(&last) {
+            assert_abs_diff_eq!(a, b, epsilon = 1e-12);
+        }
+    }
+    check_limits_batch(&robot, &q).unwrap();
+    let mut bad = q.clone();
+    bad[5 * d + 1] = 100.0;
+    bad[9 * d] = 100.0;
+    match check_limits_batch(&robot, &bad) {
+        Err(crate::Error::JointLimit { joint, value, .. }) => assert_eq!((joint, value), (1, 100.0)),
+        other => panic!("expected a joint-limit error, got {other:?}"),
+    }
+}

@@ -230,3 +230,21 @@ fn presets_are_free_at_home_and_batches_are_thread_independent() {
     let flags = in_collision_batch(&robot, &q).unwrap();
     assert!(flags.iter().zip(&a).all(|(f, c)| *f == (*c < 0.0)));
 }
+
+#[test]
+fn capsules_are_the_checked_segments_in_world_space() {
+    let robot = crate::robot::preset("paper-arm").unwrap();
+    let q = [0.3, 0.5, -0.4, 1.0, 0.2, 0.9];
+    let c = capsules_batch(&robot, &q).unwrap();
+    let s = robot.collision().segment_count();
+    assert!(s >= robot.dof());
+    assert_eq!((c.a.len(), c.b.len(), c.radius.len(), c.body.len()), (2 * s * 3, 2 * s * 3, s, s));
+    for (r, name) in c.radius.iter().zip(&c.body) {
+        let i = robot.collision().body_index(name).unwrap();
+        assert_eq!(*r, robot.collision().bodies()[i].radius);
+    }
+    // The last link's capsule ends at the flange of paper-arm (no tool).
+    let tip = robot.position(&q[3..]);
+    let ends: Vec<V> = c.b[s * 3..].chunks_exact(3).map(|p| V::new(p[0], p[1], p[2])).collect();
+    assert!(ends.iter().any(|e| (e - tip).norm() < 1e-12), "{ends:?} vs {tip}");
+}

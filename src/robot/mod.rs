@@ -161,3 +161,39 @@ pub fn clearance_batch(robot: &Robot, q: &[f64]) -> Result<Vec<f64>> {
     });
     Ok(out)
 }
+
+/// The capsules of a batch of configurations in world space, for drawing: segment `s` of
+/// configuration `i` runs from `a[i][s]` to `b[i][s]` with `radius[s]`, part of body `body[s]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Capsules {
+    /// Segment starts, N×S×3 (m).
+    pub a: Vec<f64>,
+    /// Segment ends, N×S×3 (m).
+    pub b: Vec<f64>,
+    /// Radius of each segment, S (m).
+    pub radius: Vec<f64>,
+    /// Body name of each segment, S.
+    pub body: Vec<String>,
+}
+
+/// World-space collision capsules of a batch `q` (N×dof), in parallel chunks.
+pub fn capsules_batch(robot: &Robot, q: &[f64]) -> Result<Capsules> {
+    let d = robot.dof();
+    let n = check_batch("q", q, d)?;
+    let model = robot.collision();
+    let s = model.segment_count();
+    let (mut a, mut b) = (vec![0.0; n * s * 3], vec![0.0; n * s * 3]);
+    if s > 0 {
+        q.par_chunks(PAR_CHUNK * d)
+            .zip(a.par_chunks_mut(PAR_CHUNK * s * 3).zip(b.par_chunks_mut(PAR_CHUNK * s * 3)))
+            .for_each(|(qc, (ac, bc))| {
+                for ((qi, ai), bi) in
+                    qc.chunks_exact(d).zip(ac.chunks_exact_mut(s * 3)).zip(bc.chunks_exact_mut(s * 3))
+                {
+                    robot.with_frames(qi, |f| model.segments_at(f, ai, bi));
+                }
+            });
+    }
+    let (radius, body) = model.segments().map(|(i, r)| (r, model.bodies()[i].name.clone())).unzip();
+    Ok(Capsules { a, b, radius, body })
+}
