@@ -20,7 +20,7 @@ const BLOCK: usize = 1024;
 pub const DATASET_FORMAT: u32 = 1;
 
 /// Joint configurations and their end-effector positions.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dataset {
     /// Robot name the samples belong to.
     pub robot: String,
@@ -134,6 +134,17 @@ impl Dataset {
             return Err(Error::shape("x", format!("({n}, 3) to match q"), format!("({nx}, 3)")));
         }
         Ok(Dataset { robot: robot.name().to_string(), dof: d, q, x, seed: 0, collision_free: false })
+    }
+
+    /// Checks the arrays of a dataset built elsewhere (e.g. deserialised): `q` N×dof and `x`
+    /// N×3, finite.
+    pub fn validated(self) -> Result<Self> {
+        let n = crate::kinematics::check_batch("q", &self.q, self.dof.max(1))?;
+        let nx = crate::kinematics::check_batch("x", &self.x, 3)?;
+        if n != nx || self.dof == 0 {
+            return Err(Error::shape("x", format!("({n}, 3) to match q"), format!("({nx}, 3)")));
+        }
+        Ok(self)
     }
 
     pub fn len(&self) -> usize {
