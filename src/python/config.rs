@@ -1,24 +1,26 @@
 //! `TrainConfig` and `PsoConfig`: thin wrappers over the core serde structs. Keyword
-//! arguments are merged into the defaults through JSON, so unknown keys and wrong types are
-//! reported by the core's own validation (as ConfigError naming the key).
+//! arguments are the struct's own field names, set one by one onto the current values
+//! (nested dicts merge into nested structs), so unknown keys and wrong types are reported
+//! by serde as a ConfigError naming the key; ranges are checked by the core's `validate`.
 
-use super::errors::{to_pyerr, IntoPy};
-use crate::gan::TrainConfig;
+use super::pickle::{self, Pickle};
+use crate::gan::{Mode, TrainConfig};
 use crate::pso::PsoConfig;
 use crate::Error;
 use pyo3::prelude::*;
 use pyo3::types::{PyAny, PyDict};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use serde_json::Value;
+use serde_json::{Map, Value};
 
+/// Merges `patch` into `base`: objects key by key, anything else replaced.
 fn merge(base: &mut Value, patch: Value) {
     match (base, patch) {
         (Value::Object(b), Value::Object(p)) => {
             for (k, v) in p {
                 match b.get_mut(&k) {
-                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v),
-                    _ => {
+                    Some(slot) => merge(slot, v),
+                    None => {
                         b.insert(k, v);
                     }
                 }
@@ -28,117 +30,94 @@ fn merge(base: &mut Value, patch: Value) {
     }
 }
 
-/// Python value → JSON (through the json module; config objects become their dicts).
-fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
-    let py = obj.py();
-    let json = py.import("json")?;
-    let default =
-        pyo3::types::PyCFunction::new_closure(py, None, None, |args, _kw| -> PyResult<Py<PyAny>> {
-            let o = args.get_item(0)?;
-            if let Ok(c) = o.extract::<PyRef<'_, PyPsoConfig>>() {
-                return c.to_dict(o.py()).map(|d| d.unbind());
-            }
-            if let Ok(c) = o.extract::<PyRef<'_, PyTrainConfig>>() {
-                return c.to_dict(o.py()).map(|d| d.unbind());
-            }
-            if let Ok(v) = o.call_method0("tolist") {
-                return Ok(v.unbind());
-            }
-            Err(to_pyerr(Error::Config {
-                key: "?".into(),
-                reason: format!("value {o} is not JSON-serialisable"),
-            }))
-        })?;
-    let kw = PyDict::new(py);
-    kw.set_item("default", default)?;
-    let s: String = json.call_method("dumps", (obj,), Some(&kw))?.extract()?;
-    serde_json::from_str(&s).map_err(|e| to_pyerr(Error::Config { key: "?".into(), reason: e.to_string() }))
+/// A keyword value as JSON: config objects become their dicts, numpy values their lists.
+fn to_json(key: &str, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
+    let obj = if let Ok(c) = obj.extract::<PyRef<'_, PyPsoConfig>>() {
+        return Ok(serde_json::to_value(&c.inner).expect("config serialises"));
+    } else if let Ok(v) = obj.call_method0("tolist") {
+        v
+    } else {
+        obj.clone()
+    };
+    let s: String = obj
+        .py()
+        .import("json")?
+        .call_method1("dumps", (obj,))
+        .map_err(|e| Error::Config {
+            key: key.into(),
+            reason: format!("value is not JSON-serialisable: {e}"),
+        })?
+        .extract()?;
+    Ok(serde_json::from_str(&s).expect("json.dumps output parses"))
 }
 
-fn from_json_py<'py>(py: Python<'py>, v: &impl Serialize) -> PyResult<Bound<'py, PyAny>> {
-    let s = serde_json::to_string(v).map_err(|e| to_pyerr(Error::invalid("config", e.to_string())))?;
-    py.import("json")?.call_method1("loads", (s,))
-}
-
-/// A value from JSON; a parse error is a ConfigError naming `what`.
-pub(super) fn parse_json<T: DeserializeOwned>(s: &str, what: &str) -> PyResult<T> {
-    serde_json::from_str(s).map_err(|e| to_pyerr(Error::Config { key: what.into(), reason: e.to_string() }))
-}
-
-fn unknown_key(msg: &str) -> String {
-    // serde says: unknown field `x`, expected one of ...
-    msg.split('`').nth(1).unwrap_or("?").to_string()
-}
-
-/// Builds a config from defaults + keyword overrides.
-fn build<T: Serialize + DeserializeOwned>(
-    default: &T,
+/// `base` with each keyword set, in order; the first key serde rejects is named.
+fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
+    base: &T,
     kwargs: Option<&Bound<'_, PyDict>>,
-    rename: &[(&str, &str)],
 ) -> PyResult<T> {
-    let mut base = serde_json::to_value(default).expect("config serialises");
-    if let Some(kw) = kwargs {
-        let mut patch = to_json(kw.as_any())?;
-        if let Value::Object(map) = &mut patch {
-            for (from, to) in rename {
-                if let Some(v) = map.remove(*from) {
-                    let mut nested = Value::Object(Default::default());
-                    let mut cur = &mut nested;
-                    let parts: Vec<&str> = to.split('.').collect();
-                    for (i, p) in parts.iter().enumerate() {
-                        let obj = cur.as_object_mut().unwrap();
-                        if i + 1 == parts.len() {
-                            obj.insert(p.to_string(), v.clone());
-                            break;
-                        }
-                        obj.insert(p.to_string(), Value::Object(Default::default()));
-                        cur = obj.get_mut(*p).unwrap();
-                    }
-                    merge(&mut base, nested);
-                }
-            }
-        }
-        merge(&mut base, patch);
+    let Some(kw) = kwargs else { return Ok(base.clone()) };
+    let mut cur = serde_json::to_value(base).expect("config serialises");
+    for (k, v) in kw.iter() {
+        let key: String = k.extract()?;
+        let mut patch = Map::new();
+        patch.insert(key.clone(), to_json(&key, &v)?);
+        merge(&mut cur, Value::Object(patch));
+        serde_json::from_value::<T>(cur.clone())
+            .map_err(|e| Error::Config { key: key.clone(), reason: e.to_string() })?;
     }
-    let full: Result<T, _> = serde_json::from_value(base.clone());
-    full.map_err(|e| {
-        let msg = e.to_string();
-        let key = if msg.contains("unknown field") {
-            unknown_key(&msg)
-        } else {
-            // Name the offending key: the first top-level field whose value alone fails.
-            let clean = serde_json::to_value(default).expect("config serialises");
-            let mut culprit = "?".to_string();
-            if let Value::Object(map) = &base {
-                for (k, v) in map {
-                    let mut trial = clean.clone();
-                    if let Value::Object(t) = &mut trial {
-                        t.insert(k.clone(), v.clone());
-                    }
-                    if serde_json::from_value::<T>(trial).is_err() {
-                        culprit = k.clone();
-                        break;
-                    }
-                }
-            }
-            culprit
-        };
-        to_pyerr(Error::Config { key, reason: msg })
-    })
+    Ok(serde_json::from_value(cur).expect("checked above"))
 }
 
 /// Training configuration. Defaults: the paper's GAN-PSO (Table 2, Algorithm 1: 3×64,
 /// LeakyReLU 0.1, 50 particles, 5 000 epochs) plus this project's mode codes with
-/// winner-takes-all and the FK-consistency term; `codes=0, wta_weight=0, fk_weight=0,
-/// pull_weight=10, refine_fraction=1` is the published recipe (configs/paper.toml).
-/// Keywords: epochs, batch_size, seed, hidden, leaky_slope, lr, lr_d, beta1, noise_dim,
-/// codes, wta_weight, d_steps, mode ("gan" | "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined,
-/// refine_fraction, refine (dict), pso (PsoConfig or dict; the refinement swarm),
-/// val_fraction, val_samples, grad_clip.
+/// winner-takes-all and the FK-consistency term; `TrainConfig.paper()` is the published recipe
+/// (configs/paper.toml). Keywords are the fields: epochs, batch_size, seed, hidden,
+/// leaky_slope, lr, lr_d, beta1, noise_dim, codes, wta_weight, d_steps, mode ("gan" |
+/// "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined, refine_fraction, refine
+/// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip — and
+/// `pso` (PsoConfig or dict), short for `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]
 pub struct PyTrainConfig {
     pub inner: TrainConfig,
+}
+
+impl PyTrainConfig {
+    fn build(base: &TrainConfig, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let kwargs = match kwargs {
+            Some(kw) if kw.contains("pso")? => {
+                // `pso` is the one shorthand: it names the nested `refine.pso` field.
+                let kw = kw.copy()?;
+                let refine = PyDict::new(kw.py());
+                let pso = kw.as_any().get_item("pso")?;
+                let pso = match pso.extract::<PyRef<'_, PyPsoConfig>>() {
+                    Ok(c) => c.to_dict(kw.py())?,
+                    Err(_) => pso,
+                };
+                refine.set_item("pso", pso)?;
+                kw.del_item("pso")?;
+                kw.set_item("refine", refine)?;
+                Some(kw)
+            }
+            other => other.cloned(),
+        };
+        let inner: TrainConfig = with_kwargs(base, kwargs.as_ref())?;
+        inner.validate()?;
+        Ok(PyTrainConfig { inner })
+    }
+}
+
+impl Pickle for PyTrainConfig {
+    const WHAT: &'static str = "TrainConfig";
+    type State = TrainConfig;
+    fn state(&self) -> TrainConfig {
+        self.inner.clone()
+    }
+    fn restore(inner: TrainConfig) -> crate::Result<Self> {
+        inner.validate()?;
+        Ok(PyTrainConfig { inner })
+    }
 }
 
 #[pymethods]
@@ -146,44 +125,43 @@ impl PyTrainConfig {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: TrainConfig = build(&TrainConfig::default(), kwargs, &[("pso", "refine.pso")])?;
-        inner.validate().py()?;
-        Ok(PyTrainConfig { inner })
+        Self::build(&TrainConfig::default(), kwargs)
+    }
+    /// The paper's recipe as published (`mode` "gan-pso" or "gan"): noise-only generator, no
+    /// FK-consistency term, no mode codes, pull weight 10, every row refined.
+    #[staticmethod]
+    #[pyo3(signature = (mode="gan-pso"))]
+    fn paper(mode: &str) -> PyResult<Self> {
+        let mode: Mode = mode.parse()?;
+        Ok(PyTrainConfig { inner: TrainConfig::paper(mode) })
     }
     /// The config as a plain dict (JSON types).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        from_json_py(py, &self.inner)
+        super::conv::to_py(py, &self.inner)
     }
     /// A copy with some fields changed.
     #[pyo3(signature = (**kwargs))]
     fn replace(&self, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: TrainConfig = build(&self.inner, kwargs, &[("pso", "refine.pso")])?;
-        inner.validate().py()?;
-        Ok(PyTrainConfig { inner })
+        Self::build(&self.inner, kwargs)
     }
     fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
         if name == "pso" {
             return Ok(Bound::new(py, PyPsoConfig { inner: self.inner.refine.pso.clone() })?.into_any());
         }
-        let d = self.to_dict(py)?;
-        d.get_item(name).map_err(|_| {
+        self.to_dict(py)?.get_item(name).map_err(|_| {
             pyo3::exceptions::PyAttributeError::new_err(format!("TrainConfig has no field {name:?}"))
         })
     }
     fn __repr__(&self) -> String {
         format!("TrainConfig({})", serde_json::to_string(&self.inner).unwrap_or_default())
     }
-    /// Rebuilds a config from its JSON (used by pickle).
-    #[staticmethod]
-    fn _from_json(s: &str) -> PyResult<Self> {
-        let inner: TrainConfig = parse_json(s, "TrainConfig JSON")?;
-        inner.validate().py()?;
-        Ok(PyTrainConfig { inner })
-    }
     /// Pickle support (configs travel to Ray workers).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        let f = py.get_type::<Self>().getattr("_from_json")?;
-        Ok((f, (serde_json::to_string(&self.inner).unwrap_or_default(),)))
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        pickle::reduce(slf)
+    }
+    #[staticmethod]
+    fn _from_state(json: &str) -> PyResult<Self> {
+        pickle::from_state(json)
     }
     fn __eq__(&self, other: &Self) -> bool {
         self.inner == other.inner
@@ -198,44 +176,56 @@ pub struct PyPsoConfig {
     pub inner: PsoConfig,
 }
 
+impl Pickle for PyPsoConfig {
+    const WHAT: &'static str = "PsoConfig";
+    type State = PsoConfig;
+    fn state(&self) -> PsoConfig {
+        self.inner.clone()
+    }
+    fn restore(inner: PsoConfig) -> crate::Result<Self> {
+        inner.validate()?;
+        Ok(PyPsoConfig { inner })
+    }
+}
+
+impl PyPsoConfig {
+    /// `base` with keyword overrides, validated.
+    pub fn build(base: &PsoConfig, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PsoConfig> {
+        let inner: PsoConfig = with_kwargs(base, kwargs)?;
+        inner.validate()?;
+        Ok(inner)
+    }
+}
+
 #[pymethods]
 impl PyPsoConfig {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: PsoConfig = build(&PsoConfig::default(), kwargs, &[])?;
-        inner.validate().py()?;
-        Ok(PyPsoConfig { inner })
+        Ok(PyPsoConfig { inner: Self::build(&PsoConfig::default(), kwargs)? })
     }
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        from_json_py(py, &self.inner)
+        super::conv::to_py(py, &self.inner)
     }
     #[pyo3(signature = (**kwargs))]
     fn replace(&self, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: PsoConfig = build(&self.inner, kwargs, &[])?;
-        inner.validate().py()?;
-        Ok(PyPsoConfig { inner })
+        Ok(PyPsoConfig { inner: Self::build(&self.inner, kwargs)? })
     }
     fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
-        let d = self.to_dict(py)?;
-        d.get_item(name).map_err(|_| {
+        self.to_dict(py)?.get_item(name).map_err(|_| {
             pyo3::exceptions::PyAttributeError::new_err(format!("PsoConfig has no field {name:?}"))
         })
     }
     fn __repr__(&self) -> String {
         format!("PsoConfig({})", serde_json::to_string(&self.inner).unwrap_or_default())
     }
-    /// Rebuilds a config from its JSON (used by pickle).
-    #[staticmethod]
-    fn _from_json(s: &str) -> PyResult<Self> {
-        let inner: PsoConfig = parse_json(s, "PsoConfig JSON")?;
-        inner.validate().py()?;
-        Ok(PyPsoConfig { inner })
-    }
     /// Pickle support (configs travel to Ray workers).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        let f = py.get_type::<Self>().getattr("_from_json")?;
-        Ok((f, (serde_json::to_string(&self.inner).unwrap_or_default(),)))
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        pickle::reduce(slf)
+    }
+    #[staticmethod]
+    fn _from_state(json: &str) -> PyResult<Self> {
+        pickle::from_state(json)
     }
     fn __eq__(&self, other: &Self) -> bool {
         self.inner == other.inner

@@ -1,28 +1,12 @@
-//! numpy ↔ core conversions with exact shape checks. Inputs are converted with
-//! `numpy.ascontiguousarray(obj, dtype=float64)`, so lists and other dtypes work too.
+//! numpy ↔ core conversions: typed `FromPyObject` arguments (rapier's `conv.rs` pattern).
+//! Inputs go through `numpy.ascontiguousarray(obj, dtype=float64)`, so lists and other dtypes
+//! work too; shape errors name the argument and are raised as `ShapeError`.
 
-use super::errors::to_pyerr;
-use crate::Error;
+use crate::kinematics::Frame;
+use crate::{Error, Result};
+use nalgebra::Vector3;
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-
-/// A row-major batch copied out of a numpy array.
-pub struct Batch {
-    pub data: Vec<f64>,
-    pub n: usize,
-    /// The input was a single row (1-D); outputs drop the batch axis.
-    pub single: bool,
-}
-
-/// Any array-like → contiguous float64 numpy array.
-pub fn as_f64<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let py = obj.py();
-    let np = py.import("numpy")?;
-    let arr = np.call_method1("ascontiguousarray", (obj, "float64")).map_err(|e| {
-        to_pyerr(Error::invalid(what, format!("cannot be converted to a float64 array: {e}")))
-    })?;
-    arr.cast_into::<PyArrayDyn<f64>>().map_err(PyErr::from)
-}
 
 fn shape_str(s: &[usize]) -> String {
     match s.len() {
@@ -31,49 +15,91 @@ fn shape_str(s: &[usize]) -> String {
     }
 }
 
-/// Reads `(N, width)` or `(width,)`; checks shape and finiteness, naming `what`.
-pub fn batch(obj: &Bound<'_, PyAny>, what: &str, width: usize) -> PyResult<Batch> {
-    let arr = as_f64(obj, what)?;
-    let shape = arr.shape().to_vec();
-    let (n, single) = match shape.as_slice() {
-        [w] if *w == width => (1, true),
-        [n, w] if *w == width => (*n, false),
-        _ => {
-            return Err(to_pyerr(Error::shape(
-                what,
-                format!("(N, {width}) or ({width},)"),
-                shape_str(&shape),
-            )));
-        }
-    };
-    let data = arr.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-    crate::error::ensure_finite(what, &data).map_err(to_pyerr)?;
-    Ok(Batch { data, n, single })
+/// Any array-like argument as float64 values and its shape, not yet checked.
+pub struct Array {
+    pub data: Vec<f64>,
+    pub shape: Vec<usize>,
 }
 
-/// Reads an exact shape (e.g. (4, 4)); checks finiteness.
-pub fn exact(obj: &Bound<'_, PyAny>, what: &str, shape: &[usize]) -> PyResult<Vec<f64>> {
-    let arr = as_f64(obj, what)?;
-    if arr.shape() != shape {
-        return Err(to_pyerr(Error::shape(what, shape_str(shape), shape_str(arr.shape()))));
+impl<'a, 'py> FromPyObject<'a, 'py> for Array {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let np = obj.py().import("numpy")?;
+        let arr = np
+            .call_method1("ascontiguousarray", (obj, "float64"))
+            .map_err(|e| Error::invalid("array", format!("cannot be converted to a float64 array: {e}")))?
+            .cast_into::<PyArrayDyn<f64>>()?;
+        let data = arr.readonly().as_slice()?.to_vec();
+        Ok(Array { data, shape: arr.shape().to_vec() })
     }
-    let data = arr.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-    crate::error::ensure_finite(what, &data).map_err(to_pyerr)?;
-    Ok(data)
 }
 
-/// Reads a 2-D array with a fixed number of columns and any number of rows ≥ 1.
-pub fn rows(obj: &Bound<'_, PyAny>, what: &str, width: usize) -> PyResult<(Vec<f64>, usize)> {
-    let arr = as_f64(obj, what)?;
-    let shape = arr.shape().to_vec();
-    match shape.as_slice() {
-        [n, w] if *w == width && *n >= 1 => {}
-        _ => {
-            return Err(to_pyerr(Error::shape(what, format!("(n, {width}) with n >= 1"), shape_str(&shape))))
+/// A row-major batch: `(N, width)`, or one `(width,)` row.
+pub struct Batch {
+    pub data: Vec<f64>,
+    pub n: usize,
+    /// The input was a single row (1-D); outputs drop the batch axis.
+    pub single: bool,
+}
+
+impl Array {
+    /// `(N, width)` or `(width,)` of finite values, naming `what`.
+    pub fn batch(self, what: &str, width: usize) -> Result<Batch> {
+        let (n, single) = match self.shape.as_slice() {
+            [w] if *w == width => (1, true),
+            [n, w] if *w == width => (*n, false),
+            s => return Err(Error::shape(what, format!("(N, {width}) or ({width},)"), shape_str(s))),
+        };
+        crate::error::ensure_finite(what, &self.data)?;
+        Ok(Batch { data: self.data, n, single })
+    }
+    /// `(n, width)` with n ≥ 1 (finiteness is left to the core); returns (values, n).
+    pub fn rows(self, what: &str, width: usize) -> Result<(Vec<f64>, usize)> {
+        match self.shape.as_slice() {
+            [n, w] if *w == width && *n >= 1 => Ok((self.data, *n)),
+            s => Err(Error::shape(what, format!("(n, {width}) with n >= 1"), shape_str(s))),
         }
     }
-    let data = arr.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-    Ok((data, shape[0]))
+    /// Exactly `shape`, finite.
+    pub fn exact(self, what: &str, shape: &[usize]) -> Result<Vec<f64>> {
+        if self.shape != shape {
+            return Err(Error::shape(what, shape_str(shape), shape_str(&self.shape)));
+        }
+        crate::error::ensure_finite(what, &self.data)?;
+        Ok(self.data)
+    }
+    /// Exactly `shape`, any values (NaN allowed).
+    pub fn exact_raw(self, what: &str, shape: &[usize]) -> Result<Vec<f64>> {
+        if self.shape != shape {
+            return Err(Error::shape(what, shape_str(shape), shape_str(&self.shape)));
+        }
+        Ok(self.data)
+    }
+    /// A rigid 4×4 frame.
+    pub fn frame(self, what: &str) -> Result<Frame> {
+        Frame::from_row_major(what, &self.exact(what, &[4, 4])?)
+    }
+}
+
+/// Targets `x`: `(N, 3)` or one `(3,)` position (m).
+pub struct Positions(pub Batch);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Positions {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        Ok(Positions(obj.extract::<Array>()?.batch("x", 3)?))
+    }
+}
+
+/// One point or vector `(3,)`.
+pub struct Vec3(pub Vector3<f64>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Vec3 {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let v = obj.extract::<Array>()?.exact("vector", &[3])?;
+        Ok(Vec3(Vector3::new(v[0], v[1], v[2])))
+    }
 }
 
 /// A flat vector → numpy array of `shape`.
@@ -94,4 +120,10 @@ pub fn out_shape(b: &Batch, rest: &[usize]) -> Vec<usize> {
     }
     s.extend_from_slice(rest);
     s
+}
+
+/// A serde value → Python objects (through the json module).
+pub fn to_py<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let s = serde_json::to_string(v).map_err(|e| Error::invalid("value", e.to_string()))?;
+    py.import("json")?.call_method1("loads", (s,))
 }

@@ -1,7 +1,7 @@
 //! `Dataset` and `generate_dataset` (mirrors `dataset/`).
 
-use super::conv::to_array;
-use super::errors::IntoPy;
+use super::conv::{to_array, Array};
+use super::pickle::{self, Pickle};
 use super::robot::PyRobot;
 use crate::dataset::Dataset;
 use pyo3::prelude::*;
@@ -14,14 +14,25 @@ pub struct PyDataset {
     pub inner: Dataset,
 }
 
+impl Pickle for PyDataset {
+    const WHAT: &'static str = "Dataset";
+    type State = Dataset;
+    fn state(&self) -> Dataset {
+        self.inner.clone()
+    }
+    fn restore(d: Dataset) -> crate::Result<Self> {
+        Ok(PyDataset { inner: d.validated()? })
+    }
+}
+
 #[pymethods]
 impl PyDataset {
     /// A dataset from arrays q (N, dof) and x (N, 3) for `robot`.
     #[new]
-    fn new(robot: &PyRobot, q: &Bound<'_, PyAny>, x: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let (q, _) = super::conv::rows(q, "q", robot.inner.dof())?;
-        let (x, _) = super::conv::rows(x, "x", 3)?;
-        Ok(PyDataset { inner: Dataset::from_arrays(&robot.inner, q, x).py()? })
+    fn new(robot: &PyRobot, q: Array, x: Array) -> PyResult<Self> {
+        let (q, _) = q.rows("q", robot.inner.dof())?;
+        let (x, _) = x.rows("x", 3)?;
+        Ok(PyDataset { inner: Dataset::from_arrays(&robot.inner, q, x)? })
     }
     #[getter]
     fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -49,51 +60,26 @@ impl PyDataset {
     /// Splits into (train, val, test) by fractions.
     #[pyo3(signature = (train=0.8, val=0.1))]
     fn split(&self, train: f64, val: f64) -> PyResult<(PyDataset, PyDataset, PyDataset)> {
-        let (a, b, c) = self.inner.split(train, val).py()?;
+        let (a, b, c) = self.inner.split(train, val)?;
         Ok((PyDataset { inner: a }, PyDataset { inner: b }, PyDataset { inner: c }))
     }
     /// Saves as .npz (arrays q, x, meta), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let d = &self.inner;
-        py.detach(|| d.save(&path)).py()
+        Ok(py.detach(|| d.save(&path))?)
     }
     /// Loads a .npz written by `save`.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        Ok(PyDataset { inner: py.detach(|| Dataset::load(&path)).py()? })
-    }
-    /// Rebuilds a dataset from its parts (used by pickle).
-    #[staticmethod]
-    fn _from_parts(
-        robot: String,
-        q: &Bound<'_, PyAny>,
-        x: &Bound<'_, PyAny>,
-        dof: usize,
-        seed: u64,
-        collision_free: bool,
-    ) -> PyResult<Self> {
-        let (q, n) = super::conv::rows(q, "q", dof)?;
-        let (x, nx) = super::conv::rows(x, "x", 3)?;
-        if n != nx {
-            return Err(super::errors::to_pyerr(crate::Error::shape(
-                "x",
-                format!("({n}, 3) to match q"),
-                format!("({nx}, 3)"),
-            )));
-        }
-        crate::error::ensure_finite("q", &q).py()?;
-        crate::error::ensure_finite("x", &x).py()?;
-        Ok(PyDataset { inner: Dataset { robot, dof, q, x, seed, collision_free } })
+        Ok(PyDataset { inner: py.detach(|| Dataset::load(&path))? })
     }
     /// Pickle support (datasets travel to Ray workers with their seed and robot name).
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyAny>, (String, Bound<'py, PyAny>, Bound<'py, PyAny>, usize, u64, bool))> {
-        let f = py.get_type::<Self>().getattr("_from_parts")?;
-        let d = &self.inner;
-        Ok((f, (d.robot.clone(), self.q(py)?, self.x(py)?, d.dof, d.seed, d.collision_free)))
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        pickle::reduce(slf)
+    }
+    #[staticmethod]
+    fn _from_state(json: &str) -> PyResult<Self> {
+        pickle::from_state(json)
     }
     fn __repr__(&self) -> String {
         format!("Dataset(robot={:?}, n={}, dof={})", self.inner.robot, self.inner.len(), self.inner.dof)
@@ -112,5 +98,5 @@ pub fn generate_dataset(
     collision_free: bool,
 ) -> PyResult<PyDataset> {
     let r = &robot.inner;
-    Ok(PyDataset { inner: py.detach(|| Dataset::generate(r, n, seed, collision_free)).py()? })
+    Ok(PyDataset { inner: py.detach(|| Dataset::generate(r, n, seed, collision_free))? })
 }

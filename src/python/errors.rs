@@ -1,10 +1,12 @@
 //! Maps [`crate::Error`] variants to the Python exception tree defined in
 //! `ganpso_rs/errors.py` (Python classes, so they can also subclass ValueError / OSError).
+//! `impl From<Error> for PyErr` lets every binding end in a plain `?` (polars' pattern).
 
 use crate::Error;
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
-use pyo3::types::PyType;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyModule, PyType};
 
 fn class_name(e: &Error) -> &'static str {
     match e {
@@ -21,28 +23,20 @@ fn class_name(e: &Error) -> &'static str {
     }
 }
 
-/// Converts a core error to the matching Python exception.
-pub fn to_pyerr(e: Error) -> PyErr {
-    Python::attach(|py| {
-        let msg = e.to_string();
-        let cls = py
-            .import("ganpso_rs.errors")
-            .and_then(|m| m.getattr(class_name(&e)))
-            .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
-        match cls {
-            Ok(cls) => PyErr::from_type(cls, msg),
-            Err(_) => PyRuntimeError::new_err(msg),
-        }
-    })
-}
+/// `ganpso_rs.errors`, imported once.
+static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
 
-/// `?`-friendly conversion for core results.
-pub trait IntoPy<T> {
-    fn py(self) -> PyResult<T>;
-}
-
-impl<T> IntoPy<T> for crate::Result<T> {
-    fn py(self) -> PyResult<T> {
-        self.map_err(to_pyerr)
+impl From<Error> for PyErr {
+    fn from(e: Error) -> PyErr {
+        Python::attach(|py| {
+            let msg = e.to_string();
+            let cls = ERRORS
+                .get_or_try_init(py, || py.import("ganpso_rs.errors").map(Bound::unbind))
+                .and_then(|m| Ok(m.bind(py).getattr(class_name(&e))?.cast_into::<PyType>()?));
+            match cls {
+                Ok(cls) => PyErr::from_type(cls, msg),
+                Err(_) => PyRuntimeError::new_err(msg),
+            }
+        })
     }
 }

@@ -1,17 +1,14 @@
 //! `train`, `IkModel` and `Solutions` (mirrors `gan/` and `solver.rs`).
 
 use super::config::PyTrainConfig;
-use super::conv::{batch, out_shape, to_array};
+use super::conv::{out_shape, to_array, Array, Positions};
 use super::dataset::PyDataset;
-use super::errors::IntoPy;
 use super::robot::PyRobot;
 use crate::gan::{self, EpochReport, IkModel};
 use crate::solver::{solve, Refine, Solutions, SolveConfig};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// A trained generator with its robot and history.
 #[pyclass(name = "IkModel", module = "ganpso_rs._core", from_py_object)]
@@ -20,69 +17,85 @@ pub struct PyIkModel {
     pub inner: IkModel,
 }
 
-fn fmt_secs(s: f64) -> String {
-    if !s.is_finite() {
-        return "?".into();
+/// A `tqdm` bar on stderr fed by the per-epoch reports (created at the first report, so a
+/// resumed run starts at its epoch).
+struct Progress {
+    bar: Option<Py<PyAny>>,
+}
+
+impl Progress {
+    fn update(&mut self, py: Python<'_>, r: &EpochReport) -> PyResult<()> {
+        let bar = match &self.bar {
+            Some(b) => b.bind(py).clone(),
+            None => {
+                let kw = PyDict::new(py);
+                kw.set_item("total", r.epochs)?;
+                kw.set_item("initial", r.epoch.saturating_sub(1))?;
+                kw.set_item("unit", "epoch")?;
+                kw.set_item("file", py.import("sys")?.getattr("stderr")?)?;
+                let b = py.import("tqdm.auto")?.getattr("tqdm")?.call((), Some(&kw))?;
+                self.bar = Some(b.clone().unbind());
+                b
+            }
+        };
+        let post = PyDict::new(py);
+        post.set_item("D", format!("{:.3}", r.d_loss))?;
+        post.set_item("G", format!("{:.3}", r.g_loss))?;
+        post.set_item("val_mm", format!("{:.2}", r.val_error * 1e3))?;
+        let kw = PyDict::new(py);
+        kw.set_item("refresh", false)?;
+        bar.call_method("set_postfix", (post,), Some(&kw))?;
+        let done: usize = bar.getattr("n")?.extract()?;
+        bar.call_method1("update", (r.epoch.saturating_sub(done),))?;
+        Ok(())
     }
-    let s = s.round() as u64;
-    if s >= 3600 {
-        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
-    } else if s >= 60 {
-        format!("{}m{:02}s", s / 60, s % 60)
-    } else {
-        format!("{s}s")
+    fn close(&mut self, py: Python<'_>) -> PyResult<()> {
+        match self.bar.take() {
+            Some(b) => b.call_method0(py, "close").map(|_| ()),
+            None => Ok(()),
+        }
     }
 }
 
-/// A one-line progress bar on stderr, redrawn at most every 0.2 s.
-pub struct Bar {
-    last: Option<Instant>,
+/// The report as the dict `callback` receives.
+fn report_dict<'py>(py: Python<'py>, rep: &EpochReport) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("epoch", rep.epoch)?;
+    dict.set_item("epochs", rep.epochs)?;
+    dict.set_item("d_loss", rep.d_loss)?;
+    dict.set_item("g_loss", rep.g_loss)?;
+    dict.set_item("val_error", rep.val_error)?;
+    dict.set_item("elapsed", rep.elapsed)?;
+    Ok(dict)
 }
 
-impl Bar {
-    pub fn new() -> Self {
-        Bar { last: None }
+/// One epoch seen from Python: Ctrl-C, the bar, the callback. `Ok(false)` stops training.
+fn on_epoch(
+    py: Python<'_>,
+    rep: &EpochReport,
+    bar: Option<&mut Progress>,
+    cb: Option<&Py<PyAny>>,
+) -> PyResult<bool> {
+    py.check_signals()?;
+    if let Some(bar) = bar {
+        bar.update(py, rep)?;
     }
-    pub fn draw(&mut self, r: &EpochReport) {
-        let now = Instant::now();
-        let done = r.epoch >= r.epochs;
-        if !done && self.last.is_some_and(|t| now.duration_since(t).as_secs_f64() < 0.2) {
-            return;
+    match cb {
+        Some(cb) => {
+            Ok(cb.call1(py, (report_dict(py, rep)?,))?.bind(py).extract::<bool>().ok() != Some(false))
         }
-        self.last = Some(now);
-        let frac = r.epoch as f64 / r.epochs.max(1) as f64;
-        let w = 24;
-        let fill = (frac * w as f64).round() as usize;
-        let eta =
-            if r.epoch > 0 { r.elapsed / r.epoch as f64 * (r.epochs - r.epoch) as f64 } else { f64::NAN };
-        let mut e = std::io::stderr();
-        let _ = write!(
-            e,
-            "\r[{}{}] epoch {}/{}  D {:.3}  G {:.3}  val {:.2} mm  {} elapsed, ETA {}   ",
-            "#".repeat(fill),
-            "-".repeat(w - fill),
-            r.epoch,
-            r.epochs,
-            r.d_loss,
-            r.g_loss,
-            r.val_error * 1e3,
-            fmt_secs(r.elapsed),
-            fmt_secs(eta)
-        );
-        if done {
-            let _ = writeln!(e);
-        }
-        let _ = e.flush();
+        None => Ok(true),
     }
 }
 
 /// Trains a model on `dataset` for `robot`. The GIL is released while training; `progress`
-/// draws a bar on stderr; `callback(report: dict) -> bool | None` runs after each epoch
-/// (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt. With
+/// shows a `tqdm` bar on stderr; `callback(report: dict) -> bool | None` runs after each
+/// epoch (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt. With
 /// `checkpoint` (a path), training resumes from that file when it exists and writes it every
 /// `checkpoint_every` epochs (0 = at the end) and when stopped, atomically.
 #[pyfunction]
 #[pyo3(signature = (robot, dataset, config=None, progress=true, callback=None, checkpoint=None, checkpoint_every=0))]
+#[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
 pub fn train(
     py: Python<'_>,
     robot: &PyRobot,
@@ -96,38 +109,15 @@ pub fn train(
     let cfg = config.map(|c| c.inner.clone()).unwrap_or_default();
     let (r, d) = (&robot.inner, &dataset.inner);
     let mut pending: Option<PyErr> = None;
-    let mut bar = Bar::new();
+    let mut bar = progress.then_some(Progress { bar: None });
     let result = py.detach(|| {
         let mut report = |rep: &EpochReport| {
-            if progress {
-                bar.draw(rep);
-            }
-            Python::attach(|py| {
-                if let Err(e) = py.check_signals() {
+            Python::attach(|py| match on_epoch(py, rep, bar.as_mut(), callback.as_ref()) {
+                Ok(go) => go,
+                Err(e) => {
                     pending = Some(e);
-                    return false;
+                    false
                 }
-                if let Some(cb) = &callback {
-                    let dict = PyDict::new(py);
-                    let _ = dict.set_item("epoch", rep.epoch);
-                    let _ = dict.set_item("epochs", rep.epochs);
-                    let _ = dict.set_item("d_loss", rep.d_loss);
-                    let _ = dict.set_item("g_loss", rep.g_loss);
-                    let _ = dict.set_item("val_error", rep.val_error);
-                    let _ = dict.set_item("elapsed", rep.elapsed);
-                    match cb.call1(py, (dict,)) {
-                        Ok(v) => {
-                            if v.bind(py).extract::<bool>().ok() == Some(false) {
-                                return false;
-                            }
-                        }
-                        Err(e) => {
-                            pending = Some(e);
-                            return false;
-                        }
-                    }
-                }
-                true
             })
         };
         match &checkpoint {
@@ -135,10 +125,13 @@ pub fn train(
             None => gan::train(r, d, &cfg, &mut report),
         }
     });
+    if let Some(b) = bar.as_mut() {
+        b.close(py)?;
+    }
     if let Some(e) = pending {
         return Err(e);
     }
-    Ok(PyIkModel { inner: result.py()? })
+    Ok(PyIkModel { inner: result? })
 }
 
 /// Distinct IK solutions of a batch of targets.
@@ -216,13 +209,13 @@ impl PyIkModel {
     fn predict<'py>(
         &self,
         py: Python<'py>,
-        x: &Bound<'py, PyAny>,
+        x: Positions,
         n_samples: usize,
         seed: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let b = batch(x, "x", 3)?;
+        let b = x.0;
         let m = &self.inner;
-        let out = py.detach(|| m.predict(&b.data, n_samples, seed)).py()?;
+        let out = py.detach(|| m.predict(&b.data, n_samples, seed))?;
         to_array(py, out, &out_shape(&b, &[n_samples, m.dof()]))
     }
 
@@ -231,10 +224,11 @@ impl PyIkModel {
     /// solutions; "none" returns raw samples, flagged. An unreachable target is reported by
     /// `reachable`, not raised; NaN targets raise.
     #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1, explore=8))]
+    #[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
     fn solve(
         &self,
         py: Python<'_>,
-        x: &Bound<'_, PyAny>,
+        x: Positions,
         n_solutions: usize,
         refine: &str,
         seed: u64,
@@ -243,8 +237,8 @@ impl PyIkModel {
         distinct: f64,
         explore: usize,
     ) -> PyResult<PySolutions> {
-        let refine: Refine = refine.parse().py()?;
-        let b = batch(x, "x", 3)?;
+        let refine: Refine = refine.parse()?;
+        let b = x.0;
         let cfg = SolveConfig {
             n_solutions,
             refine,
@@ -256,7 +250,7 @@ impl PyIkModel {
             ..SolveConfig::default()
         };
         let m = &self.inner;
-        let sol = py.detach(|| solve(m, &b.data, &cfg)).py()?;
+        let sol = py.detach(|| solve(m, &b.data, &cfg))?;
         Ok(PySolutions { inner: sol, single: b.single })
     }
 
@@ -267,16 +261,16 @@ impl PyIkModel {
     fn trajectory<'py>(
         &self,
         py: Python<'py>,
-        path: &Bound<'py, PyAny>,
+        path: Array,
         dt: f64,
         max_step: f64,
         tol: f64,
         seed: u64,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (p, t_n) = super::conv::rows(path, "path", 3)?;
+        let (p, t_n) = path.rows("path", 3)?;
         let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, seed };
         let m = &self.inner;
-        let tr = py.detach(|| crate::trajectory::trajectory(m, &p, &cfg)).py()?;
+        let tr = py.detach(|| crate::trajectory::trajectory(m, &p, &cfg))?;
         let d = m.dof();
         let out = PyDict::new(py);
         out.set_item("q", to_array(py, tr.q, &[t_n, d])?)?;
@@ -321,12 +315,12 @@ impl PyIkModel {
     /// Saves weights (safetensors) and metadata (robot, config, history), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let m = &self.inner;
-        py.detach(|| gan::save(m, None, &path)).py()
+        Ok(py.detach(|| gan::save(m, None, &path))?)
     }
     /// Loads a model file written by `save` (or a CLI checkpoint).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let (m, _) = py.detach(|| gan::load(&path)).py()?;
+        let (m, _) = py.detach(|| gan::load(&path))?;
         Ok(PyIkModel { inner: m })
     }
     fn __repr__(&self) -> String {

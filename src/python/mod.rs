@@ -4,8 +4,10 @@ mod config;
 mod conv;
 mod dataset;
 mod errors;
+mod evaluate;
 mod gan;
 mod metrics;
+mod pickle;
 mod pso;
 mod robot;
 
@@ -41,5 +43,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::centroid_gap, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::collision_rate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     Ok(())
 }

@@ -2,12 +2,11 @@
 //! built-in objective by name that runs without Python.
 
 use super::config::PyPsoConfig;
-use super::conv::{as_f64, to_array};
-use super::errors::{to_pyerr, IntoPy};
+use super::conv::{to_array, Array};
+use super::pickle::{self, Pickle};
 use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm};
 use crate::tune::TuneConfig;
 use crate::Error;
-use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Mutex;
@@ -16,30 +15,18 @@ fn bounds_of(obj: &Bound<'_, PyAny>) -> PyResult<Bounds> {
     // A tuple is (lower, upper); anything else is an array (d, 2) of [lower, upper] rows.
     if let Ok(t) = obj.cast::<pyo3::types::PyTuple>() {
         if t.len() != 2 {
-            return Err(to_pyerr(Error::shape(
-                "bounds",
-                "a (lower, upper) tuple",
-                format!("a tuple of {}", t.len()),
-            )));
+            return Err(
+                Error::shape("bounds", "a (lower, upper) tuple", format!("a tuple of {}", t.len())).into()
+            );
         }
-        let lo =
-            as_f64(&t.get_item(0)?, "bounds lower")?.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-        let hi =
-            as_f64(&t.get_item(1)?, "bounds upper")?.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-        return Bounds::new(lo, hi).py();
+        let (lo, hi): (Array, Array) = t.extract()?;
+        return Ok(Bounds::new(lo.data, hi.data)?);
     }
-    let arr = as_f64(obj, "bounds")?;
-    let shape = arr.shape().to_vec();
-    if shape.len() != 2 || shape[1] != 2 {
-        return Err(to_pyerr(Error::shape(
-            "bounds",
-            "(d, 2) [lower, upper] rows or a (lower, upper) tuple",
-            format!("{shape:?}"),
-        )));
-    }
-    let v = arr.readonly().as_slice().map_err(PyErr::from)?.to_vec();
+    let (v, _) = obj.extract::<Array>()?.rows("bounds", 2).map_err(|_| {
+        Error::shape("bounds", "(d, 2) [lower, upper] rows or a (lower, upper) tuple", "another shape")
+    })?;
     let (lo, hi): (Vec<f64>, Vec<f64>) = v.chunks_exact(2).map(|c| (c[0], c[1])).unzip();
-    Bounds::new(lo, hi).py()
+    Ok(Bounds::new(lo, hi)?)
 }
 
 /// Minimises `f` over the box `bounds` with a particle swarm.
@@ -55,19 +42,19 @@ pub fn pso_minimize<'py>(
     f: &Bound<'py, PyAny>,
     bounds: &Bound<'py, PyAny>,
     config: Option<&PyPsoConfig>,
-    init: Option<&Bound<'py, PyAny>>,
+    init: Option<Array>,
     kwargs: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let bounds = bounds_of(bounds)?;
     let d = bounds.dim();
-    let cfg = pso_config(py, config, kwargs)?;
+    let cfg = pso_config(config, kwargs)?;
     let init = init_rows(init, d)?;
     let res = if let Ok(name) = f.extract::<String>() {
-        let obj = Builtin::from_name(&name).py()?;
-        py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref())).py()?
+        let obj = Builtin::from_name(&name)?;
+        py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref()))?
     } else {
         if !f.is_callable() {
-            return Err(to_pyerr(Error::invalid(
+            return Err(PyErr::from(Error::invalid(
                 "f",
                 "must be a callable (P, d) -> (P,) or a built-in name",
             )));
@@ -80,15 +67,7 @@ pub fn pso_minimize<'py>(
                 let call = || -> PyResult<Vec<f64>> {
                     let arr = to_array(py, x.to_vec(), &[p, d])?;
                     let r = func.call1(py, (arr,))?;
-                    let r = as_f64(r.bind(py), "objective result")?;
-                    if r.shape() != [p] {
-                        return Err(to_pyerr(Error::shape(
-                            "objective result",
-                            format!("({p},)"),
-                            format!("{:?}", r.shape()),
-                        )));
-                    }
-                    Ok(r.readonly().as_slice().map_err(PyErr::from)?.to_vec())
+                    Ok(r.bind(py).extract::<Array>()?.exact_raw("objective result", &[p])?)
                 };
                 match call() {
                     Ok(v) => {
@@ -107,7 +86,7 @@ pub fn pso_minimize<'py>(
         if let Some(e) = raised.lock().unwrap().take() {
             return Err(e);
         }
-        r.py()?
+        r?
     };
     result_dict(py, &res)
 }
@@ -125,33 +104,22 @@ fn result_dict<'py>(py: Python<'py>, res: &PsoResult) -> PyResult<Bound<'py, PyD
 }
 
 /// `config` with `kwargs` applied (PsoConfig fields).
-fn pso_config(
-    py: Python<'_>,
-    config: Option<&PyPsoConfig>,
-    kwargs: Option<&Bound<'_, PyDict>>,
-) -> PyResult<PsoConfig> {
+fn pso_config(config: Option<&PyPsoConfig>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PsoConfig> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
     match kwargs {
-        Some(kw) if !kw.is_empty() => {
-            let c = Bound::new(py, PyPsoConfig { inner: base })?;
-            Ok(c.call_method("replace", (), Some(kw))?.extract::<PyPsoConfig>()?.inner)
-        }
+        Some(kw) if !kw.is_empty() => PyPsoConfig::build(&base, Some(kw)),
         _ => Ok(base),
     }
 }
 
 /// Optional k×d seed positions.
-fn init_rows(init: Option<&Bound<'_, PyAny>>, d: usize) -> PyResult<Option<Vec<f64>>> {
+fn init_rows(init: Option<Array>, d: usize) -> PyResult<Option<Vec<f64>>> {
     match init {
-        Some(i) if !i.is_none() => {
-            let a = as_f64(i, "init")?;
-            let v = a.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-            if v.len() % d != 0 {
-                return Err(to_pyerr(Error::shape("init", format!("(k, {d})"), format!("{:?}", a.shape()))));
-            }
-            Ok(Some(v))
+        Some(a) if a.data.len() % d != 0 => {
+            Err(Error::shape("init", format!("(k, {d})"), format!("{:?}", a.shape)).into())
         }
-        _ => Ok(None),
+        Some(a) => Ok(Some(a.data)),
+        None => Ok(None),
     }
 }
 
@@ -173,22 +141,33 @@ pub struct PySwarm {
     inner: Swarm,
 }
 
+impl Pickle for PySwarm {
+    const WHAT: &'static str = "Swarm";
+    /// The swarm's own JSON (its `to_json`, +inf costs as null).
+    type State = serde_json::Value;
+    fn state(&self) -> serde_json::Value {
+        serde_json::from_str(&self.inner.to_json()).expect("swarm JSON parses")
+    }
+    fn restore(state: serde_json::Value) -> crate::Result<Self> {
+        Ok(PySwarm { inner: Swarm::from_json(&state.to_string())? })
+    }
+}
+
 #[pymethods]
 impl PySwarm {
     #[new]
     #[pyo3(signature = (bounds, config=None, init=None, swarm_index=0, **kwargs))]
     fn new(
-        py: Python<'_>,
         bounds: &Bound<'_, PyAny>,
         config: Option<&PyPsoConfig>,
-        init: Option<&Bound<'_, PyAny>>,
+        init: Option<Array>,
         swarm_index: u64,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let bounds = bounds_of(bounds)?;
         let init = init_rows(init, bounds.dim())?;
-        let cfg = pso_config(py, config, kwargs)?;
-        Ok(PySwarm { inner: Swarm::new(bounds, cfg, init.as_deref(), swarm_index).py()? })
+        let cfg = pso_config(config, kwargs)?;
+        Ok(PySwarm { inner: Swarm::new(bounds, cfg, init.as_deref(), swarm_index)? })
     }
     /// The positions (P, d) awaiting costs, or None once the run is finished.
     fn ask<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
@@ -196,17 +175,12 @@ impl PySwarm {
         self.inner.ask().map(|x| to_array(py, x.to_vec(), &[p, d])).transpose()
     }
     /// Costs (P,) of the positions last asked for (NaN counts as +inf).
-    fn tell(&mut self, costs: &Bound<'_, PyAny>) -> PyResult<()> {
-        let c = as_f64(costs, "costs")?;
-        if c.ndim() != 1 {
-            return Err(to_pyerr(Error::shape(
-                "costs",
-                format!("({},)", self.inner.particles()),
-                format!("{:?}", c.shape()),
-            )));
+    fn tell(&mut self, costs: Array) -> PyResult<()> {
+        if costs.shape.len() != 1 {
+            let (p, got) = (self.inner.particles(), format!("{:?}", costs.shape));
+            return Err(Error::shape("costs", format!("({p},)"), got).into());
         }
-        let v = c.readonly().as_slice().map_err(PyErr::from)?.to_vec();
-        self.inner.tell(&v).py()
+        Ok(self.inner.tell(&costs.data)?)
     }
     /// Index of the batch `ask()` returns: 0 = initial positions, t = after t updates.
     #[getter]
@@ -239,10 +213,14 @@ impl PySwarm {
     }
     #[staticmethod]
     fn from_json(s: &str) -> PyResult<Self> {
-        Ok(PySwarm { inner: Swarm::from_json(s).py()? })
+        Ok(PySwarm { inner: Swarm::from_json(s)? })
     }
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        Ok((py.get_type::<Self>().getattr("from_json")?, (self.inner.to_json(),)))
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        pickle::reduce(slf)
+    }
+    #[staticmethod]
+    fn _from_state(json: &str) -> PyResult<Self> {
+        pickle::from_state(json)
     }
     fn __repr__(&self) -> String {
         format!(
@@ -283,9 +261,9 @@ pub fn tune<'py>(
         width_min,
         width_max,
     };
-    cfg.pso.validate().py()?;
+    cfg.pso.validate()?;
     let (r, d) = (&robot.inner, &dataset.inner);
-    let res = py.detach(|| crate::tune::tune(r, d, &base, &cfg)).py()?;
+    let res = py.detach(|| crate::tune::tune(r, d, &base, &cfg))?;
     let trial = |t: &crate::tune::Trial| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("lr", t.lr)?;
@@ -314,7 +292,7 @@ pub fn tune_bounds(
     width_min: usize,
     width_max: usize,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
-    let b = tune_space(lr_min, lr_max, width_min, width_max).bounds().py()?;
+    let b = tune_space(lr_min, lr_max, width_min, width_max).bounds()?;
     Ok((b.lower().to_vec(), b.upper().to_vec()))
 }
 
@@ -322,15 +300,15 @@ pub fn tune_bounds(
 #[pyfunction]
 #[pyo3(signature = (position, lr_min=1e-4, lr_max=1e-2, width_min=16, width_max=256))]
 pub fn tune_decode(
-    position: &Bound<'_, PyAny>,
+    position: Array,
     lr_min: f64,
     lr_max: f64,
     width_min: usize,
     width_max: usize,
 ) -> PyResult<(f64, usize)> {
-    let p = super::conv::exact(position, "position", &[2])?;
+    let p = position.exact("position", &[2])?;
     let space = tune_space(lr_min, lr_max, width_min, width_max);
-    space.validate().py()?;
+    space.validate()?;
     Ok(space.decode(&p))
 }
 
@@ -353,21 +331,20 @@ pub fn tune_trial(
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
     let (r, d) = (&robot.inner, &dataset.inner);
     if epochs == 0 {
-        return Err(to_pyerr(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() }));
+        return Err(PyErr::from(Error::Config { key: "epochs".into(), reason: "must be >= 1".into() }));
     }
-    d.check_robot(r).py()?;
+    d.check_robot(r)?;
     let run = || crate::tune::score_trial(r, d, &base, epochs, lr, width);
     let t = match threads {
         None => py.detach(run),
-        Some(0) => return Err(to_pyerr(Error::invalid("threads", "must be >= 1, got 0"))),
+        Some(0) => return Err(PyErr::from(Error::invalid("threads", "must be >= 1, got 0"))),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
-                .map_err(|e| to_pyerr(Error::invalid("threads", e.to_string())))?;
+                .map_err(|e| PyErr::from(Error::invalid("threads", e.to_string())))?;
             py.detach(|| pool.install(run))
         }
-    }
-    .py()?;
+    }?;
     Ok(t.val_error)
 }

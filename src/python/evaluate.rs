@@ -1,0 +1,38 @@
+//! `evaluate` (mirrors `evaluate.rs`): the same evaluation as `ganpso eval --json`.
+
+use super::conv::{to_py, Positions};
+use super::gan::PyIkModel;
+use crate::dataset::Dataset;
+use crate::evaluate::evaluate_with;
+use crate::solver::SolveConfig;
+use pyo3::prelude::*;
+
+/// Evaluates `model` on held-out targets: the raw generator (one sample per target) and the
+/// refined solver, exactly as `ganpso eval --model M --n N --seed S --n-solutions K
+/// --explore E --json` (same defaults; same dict, errors in mm). Targets are `n` collision-free
+/// samples of the model's robot drawn with `seed`, or `x` (N, 3) when given. Keys: targets,
+/// n_solutions, raw and refined (mean_mm, median_mm, p95_mm, max_mm, grmse_percent,
+/// collision_rate, centroid_gap_mm, coverage — None unless paper-arm-structured),
+/// reachable_fraction, mean_solutions, unflagged_collisions, solve_seconds (wall clock).
+#[pyfunction]
+#[pyo3(signature = (model, n=1000, seed=999, n_solutions=8, explore=8, x=None))]
+pub fn evaluate<'py>(
+    py: Python<'py>,
+    model: &PyIkModel,
+    n: usize,
+    seed: u64,
+    n_solutions: usize,
+    explore: usize,
+    x: Option<Positions>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = &model.inner;
+    let sc = SolveConfig { n_solutions, explore, ..SolveConfig::default() };
+    let ev = py.detach(|| {
+        let x = match x {
+            Some(x) => x.0.data,
+            None => Dataset::generate(&m.robot, n, seed, true)?.x,
+        };
+        evaluate_with(m, &x, &sc)
+    })?;
+    to_py(py, &ev)
+}
