@@ -428,6 +428,11 @@ def bench_solve(robot: gp.Robot, ds: gp.Dataset, quick: bool, model_path: Option
     tb8 = timeit(lambda: model.solve(targets, n_solutions=8), rep)
     row("solve", "2 000 targets, n_solutions=8 [targets/s]", fmt_rate(len(targets) / tb8), "", "",
         f"{np.mean(s8.count):.2f} solutions/target on average")
+    # The evaluation `ganpso eval --json` prints (same dict): quality of the timed model.
+    ev = gp.evaluate(model, n=200 if quick else 1000)
+    row("solve", f"gp.evaluate on {ev['targets']} targets [targets/s]", fmt_rate(ev["targets"] / ev["solve_seconds"]), "", "",
+        f"refined GRMSE {ev['refined']['grmse_percent']:.2e} %, {ev['mean_solutions']:.2f} solutions/target, "
+        f"coverage {ev['refined']['coverage']:.3f}")
 
 
 # --------------------------------------------------------------------------- main

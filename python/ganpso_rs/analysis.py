@@ -1,7 +1,8 @@
-"""Evaluation of trained models, result tables and JSON output.
+"""Presentation of evaluations: result tables, latency sampling and JSON output.
 
-All errors are reported in millimetres (the API works in metres); GRMSE in percent of the
-robot's reach (the paper's ``G_RMSE``); latencies in microseconds.
+The metrics themselves are computed in Rust (``ganpso_rs.evaluate``, the same dict as
+``ganpso eval --json``): errors in millimetres, GRMSE in percent of the robot's reach (the
+paper's ``G_RMSE``). Latencies here are in microseconds.
 
     >>> import ganpso_rs.analysis as an
     >>> an.PAPER_TABLE3["GANs-PSO"]["grmse_percent"]
@@ -22,9 +23,8 @@ import numpy as np
 __all__ = [
     "PAPER_TABLE3",
     "PAPER_PREDICTION_MS",
-    "evaluate",
-    "position_errors",
     "measure_latency",
+    "latency",
     "history_at",
     "results_table",
     "epochs_table",
@@ -41,54 +41,6 @@ PAPER_TABLE3: dict[str, dict[str, float]] = {
 PAPER_PREDICTION_MS: tuple[float, float] = (0.0270, 0.0284)
 #: Training times the paper quotes for 20 000 epochs (minutes), section "Training".
 PAPER_20K_EPOCHS_MIN: dict[str, float] = {"GANs": 15.26, "GANs-PSO 50": 63.17, "GANs-PSO 100": 149.78}
-
-
-def _gp():
-    import ganpso_rs as gp
-
-    return gp
-
-
-def position_errors(robot, x: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Euclidean position errors (m) of configurations ``q`` (N, dof) or (N, k, dof) for
-    targets ``x`` (N, 3); NaN rows give NaN errors."""
-    x = np.asarray(x, dtype=float)
-    q = np.asarray(q, dtype=float)
-    dof = q.shape[-1]
-    flat = q.reshape(-1, dof)
-    ok = ~np.isnan(flat).any(axis=1)
-    err = np.full(len(flat), np.nan)
-    if ok.any():
-        xs = np.broadcast_to(x[:, None, :], q.shape[:-1] + (3,)).reshape(-1, 3) if q.ndim == 3 else x
-        err[ok] = np.linalg.norm(robot.position(np.ascontiguousarray(flat[ok])) - xs[ok], axis=1)
-    return err.reshape(q.shape[:-1])
-
-
-def _stats_mm(gp, errors: np.ndarray) -> dict[str, Any]:
-    e = np.asarray(errors, dtype=float).ravel()
-    e = e[np.isfinite(e)]
-    if len(e) == 0:
-        nan = float("nan")
-        return {"count": 0, "mean_mm": nan, "median_mm": nan, "p95_mm": nan, "max_mm": nan, "rmse_mm": nan}
-    s = gp.error_stats(e.tolist())
-    return {
-        "count": int(s["count"]),
-        "mean_mm": s["mean"] * 1e3,
-        "median_mm": s["median"] * 1e3,
-        "p95_mm": s["p95"] * 1e3,
-        "max_mm": s["max"] * 1e3,
-        "rmse_mm": s["rmse"] * 1e3,
-    }
-
-
-def _grmse(gp, errors: np.ndarray, reach: float) -> float:
-    e = np.asarray(errors, dtype=float).ravel()
-    e = e[np.isfinite(e)]
-    return float(gp.grmse_percent(e.tolist(), reach)) if len(e) else float("nan")
-
-
-def _is_paper_arm(robot) -> bool:
-    return robot.name == "paper-arm"
 
 
 def measure_latency(model, x: np.ndarray, n_predict: int = 200, n_solve: int = 50, seed: int = 0) -> dict[str, np.ndarray]:
@@ -115,115 +67,31 @@ def measure_latency(model, x: np.ndarray, n_predict: int = 200, n_solve: int = 5
     return {"predict_us": pred, "solve_us": sol}
 
 
-def evaluate(
-    model,
-    test_x,
-    n_solutions: int = 8,
-    seed: int = 0,
-    latency: bool = True,
-    n_latency: int = 200,
-    throughput_batch: int = 10_000,
-    latency_samples: bool = False,
-) -> dict[str, Any]:
-    """Metrics of a trained model on held-out targets ``test_x`` (N, 3), in mm / % / µs.
-
-    Returns a JSON-serialisable dict with
-
-    - ``raw``: the generator alone (``model.predict``, one sample per target): error stats
-      (``mean_mm``, ``median_mm``, ``p95_mm``, ``max_mm``, ``rmse_mm``), ``grmse_percent``,
-      ``collision_rate``, ``centroid_gap_mm`` (paper Fig. 7); for paper-arm also the branch
-      coverage of ``n_solutions`` raw samples per target, strict (``branch_coverage``: within
-      0.1 rad and 1 mm of a collision-free analytic branch) and loose
-      (``branch_coverage_loose``: 0.3 rad, 10 mm).
-    - ``refined``: the solver (``model.solve``, generator + PSO + polish): error stats over
-      valid solutions, ``grmse_percent``, ``collision_rate`` of returned rows,
-      ``unflagged_collisions`` (rows flagged collision-free that do collide; must be 0),
-      ``reachable_fraction``, ``solutions_per_target``, ``branch_coverage`` (paper-arm),
-      ``seconds`` and ``targets_per_s``.
-    - ``latency`` (if ``latency``): median single-target ``predict_us`` and ``solve_us``
-      (``solve(n_solutions=1)``), ``predict_throughput_per_s`` (a batch of
-      ``throughput_batch`` targets). With ``latency_samples`` the raw samples (numpy arrays,
-      µs) are added as ``latency_samples`` (``predict_us``, ``solve_us``).
-    """
-    gp = _gp()
-    robot = model.robot
-    dof = model.dof
-    reach = robot.reach
-    x = np.ascontiguousarray(np.asarray(test_x, dtype=float).reshape(-1, 3))
-    n = len(x)
-    if n == 0:
-        raise ValueError("evaluate: test_x has no targets")
-    paper_arm = _is_paper_arm(robot)
-
-    # --- raw generator -------------------------------------------------------------------
-    q1 = np.ascontiguousarray(model.predict(x, n_samples=1, seed=seed)[:, 0, :])
-    e1 = position_errors(robot, x, q1)
-    raw: dict[str, Any] = _stats_mm(gp, e1)
-    raw["grmse_percent"] = _grmse(gp, e1, reach)
-    raw["collision_rate"] = float(gp.collision_rate(robot, q1))
-    raw["centroid_gap_mm"] = float(gp.centroid_gap(robot, x, q1)) * 1e3
-    qk = None
-    if n_solutions > 0:
-        qk = np.ascontiguousarray(model.predict(x, n_samples=n_solutions, seed=seed + 1))
-        raw["collision_rate_k"] = float(gp.collision_rate(robot, qk))
-        if paper_arm:
-            raw["branch_coverage"] = float(gp.branch_coverage(robot, x, qk))
-            raw["branch_coverage_loose"] = float(gp.branch_coverage(robot, x, qk, tol_q=0.3, tol_x=0.01))
-
-    # --- refined solver ------------------------------------------------------------------
+def latency(model, x: np.ndarray, n: int = 200, throughput_batch: int = 10_000, seed: int = 0,
+            samples: bool = False) -> dict[str, Any]:
+    """Wall-clock latency on this machine: median / p95 single-target ``predict_us`` and
+    ``solve_us`` (``solve(n_solutions=1)``, ``max(10, n // 4)`` samples) and
+    ``predict_throughput_per_s`` over a batch of ``throughput_batch`` targets. With
+    ``samples`` the raw samples (µs) are added as ``samples`` (``predict_us``, ``solve_us``)."""
+    x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 3))
+    if len(x) == 0:
+        raise ValueError("latency: x has no targets")
+    lat = measure_latency(model, x, n_predict=n, n_solve=max(10, n // 4), seed=seed)
+    big = np.ascontiguousarray(np.resize(x, (throughput_batch, 3)))
+    model.predict(big[:100], 1, seed=seed)
     t0 = time.perf_counter()
-    sol = model.solve(x, n_solutions=max(1, n_solutions), seed=seed)
-    t_solve = time.perf_counter() - t0
-    sq = np.asarray(sol.q, dtype=float).reshape(n, -1, dof)
-    valid = np.asarray(sol.valid).reshape(n, -1)
-    perr = np.asarray(sol.position_error, dtype=float).reshape(n, -1)
-    flagged = np.asarray(sol.collision).reshape(n, -1)
-    present = ~np.isnan(sq).any(axis=2)
-    ref: dict[str, Any] = _stats_mm(gp, perr[valid])
-    ref["grmse_percent"] = _grmse(gp, perr[valid], reach)
-    rows = np.ascontiguousarray(sq[present])
-    if len(rows):
-        ref["collision_rate"] = float(gp.collision_rate(robot, rows))
-        truly = np.asarray(robot.in_collision(rows), dtype=bool)
-        ref["unflagged_collisions"] = int(np.sum(truly & ~flagged[present]))
-    else:
-        ref["collision_rate"] = float("nan")
-        ref["unflagged_collisions"] = 0
-    ref["reachable_fraction"] = float(np.mean(np.asarray(sol.reachable, dtype=bool)))
-    ref["solutions_per_target"] = float(np.mean(np.asarray(sol.count)))
-    ref["valid_fraction"] = float(valid.any(axis=1).mean())
-    if paper_arm:
-        ref["branch_coverage"] = float(gp.branch_coverage(robot, x, np.ascontiguousarray(sq)))
-    ref["seconds"] = t_solve
-    ref["targets_per_s"] = n / t_solve if t_solve > 0 else float("inf")
-
+    model.predict(big, 1, seed=seed)
+    dt = time.perf_counter() - t0
     out: dict[str, Any] = {
-        "robot": robot.name,
-        "n_targets": n,
-        "n_solutions": n_solutions,
-        "seed": seed,
-        "raw": raw,
-        "refined": ref,
+        "predict_us": float(np.median(lat["predict_us"])),
+        "predict_us_p95": float(np.percentile(lat["predict_us"], 95)),
+        "solve_us": float(np.median(lat["solve_us"])),
+        "solve_us_p95": float(np.percentile(lat["solve_us"], 95)),
+        "predict_throughput_per_s": throughput_batch / dt if dt > 0 else float("inf"),
+        "throughput_batch": throughput_batch,
     }
-
-    # --- latency -------------------------------------------------------------------------
-    if latency:
-        lat = measure_latency(model, x, n_predict=n_latency, n_solve=max(10, n_latency // 4), seed=seed)
-        big = np.ascontiguousarray(np.resize(x, (throughput_batch, 3)))
-        model.predict(big[:100], 1, seed=seed)
-        t0 = time.perf_counter()
-        model.predict(big, 1, seed=seed)
-        dt = time.perf_counter() - t0
-        out["latency"] = {
-            "predict_us": float(np.median(lat["predict_us"])),
-            "predict_us_p95": float(np.percentile(lat["predict_us"], 95)),
-            "solve_us": float(np.median(lat["solve_us"])),
-            "solve_us_p95": float(np.percentile(lat["solve_us"], 95)),
-            "predict_throughput_per_s": throughput_batch / dt if dt > 0 else float("inf"),
-            "throughput_batch": throughput_batch,
-        }
-        if latency_samples:
-            out["latency_samples"] = lat
+    if samples:
+        out["samples"] = lat
     return out
 
 
@@ -297,10 +165,10 @@ _COLUMNS: list[tuple[str, str, int]] = [
     ("GRMSE refined %", "refined.grmse_percent", 6),
     ("raw mean / max mm", "raw.mean_mm|raw.max_mm", 2),
     ("refined mean / max mm", "refined.mean_mm|refined.max_mm", 5),
-    ("coverage raw (loose) / refined", "raw.branch_coverage_loose|refined.branch_coverage", 3),
+    ("coverage raw / refined", "raw.coverage|refined.coverage", 3),
     ("collision raw / refined", "raw.collision_rate|refined.collision_rate", 3),
-    ("unflagged", "refined.unflagged_collisions", 0),
-    ("sol./target", "refined.solutions_per_target", 2),
+    ("unflagged", "unflagged_collisions", 0),
+    ("sol./target", "mean_solutions", 2),
     ("centroid gap mm", "raw.centroid_gap_mm", 2),
     ("predict µs", "latency.predict_us", 1),
     ("solve µs", "latency.solve_us", 1),
@@ -308,9 +176,9 @@ _COLUMNS: list[tuple[str, str, int]] = [
 
 
 def results_table(rows: Sequence[Mapping[str, Any]], paper: bool = True) -> str:
-    """A Markdown table of evaluation rows. Each row is an ``evaluate`` result, optionally
-    with ``label`` (method name), ``n_data`` (dataset size), ``epochs`` and
-    ``train_time_s``. With ``paper`` the paper's Table 3 rows come first."""
+    """A Markdown table of evaluation rows. Each row is a ``ganpso_rs.evaluate`` result,
+    optionally with ``latency`` (a :func:`latency` dict), ``label`` (method name), ``n_data``
+    (dataset size), ``epochs`` and ``train_time_s``. With ``paper`` the paper's Table 3 rows come first."""
     head = ["Method", "Data", "Epochs", "Train time"] + [c[0] for c in _COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     if paper:

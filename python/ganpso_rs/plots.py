@@ -13,7 +13,6 @@ from typing import Any, Mapping, Optional, Sequence, Union
 import numpy as np
 
 __all__ = [
-    "link_points",
     "plot_distribution",
     "plot_training",
     "plot_arm",
@@ -59,55 +58,15 @@ def _save(fig, path: PathLike, dpi: int = 110) -> str:
 
 
 # ----------------------------------------------------------------------------------------
-# kinematics for drawing
+# the arm's geometry, from the core (robot.frames / robot.capsules)
 
-def _dh_matrix(theta: float, d: float, a: float, alpha: float, modified: bool) -> np.ndarray:
-    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-    rz = np.array([[ct, -st, 0, 0], [st, ct, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-    tz = np.eye(4)
-    tz[2, 3] = d
-    tx = np.eye(4)
-    tx[0, 3] = a
-    rx = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1.0]])
-    if modified:
-        return tx @ rx @ rz @ tz
-    return rz @ tz @ tx @ rx
-
-
-def link_points(robot, q) -> tuple[np.ndarray, list[list[int]]]:
-    """Points of the arm's skeleton for one configuration ``q`` (dof,), from the DH table
-    (``robot.dh`` rows [theta_offset, d, a, alpha]; standard DH T_i = Rz(θ)·Tz(d)·Tx(a)·Rx(α),
-    modified T_i = Tx(a)·Rx(α)·Rz(θ)·Tz(d)), the base and the tool.
-
-    Returns ``(P, links)``: ``P`` (M, 3) points in metres, base origin first, flange last;
-    ``links[i]`` the indices into ``P`` of link i's polyline (an L when the link has both d
-    and a). Joint origins are the polyline ends."""
-    dh = np.asarray(robot.dh, dtype=float)
-    q = np.asarray(q, dtype=float).reshape(-1)
-    modified = robot.convention == "modified"
-    T = np.asarray(robot.base, dtype=float).copy()
-    pts = [T[:3, 3].copy()]
-    links: list[list[int]] = []
-    for i, (off, d, a, alpha) in enumerate(dh):
-        th = q[i] + off
-        idx = [len(pts) - 1]
-        if modified:
-            mid = T @ _dh_matrix(0.0, 0.0, a, alpha, True)
-            T = mid @ _dh_matrix(th, d, 0.0, 0.0, True)
-        else:
-            mid = T @ _dh_matrix(th, d, 0.0, 0.0, False)
-            T = mid @ _dh_matrix(0.0, 0.0, a, alpha, False)
-        for P in (mid[:3, 3], T[:3, 3]):
-            if np.linalg.norm(P - pts[idx[-1]]) > 1e-12:
-                pts.append(P.copy())
-                idx.append(len(pts) - 1)
-        links.append(idx)
-    tool = np.asarray(robot.tool, dtype=float)
-    if np.linalg.norm(tool[:3, 3]) > 1e-12:
-        Tt = T @ tool
-        pts.append(Tt[:3, 3].copy())
-        links[-1] = links[-1] + [len(pts) - 1]
-    return np.array(pts), links
+def _arm(robot, q):
+    """Joint origins (dof + 1, 3), the flange-with-tool point (3,) and the world-space
+    capsules (``a``, ``b`` (S, 3), ``radius`` (S,)) of one configuration, in metres."""
+    q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1))
+    frames = robot.frames(q)
+    tip = (frames[-1] @ robot.tool)[:3, 3]
+    return frames[:, :3, 3], tip, robot.capsules(q)
 
 
 def _capsule_mesh(p0: np.ndarray, p1: np.ndarray, r: float, n: int = 14):
@@ -130,27 +89,19 @@ def _capsule_mesh(p0: np.ndarray, p1: np.ndarray, r: float, n: int = 14):
     return pts[..., 0], pts[..., 1], pts[..., 2]
 
 
-def _radii(robot) -> list[float]:
-    try:
-        r = list(robot.body_radii)
-    except Exception:  # pragma: no cover
-        r = []
-    return r
-
-
 def _draw_arm_3d(ax, robot, q, color: str, capsules: bool = True, alpha: float = 0.35, label: Optional[str] = None):
-    P, links = link_points(robot, q)
-    Pm = P * 1e3
-    radii = _radii(robot)
-    for i, idx in enumerate(links):
-        seg = Pm[idx]
+    joints, tip, caps = _arm(robot, q)
+    for i, (a, b, r) in enumerate(zip(caps["a"], caps["b"], caps["radius"])):
+        seg = np.stack([a, b]) * 1e3
         ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=color, lw=2.0, label=label if i == 0 else None)
-        if capsules and i < len(radii) and radii[i] > 0:
-            for a, b in zip(idx[:-1], idx[1:]):
-                X, Y, Z = _capsule_mesh(P[a], P[b], radii[i])
-                ax.plot_surface(X * 1e3, Y * 1e3, Z * 1e3, color=color, alpha=alpha, linewidth=0, shade=True)
-    joints = Pm[[idx[0] for idx in links] + [links[-1][-1]]]
-    ax.scatter(joints[:, 0], joints[:, 1], joints[:, 2], color="k", s=10, depthshade=False)
+        if capsules and r > 0:
+            X, Y, Z = _capsule_mesh(a, b, r)
+            ax.plot_surface(X * 1e3, Y * 1e3, Z * 1e3, color=color, alpha=alpha, linewidth=0, shade=True)
+    if np.linalg.norm(tip - joints[-1]) > 1e-12:  # the tool is no collision body
+        seg = np.stack([joints[-1], tip]) * 1e3
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=color, lw=1.2)
+    Pm = np.vstack([joints, tip[None], caps["a"], caps["b"]]) * 1e3
+    ax.scatter(joints[:, 0] * 1e3, joints[:, 1] * 1e3, joints[:, 2] * 1e3, color="k", s=10, depthshade=False)
     return Pm
 
 
@@ -347,23 +298,21 @@ def plot_arm(
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     pts = [np.zeros((1, 3))]
-    radii = _radii(robot)
     for k, qk in enumerate(q):
         c = _COLORS[k % len(_COLORS)]
         lab = labels[k] if labels is not None and k < len(labels) else f"q = [{', '.join(f'{v:+.2f}' for v in qk)}]"
         pts.append(_draw_arm_3d(ax, robot, qk, c, capsules=capsules, label=lab))
         # side view in the plane of joint 1 (exact for planar-after-q1 arms)
-        P, links = link_points(robot, qk)
+        joints, tip, caps = _arm(robot, qk)
         phi = qk[0] + float(np.asarray(robot.dh)[0, 0])
-        s = P[:, 0] * np.cos(phi) + P[:, 1] * np.sin(phi)
-        P2 = np.stack([s, P[:, 2]], 1) * 1e3
-        for i, idx in enumerate(links):
-            ax2.plot(P2[idx, 0], P2[idx, 1], "-", color=c, lw=1.6)
-            if capsules and i < len(radii):
-                for a, b in zip(idx[:-1], idx[1:]):
-                    o = _stadium(P2[a], P2[b], radii[i] * 1e3)
-                    ax2.fill(o[:, 0], o[:, 1], color=c, alpha=0.18)
-                    ax2.plot(o[:, 0], o[:, 1], color=c, lw=0.8)
+        side = lambda P: np.stack([P[..., 0] * np.cos(phi) + P[..., 1] * np.sin(phi), P[..., 2]], -1) * 1e3
+        for a, b, r in zip(side(caps["a"]), side(caps["b"]), caps["radius"]):
+            ax2.plot([a[0], b[0]], [a[1], b[1]], "-", color=c, lw=1.6)
+            if capsules:
+                o = _stadium(a, b, r * 1e3)
+                ax2.fill(o[:, 0], o[:, 1], color=c, alpha=0.18)
+                ax2.plot(o[:, 0], o[:, 1], color=c, lw=0.8)
+        P2 = side(np.vstack([joints, tip[None]]))
         ax2.plot(P2[:, 0], P2[:, 1], "o", color="k", ms=3)
     if trace is not None:
         tr = np.asarray(trace, dtype=float).reshape(-1, 3) * 1e3

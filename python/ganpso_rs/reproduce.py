@@ -24,7 +24,7 @@ import numpy as np
 
 from . import analysis
 
-__all__ = ["Run", "Schedule", "schedule", "run", "run_config", "sweep_configs", "straight_motion", "MOTIONS"]
+__all__ = ["Run", "Schedule", "schedule", "run", "run_config", "sweep_configs", "motion", "MOTIONS"]
 
 
 @dataclass
@@ -110,98 +110,34 @@ MOTIONS: list[tuple[tuple[float, float, float], tuple[float, float, float]]] = [
 ]
 
 
-def _traj_fields(res) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    def get(name):
-        if isinstance(res, dict):
-            return res.get(name)
-        return getattr(res, name, None)
-
-    q = np.asarray(get("q"), dtype=float)
-    qdot = np.asarray(get("qdot"), dtype=float)
-    sw = get("switches")
-    return q, qdot, [int(s) for s in (sw if sw is not None else [])]
-
-
-def straight_motion(model, start, end, n: int = 50, duration: float = 2.0, seed: int = 0) -> dict[str, Any]:
-    """A joint trajectory of ``model`` along the straight line ``start`` → ``end`` (n
-    waypoints over ``duration`` s). Uses ``model.trajectory(path, dt)`` when the native
-    module has it; otherwise solves every waypoint (``model.solve``, 8 solutions) and keeps
-    the solution nearest the previous waypoint's, with joint velocities from
-    ``robot.joint_velocities`` (damped pseudo-inverse, eq. 24).
-
-    Returns ``q`` (n, dof), ``qdot`` (n, dof), ``x`` (n, 3), ``t`` (n,), ``error`` (n,) m,
-    ``collision`` (n,), ``switches`` (branch switches as the method reports them),
-    ``jumps`` (waypoints whose joint values differ from the previous one's by > 0.2 rad,
-    not wrapped: a step from +π to −π of a joint limited to [−π, π] is a full turn),
-    ``method``."""
-    robot = model.robot
+def motion(model, start, end, n: int = 50, duration: float = 2.0, seed: int = 0) -> dict[str, Any]:
+    """``model.trajectory`` along the straight line ``start`` → ``end`` (n waypoints over
+    ``duration`` s), with what the report shows: ``x`` (n, 3), ``t`` (n,) and ``jumps``
+    (waypoints whose joint values differ from the previous one's by > 0.2 rad, not wrapped:
+    a step from +π to −π of a joint limited to [−π, π] is a full turn) beside the
+    trajectory's ``q``, ``qdot``, ``position_error``, ``collision`` and ``switches``."""
     s = np.linspace(0.0, 1.0, n)[:, None]
     x = np.ascontiguousarray((1 - s) * np.asarray(start, float) + s * np.asarray(end, float))
     dt = duration / max(1, n - 1)
-    t = np.arange(n) * dt
-    method = None
-    q = qdot = None
-    switches: list[int] = []
-    if hasattr(model, "trajectory"):
-        try:
-            try:
-                res = model.trajectory(x, dt=dt, seed=seed)
-            except TypeError:
-                res = model.trajectory(x, dt)
-            q, qdot, switches = _traj_fields(res)
-            if q.shape != (n, robot.dof) or qdot.shape != (n, robot.dof):
-                raise ValueError(f"unexpected trajectory shapes {q.shape}, {qdot.shape}")
-            method = "model.trajectory"
-        except Exception as e:  # an API still in flux: fall back, but say so
-            _log(f"model.trajectory failed ({type(e).__name__}: {e}); using per-waypoint solve")
-            q = None
-    if q is None:
-        sol = model.solve(x, n_solutions=8, seed=seed)
-        cand = np.asarray(sol.q, dtype=float).reshape(n, -1, robot.dof)
-        valid = np.asarray(sol.valid).reshape(n, -1)
-        q = np.full((n, robot.dof), np.nan)
-        prev = None
-        for i in range(n):
-            ok = np.flatnonzero(valid[i])
-            if len(ok) == 0:
-                continue
-            if prev is None:
-                pick = ok[0]
-            else:
-                d = np.abs(cand[i, ok] - prev).max(axis=1)
-                pick = ok[int(np.argmin(d))]
-                if d.min() > 0.2:
-                    switches.append(i)
-            q[i] = cand[i, pick]
-            prev = q[i]
-        xdot = np.gradient(x, dt, axis=0)
-        qdot = np.full_like(q, np.nan)
-        fin = ~np.isnan(q).any(axis=1)
-        if fin.any():
-            qdot[fin] = robot.joint_velocities(np.ascontiguousarray(q[fin]), np.ascontiguousarray(xdot[fin]))
-        method = "per-waypoint solve + nearest branch"
-    fin = ~np.isnan(q).any(axis=1)
-    err = np.full(n, np.nan)
-    col = np.zeros(n, dtype=bool)
-    if fin.any():
-        err[fin] = np.linalg.norm(robot.position(np.ascontiguousarray(q[fin])) - x[fin], axis=1)
-        col[fin] = np.asarray(robot.in_collision(np.ascontiguousarray(q[fin])), dtype=bool)
-    steps = np.abs(np.diff(q, axis=0)).max(axis=1) if n > 1 else np.zeros(0)
-    jumps = [int(i + 1) for i in np.flatnonzero(steps > 0.2)]
-    return {"q": q, "qdot": qdot, "x": x, "t": t, "error": err, "collision": col, "switches": switches, "jumps": jumps, "method": method}
+    tr = model.trajectory(x, dt=dt, seed=seed)
+    steps = np.abs(np.diff(tr["q"], axis=0)).max(axis=1) if n > 1 else np.zeros(0)
+    return {**tr, "x": x, "t": np.arange(n) * dt, "jumps": [int(i + 1) for i in np.flatnonzero(steps > 0.2)],
+            "method": "model.trajectory"}
 
 
 # ----------------------------------------------------------------------------------------
 # the experiment
 
 def run_config(r: Run, seed: int = 0) -> dict[str, Any]:
-    """The TrainConfig fields of run ``r`` (JSON types)."""
-    kw: dict[str, Any] = dict(epochs=r.epochs, seed=seed, mode=r.mode)
-    if r.recipe == "paper":
-        kw.update(codes=0, wta_weight=0.0, fk_weight=0.0, pull_weight=10.0, refine_fraction=1.0)
+    """The TrainConfig fields of run ``r`` (JSON types): ``TrainConfig.paper(mode)`` for the
+    paper's recipe, else the project's default, with the run's epochs, seed and particles."""
+    import ganpso_rs as gp
+
+    base = gp.TrainConfig.paper(r.mode) if r.recipe == "paper" else gp.TrainConfig(mode=r.mode)
+    kw: dict[str, Any] = dict(epochs=r.epochs, seed=seed)
     if r.particles is not None:
         kw["pso"] = {"particles": r.particles}
-    return kw
+    return base.replace(**kw).to_dict()
 
 
 def sweep_configs(kind: str = "full", seed: int = 0) -> list[dict[str, Any]]:
@@ -228,8 +164,6 @@ def _train_one(gp, robot, ds, r: Run, seed: int, progress: bool):
     t0 = time.perf_counter()
     model = gp.train(robot, ds, cfg, progress=progress, callback=cb)
     wall = time.perf_counter() - t0
-    if progress and stopped["budget"]:
-        print(file=sys.stderr)
     return model, wall, stopped["budget"]
 
 
@@ -270,8 +204,9 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
         h = model.history
         n_ep = len(h["val_error"])
         _log(f"  {n_ep} epochs in {wall:.1f} s{' (stopped by the time cap)' if capped else ''}; evaluating on {sch.n_test} targets")
-        ev = analysis.evaluate(model, test_x, n_solutions=sch.n_solutions, seed=seed, n_latency=sch.n_latency, latency_samples=True)
-        ls = ev.pop("latency_samples")
+        ev = gp.evaluate(model, x=test_x, n_solutions=sch.n_solutions, seed=seed)
+        ev["latency"] = analysis.latency(model, test_x, n=sch.n_latency, seed=seed, samples=True)
+        ls = ev["latency"].pop("samples")
         lat_samples[f"{key}: predict"] = ls["predict_us"]
         lat_samples[f"{key}: solve(1)"] = ls["solve_us"]
         row = {
@@ -299,7 +234,8 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
             row["model_file"] = os.path.relpath(p, out)
         _log(
             f"  raw GRMSE {ev['raw']['grmse_percent']:.3f} %, refined GRMSE {ev['refined']['grmse_percent']:.2e} %, "
-            f"coverage {ev['refined'].get('branch_coverage', float('nan')):.3f}, unflagged collisions {ev['refined']['unflagged_collisions']}"
+            f"coverage {ev['refined']['coverage'] if ev['refined']['coverage'] is not None else float('nan'):.3f}, "
+            f"unflagged collisions {ev['unflagged_collisions']}"
         )
 
     histories = {k: m.history for k, m in models.items()}
@@ -316,7 +252,7 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
     motions = []
     _log(f"motions with {main_key}")
     for j, (a, b) in enumerate(MOTIONS):
-        mo = straight_motion(main_model, a, b, n=sch.motion_waypoints, seed=seed)
+        mo = motion(main_model, a, b, n=sch.motion_waypoints, seed=seed)
         mo["label"] = f"Motion-{j + 1}"
         motions.append(mo)
 
@@ -352,7 +288,7 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
                 "end": m["x"][-1],
                 "waypoints": len(m["x"]),
                 "solved": int((~np.isnan(m["q"]).any(axis=1)).sum()),
-                "max_error_mm": float(np.nanmax(m["error"]) * 1e3) if np.isfinite(m["error"]).any() else None,
+                "max_error_mm": float(np.nanmax(m["position_error"]) * 1e3) if np.isfinite(m["position_error"]).any() else None,
                 "collisions": int(m["collision"].sum()),
                 "switches": m["switches"],
                 "jumps": m["jumps"],
@@ -460,7 +396,7 @@ def _markdown(result, table, etable, eqtable, figs) -> str:
         "(`model.solve`: generator samples refined by PSO + polish; errors over valid solutions only). "
         "The paper does not say whether its G_RMSE is of the raw generator or after PSO; its values are put "
         "in the raw column. Coverage: share of each target's collision-free analytic IK branches reached "
-        f"(raw: of {result['rows'][0]['n_solutions']} samples within 0.3 rad / 10 mm; refined: within 0.1 rad / 1 mm). "
+        f"within 0.1 rad / 1 mm (raw: of {result['rows'][0]['n_solutions']} samples). "
         "'unflagged' counts returned rows flagged collision-free that collide (must be 0). "
         "Paper times are for an i5-6300HQ + GTX 960M; ours are CPU times on this machine.",
         "",

@@ -120,7 +120,7 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
         model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every)
         wall = time.perf_counter() - t0
         model.save(os.path.join(trial_dir, "model.safetensors"))
-        ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
+        ev = gp.evaluate(model, x=test.x, n_solutions=8, seed=0)
     except gp.GanpsoError as e:
         # E.g. a checkpoint left by a different config under the same name. Reported in this
         # trial's row; nothing is recorded as finished, so a later run tries it again.
@@ -135,8 +135,8 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
         "val_error_mm": float(model.history["val_error"][-1] * 1e3),
         "raw_grmse_percent": ev["raw"]["grmse_percent"],
         "refined_grmse_percent": ev["refined"]["grmse_percent"],
-        "coverage": ev["refined"].get("branch_coverage"),
-        "unflagged_collisions": ev["refined"]["unflagged_collisions"],
+        "coverage": ev["refined"]["coverage"],
+        "unflagged_collisions": ev["unflagged_collisions"],
         "rayon_threads": gp.num_threads(),
         "resumed_from_epoch": resumed_from,
     }
