@@ -1,4 +1,5 @@
-"""The analysis layer: evaluate(), tables, JSON, figures and the reproduce pipeline."""
+"""The presentation layer: tables, latency, JSON, figures and the reproduce pipeline, on top of
+the core's gp.evaluate."""
 import json
 import math
 import os
@@ -34,7 +35,9 @@ def trained():
 @pytest.fixture(scope="module")
 def result(trained):
     robot, ds, model, test = trained
-    return an.evaluate(model, test.x, n_solutions=4, seed=0, n_latency=30, throughput_batch=2000, latency_samples=True)
+    ev = gp.evaluate(model, x=test.x, n_solutions=4, seed=0)
+    ev["latency"] = an.latency(model, test.x, n=30, throughput_batch=2000, samples=True)
+    return ev
 
 
 def assert_png(path, min_bytes=5_000):
@@ -53,34 +56,31 @@ def assert_png(path, min_bytes=5_000):
 def test_evaluate_keys_and_values(trained, result):
     robot, ds, model, test = trained
     r = result
-    assert r["robot"] == "paper-arm" and r["n_targets"] == 120 and r["n_solutions"] == 4
+    assert r["targets"] == 120 and r["n_solutions"] == 4
     raw, ref, lat = r["raw"], r["refined"], r["latency"]
     for d in (raw, ref):
-        assert {"count", "mean_mm", "median_mm", "p95_mm", "max_mm", "rmse_mm", "grmse_percent", "collision_rate"} <= set(d)
+        assert set(d) == {"mean_mm", "median_mm", "p95_mm", "max_mm", "grmse_percent", "collision_rate",
+                          "centroid_gap_mm", "coverage"}
         assert 0 <= d["collision_rate"] <= 1
         assert d["median_mm"] <= d["p95_mm"] <= d["max_mm"]
         assert d["mean_mm"] <= d["max_mm"]
     # raw generator after 5 epochs: finite, sizeable errors within twice the reach
-    assert raw["count"] == 120
     assert 0 < raw["mean_mm"] < 2 * robot.reach * 1e3
-    assert raw["grmse_percent"] == pytest.approx(100 * raw["rmse_mm"] / (robot.reach * 1e3), rel=1e-9)
     assert raw["centroid_gap_mm"] >= 0
-    assert 0 <= raw["branch_coverage"] <= raw["branch_coverage_loose"] <= 1
-    assert 0 <= raw["collision_rate_k"] <= 1
+    assert 0 <= raw["coverage"] <= 1
     # refined solver: exact, collision-free, nothing hidden
     assert ref["max_mm"] <= 1e-3  # solve's tol is 1e-6 m
     assert ref["grmse_percent"] < 1e-3
     assert ref["collision_rate"] == 0.0
-    assert ref["unflagged_collisions"] == 0
-    assert ref["reachable_fraction"] == 1.0
-    assert 1 <= ref["solutions_per_target"] <= 4
-    assert ref["count"] == pytest.approx(ref["solutions_per_target"] * 120)
-    assert 0 < ref["branch_coverage"] <= 1
-    assert ref["targets_per_s"] > 0
-    # latency
+    assert r["unflagged_collisions"] == 0
+    assert r["reachable_fraction"] == 1.0
+    assert 1 <= r["mean_solutions"] <= 4
+    assert 0 < ref["coverage"] <= 1
+    assert r["solve_seconds"] > 0
+    # latency (presentation)
     assert lat["predict_us"] > 0 and lat["solve_us"] > 0 and lat["predict_throughput_per_s"] > 0
     assert lat["predict_us"] <= lat["predict_us_p95"]
-    assert r["latency_samples"]["predict_us"].shape == (30,)
+    assert lat["samples"]["predict_us"].shape == (30,)
     # serialisable
     json.dumps(an.to_jsonable(r), allow_nan=False)
 
@@ -92,25 +92,15 @@ def test_evaluate_matches_direct_computation(trained, result):
     assert result["raw"]["mean_mm"] == pytest.approx(e.mean() * 1e3, rel=1e-9)
     assert result["raw"]["max_mm"] == pytest.approx(e.max() * 1e3, rel=1e-9)
     assert result["raw"]["collision_rate"] == pytest.approx(robot.in_collision(q).mean())
-    again = an.evaluate(model, test.x, n_solutions=4, seed=0, latency=False)
-    assert "latency" not in again
-    assert again["raw"] == result["raw"]
-    assert again["refined"]["count"] == result["refined"]["count"]
+    again = gp.evaluate(model, x=test.x, n_solutions=4, seed=0)
+    assert again["raw"] == result["raw"] and again["refined"] == result["refined"]
 
 
 def test_evaluate_rejects_empty(trained):
+    with pytest.raises(gp.InvalidValueError, match="no targets"):
+        gp.evaluate(trained[2], x=np.zeros((0, 3)))
     with pytest.raises(ValueError, match="no targets"):
-        an.evaluate(trained[2], np.zeros((0, 3)))
-
-
-def test_position_errors_shapes_and_nan(trained):
-    robot = trained[0]
-    x = np.array([[0.1, 0.0, 0.05], [0.0, 0.1, 0.1]])
-    q = np.array([[[0.0, 0.3, 0.2], [np.nan] * 3], [[0.1, 0.2, 0.3], [0.4, 0.5, -0.6]]])
-    e = an.position_errors(robot, x, q)
-    assert e.shape == (2, 2) and np.isnan(e[0, 1]) and np.isfinite(e[1]).all()
-    assert e[0, 0] == pytest.approx(np.linalg.norm(robot.position(q[0, 0]) - x[0]))
-    assert an.position_errors(robot, x, q[:, 0]).shape == (2,)
+        an.latency(trained[2], np.zeros((0, 3)))
 
 
 # ---------------------------------------------------------------------------- tables
@@ -170,26 +160,6 @@ def test_write_json_atomic(tmp_path):
 # ---------------------------------------------------------------------------- plots
 
 
-@pytest.mark.parametrize("name", ["paper-arm", "puma560", "ur5", "panda"])
-def test_link_points_match_fk(name):
-    robot = gp.Robot.preset(name)
-    rng = np.random.default_rng(1)
-    lim = robot.joint_limits
-    for _ in range(10):
-        q = rng.uniform(lim[:, 0], lim[:, 1])
-        P, links = plots.link_points(robot, q)
-        np.testing.assert_allclose(P[-1], robot.position(q), atol=1e-12)
-        assert len(links) == robot.dof
-        assert links[0][0] == 0 and links[-1][-1] == len(P) - 1
-
-
-def test_link_points_paper_arm_joints():
-    robot = gp.Robot.preset("paper-arm")
-    P, links = plots.link_points(robot, [0.0, 0.0, 0.0])
-    np.testing.assert_allclose(P, [[0, 0, 0], [0, 0, 0.03], [0.06, 0, 0.03], [0.15, 0, 0.03]], atol=1e-12)
-    assert links == [[0, 1], [1, 2], [2, 3]]
-
-
 def test_plot_distribution(tmp_path, trained):
     robot, ds, model, test = trained
     gen = model.predict(ds.x, 1)[:, 0]
@@ -216,14 +186,14 @@ def test_plot_arm_and_motions(tmp_path, trained):
     q = sol.q[0]
     assert_png(plots.plot_arm(tmp_path / "arm.png", robot, q, target=test.x[0]))
     assert_png(plots.plot_arm(tmp_path / "arm_ur5.png", gp.Robot.preset("ur5"), np.zeros((1, 6)), capsules=False))
-    mo = rp.straight_motion(model, (0.10, -0.05, 0.08), (0.10, 0.05, 0.08), n=15)
+    mo = rp.motion(model, (0.10, -0.05, 0.08), (0.10, 0.05, 0.08), n=15)
     assert_png(plots.plot_motions(tmp_path / "motions.png", robot, [dict(mo, label="M1"), mo]))
     assert_png(plots.plot_joint_path(tmp_path / "joints.png", mo["q"], mo["qdot"], t=mo["t"], switches=[3]))
     assert_png(plots.plot_joint_path(tmp_path / "joints1.png", mo["q"][:, 0], mo["qdot"][:, 0]))
 
 
 def test_plot_latency(tmp_path, result):
-    s = result["latency_samples"]
+    s = result["latency"]["samples"]
     assert_png(plots.plot_latency(tmp_path / "lat.png", {"predict": s["predict_us"], "solve(1)": s["solve_us"]}))
     assert_png(plots.plot_latency(tmp_path / "lat2.png", {"predict": s["predict_us"]}, paper_ms=None))
 
@@ -237,37 +207,20 @@ def test_plots_need_matplotlib_message(monkeypatch):
 # ---------------------------------------------------------------------------- motions
 
 
-class _NoTrajectory:
-    """The model without ``trajectory``: exercises the per-waypoint fallback."""
-
-    def __init__(self, m):
-        self._m = m
-        self.robot = m.robot
-
-    def solve(self, *a, **k):
-        return self._m.solve(*a, **k)
-
-
-@pytest.mark.parametrize("native", [True, False])
-def test_straight_motion(trained, native):
+def test_motion(trained):
     robot, ds, model, test = trained
-    m = model if native else _NoTrajectory(model)
-    if native and not hasattr(model, "trajectory"):
-        pytest.skip("the native module has no IkModel.trajectory")
-    mo = rp.straight_motion(m, (0.06, 0.0, 0.05), (0.11, 0.02, 0.11), n=20, duration=1.0)
+    mo = rp.motion(model, (0.06, 0.0, 0.05), (0.11, 0.02, 0.11), n=20, duration=1.0)
     assert mo["q"].shape == (20, 3) and mo["qdot"].shape == (20, 3) and mo["x"].shape == (20, 3)
-    assert mo["method"] == ("model.trajectory" if native else "per-waypoint solve + nearest branch")
+    assert mo["method"] == "model.trajectory"
     ok = ~np.isnan(mo["q"]).any(axis=1)
     assert ok.all()
-    assert np.nanmax(mo["error"]) < 1e-5 and not mo["collision"].any()
+    assert np.nanmax(mo["position_error"]) < 1e-5 and not mo["collision"].any()
     np.testing.assert_allclose(mo["x"][0], [0.06, 0.0, 0.05])
     assert mo["t"][-1] == pytest.approx(1.0)
     # continuity on one branch: consecutive waypoints close in joint space except at switches.
-    # The native trajectory measures steps wrapped to (-π, π] (a +π → -π step of q1 is not a
-    # switch there), the fallback does not wrap; `jumps` reports unwrapped steps > 0.2 rad.
-    d = np.diff(mo["q"], axis=0)
-    if native:
-        d = np.angle(np.exp(1j * d))
+    # The trajectory measures steps wrapped to (-π, π] (a +π → -π step of q1 is not a
+    # switch there); `jumps` reports unwrapped steps > 0.2 rad.
+    d = np.angle(np.exp(1j * np.diff(mo["q"], axis=0)))
     steps = np.abs(d).max(axis=1)
     others = np.delete(steps, [s - 1 for s in mo["switches"] if 0 < s < 20])
     assert others.max() < 0.25
@@ -318,7 +271,7 @@ def test_reproduce_tiny_end_to_end(tmp_path):
     assert len(res["rows"]) == 6
     for row in res["rows"]:
         assert row["epochs"] >= 1 and row["train_time_s"] >= 0
-        assert row["refined"]["unflagged_collisions"] == 0
+        assert row["unflagged_collisions"] == 0
         assert row["raw"]["grmse_percent"] > 0
         assert "predict_us" in row["latency"]
     assert set(res["epochs_used"]) == {r["key"] for r in res["rows"]}
