@@ -113,7 +113,7 @@ pub fn frames_batch(robot: &Chain, q: &[f64]) -> Result<Vec<f64>> {
 pub fn joint_velocities_batch(robot: &Chain, q: &[f64], xdot: &[f64]) -> Result<Vec<f64>> {
     let d = robot.dof();
     let n = check_batch("q", q, d)?;
-    let w = if n == 0 { 3 } else { xdot.len() / n };
+    let w = xdot.len().checked_div(n).unwrap_or(3);
     if (w != 3 && w != 6) || xdot.len() != n * w {
         return Err(Error::shape(
             "xdot",

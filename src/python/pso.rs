@@ -238,6 +238,7 @@ impl PySwarm {
 /// best {lr, width, val_error (m)}, trials (list of those), history (best per iteration).
 #[pyfunction]
 #[pyo3(signature = (robot, dataset, config=None, particles=8, iterations=4, epochs=20, lr_min=1e-4, lr_max=1e-2, width_min=16, width_max=256, seed=0))]
+#[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
 pub fn tune<'py>(
     py: Python<'py>,
     robot: &super::robot::PyRobot,
@@ -318,6 +319,7 @@ pub fn tune_decode(
 /// (None = the global pool; the result does not depend on it).
 #[pyfunction]
 #[pyo3(signature = (robot, dataset, config, lr, width, epochs, threads=None))]
+#[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
 pub fn tune_trial(
     py: Python<'_>,
     robot: &super::robot::PyRobot,
