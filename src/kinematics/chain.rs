@@ -225,7 +225,7 @@ impl Chain {
             ensure_finite(&format!("{what} axis"), &j.axis)?;
             let axis = Vector3::from(j.axis);
             let norm = axis.norm();
-            if !(norm > 1e-12) {
+            if norm.is_nan() || norm <= 1e-12 {
                 return Err(Error::invalid(format!("{what} axis"), "must not be zero"));
             }
             let axis = axis / norm;

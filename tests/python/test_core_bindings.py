@@ -78,7 +78,10 @@ def test_capsules_shapes_and_values(name, rng):
     assert c["a"].shape == c["b"].shape == (7, s, 3) and len(c["body"]) == s
     assert set(c["body"]) <= set(robot.bodies)
     radii = dict(zip(robot.bodies, robot.body_radii))
-    assert [radii[b] for b in c["body"]] == list(c["radius"])
+    # A body's radius is its largest capsule's (fitted presets have one radius per capsule).
+    assert all(0 < r <= radii[b] for b, r in zip(c["body"], c["radius"]))
+    if name == "paper-arm":
+        assert [radii[b] for b in c["body"]] == list(c["radius"])
     one = robot.capsules(q[0])
     assert one["a"].shape == (s, 3)
     np.testing.assert_array_equal(one["a"], c["a"][0])
