@@ -8,6 +8,7 @@ mod chain;
 mod dh;
 mod frame;
 mod ik;
+mod pose;
 mod presets;
 
 pub use batch::{
@@ -18,6 +19,10 @@ pub use chain::{wrap_angle, Chain, JointDef, JointType, MAX_DOF};
 pub use dh::{DhConvention, DhRow};
 pub use frame::Frame;
 pub use ik::{dls_position, into_limits, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
+pub use pose::{
+    dls_pose, pose_error, pose_from_matrix, pose_from_quaternion, rotation_angle, rotation_vector,
+    PosePolish, ROTATION_TOL,
+};
 pub use presets::{preset_chain, PRESETS};
 
 #[cfg(test)]

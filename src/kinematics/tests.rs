@@ -516,3 +516,56 @@ fn batch_frames_velocities_and_limits_match_rows() {
         other => panic!("expected a joint-limit error, got {other:?}"),
     }
 }
+
+#[test]
+fn rotation_vector_inverts_the_exponential_also_near_pi() {
+    for (k, angle) in [0.0, 1e-9, 0.3, 2.0, PI - 1e-4, PI - 1e-9, PI].iter().enumerate() {
+        let axis = Vector3::new(0.3, -0.5 + k as f64 * 0.1, 0.8).normalize();
+        let r =
+            nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), *angle).into_inner();
+        let w = rotation_vector(&r);
+        assert!((rotation_angle(&r) - angle).abs() < 1e-9, "angle {angle}");
+        let back = nalgebra::Rotation3::new(w).into_inner();
+        assert!((back - r).abs().max() < 1e-8, "angle {angle}: {w:?}");
+    }
+}
+
+#[test]
+fn pose_polish_converges_from_nearby_starts_on_6_and_7_dof_arms() {
+    let p = PosePolish { iters: 100, tol_pos: 1e-10, tol_rot: 1e-10, length: 0.2 };
+    for name in ["ur5", "panda", "puma560"] {
+        let robot = preset_chain(name).unwrap();
+        let mut solved = 0;
+        for i in 0..100 {
+            let q = random_q(&robot, 31, i);
+            let target = robot.fk(&q);
+            let mut g = stream(32, i, 0);
+            let mut q0: Vec<f64> = q.iter().map(|v| v + uniform(&mut g, -0.2, 0.2)).collect();
+            for (v, l) in q0.iter_mut().zip(robot.limits()) {
+                *v = v.clamp(l[0], l[1]);
+            }
+            let (ep, er) = dls_pose(&robot, &target, &mut q0, &p);
+            let (cp, cr) = pose_error(&target, &robot.fk(&q0));
+            assert!((cp - ep).abs() < 1e-15 && (cr - er).abs() < 1e-15);
+            assert!(robot.check_limits(&q0).is_ok());
+            if ep < 1e-10 && er < 1e-10 {
+                solved += 1;
+            }
+        }
+        assert!(solved >= 95, "{name}: {solved}/100");
+    }
+}
+
+#[test]
+fn pose_targets_are_validated() {
+    let mut m = [0.0; 16];
+    Frame::translation(0.1, 0.2, 0.3).write_row_major(&mut m);
+    assert!(pose_from_matrix("pose 0", &m).is_ok());
+    let mut bad = m;
+    bad[0] = 1.1;
+    assert!(pose_from_matrix("pose 3", &bad).unwrap_err().to_string().contains("pose 3"));
+    let f = pose_from_quaternion("q", &[0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0]).unwrap(); // normalised: 180° about z
+    assert!((f.rot - Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0)).abs().max() < 1e-12);
+    assert!(pose_from_quaternion("q", &[0.0; 7]).unwrap_err().to_string().contains("zero"));
+    assert!(pose_from_quaternion("q", &[f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).is_err());
+}

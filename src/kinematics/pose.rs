@@ -1,0 +1,155 @@
+//! Full-pose targets: orientation error, pose validation and a damped least-squares
+//! (Levenberg–Marquardt) polish on the 6-D residual that keeps the joints in their limits.
+//!
+//! The orientation residual is the rotation vector ω of `R_target · Rᵀ` (world frame), so
+//! its angle is the orientation error and its derivative is the angular Jacobian; it is
+//! weighted by a length scale `L` (metres per radian) so position and orientation share one
+//! least-squares cost `|Δp|² + L²|ω|²`.
+
+use super::chain::{Chain, MAX_DOF};
+use super::ik::into_limits;
+use super::Frame;
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+/// Largest deviation from orthonormality (and of |quaternion| from 1 after normalising is
+/// irrelevant) accepted for a target rotation.
+pub const ROTATION_TOL: f64 = 1e-6;
+
+/// Angle (rad) of a rotation matrix, robust near 0 and π.
+#[inline]
+pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
+    let v = vee(r);
+    let c = 0.5 * (r.trace() - 1.0);
+    (2.0 * v.norm()).atan2(2.0 * c)
+}
+
+/// (R − Rᵀ)/2 as a vector: sin(θ)·axis.
+#[inline]
+fn vee(r: &Matrix3<f64>) -> Vector3<f64> {
+    0.5 * Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)])
+}
+
+/// The rotation vector (axis · angle) of `r` (the matrix logarithm), exact also near π.
+pub fn rotation_vector(r: &Matrix3<f64>) -> Vector3<f64> {
+    let theta = rotation_angle(r);
+    let v = vee(r);
+    if theta < 1e-7 {
+        return v; // sin θ ≈ θ
+    }
+    if std::f64::consts::PI - theta > 1e-6 {
+        return v * (theta / theta.sin());
+    }
+    // Near π: the axis from the symmetric part, R + I = 2·a·aᵀ (up to rounding), sign from v.
+    let b = (r + Matrix3::identity()) * 0.5;
+    let k = (0..3).max_by(|&i, &j| b[(i, i)].total_cmp(&b[(j, j)])).unwrap_or(0);
+    let mut a: Vector3<f64> = b.column(k).into_owned() / b[(k, k)].max(1e-300).sqrt();
+    if a.dot(&v) < 0.0 {
+        a = -a;
+    }
+    a.normalize() * theta
+}
+
+/// Position error (m) and orientation error (rad: angle of `R_targetᵀ·R`) of `pose`.
+#[inline]
+pub fn pose_error(target: &Frame, pose: &Frame) -> (f64, f64) {
+    ((target.pos - pose.pos).norm(), rotation_angle(&(target.rot.transpose() * pose.rot)))
+}
+
+/// A target pose from a row-major 4×4 matrix (`what` names it in errors): finite, bottom row
+/// (0, 0, 0, 1), rotation orthonormal within [`ROTATION_TOL`] with determinant +1.
+pub fn pose_from_matrix(what: &str, m: &[f64]) -> Result<Frame> {
+    crate::error::ensure_finite(what, m)?;
+    if m.len() != 16 {
+        return Err(Error::shape(what, "(4, 4)", format!("{} values", m.len())));
+    }
+    let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+    let orth = (rot.transpose() * rot - Matrix3::identity()).abs().max();
+    if orth > ROTATION_TOL || rot.determinant() < 0.0 || m[12..16] != [0.0, 0.0, 0.0, 1.0] {
+        return Err(Error::invalid(
+            what,
+            format!("not a rigid transform (rotation off orthonormal by {orth:.2e}, tolerance {ROTATION_TOL:.0e}; bottom row must be 0 0 0 1)"),
+        ));
+    }
+    Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })
+}
+
+/// A target pose from position + quaternion `(x, y, z, qx, qy, qz, qw)` (scalar last, as
+/// scipy and ROS); a non-unit quaternion is normalised, a zero one is an error.
+pub fn pose_from_quaternion(what: &str, v: &[f64]) -> Result<Frame> {
+    crate::error::ensure_finite(what, v)?;
+    if v.len() != 7 {
+        return Err(Error::shape(what, "(7,) = x, y, z, qx, qy, qz, qw", format!("{} values", v.len())));
+    }
+    let n = (v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]).sqrt();
+    if !(n > 1e-12) || !n.is_finite() {
+        return Err(Error::invalid(what, "quaternion has zero norm"));
+    }
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]));
+    Ok(Frame { rot: q.to_rotation_matrix().into_inner(), pos: Vector3::new(v[0], v[1], v[2]) })
+}
+
+/// Settings of [`dls_pose`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PosePolish {
+    pub iters: usize,
+    /// Stop when the position error is below this (m)…
+    pub tol_pos: f64,
+    /// …and the orientation error below this (rad).
+    pub tol_rot: f64,
+    /// Metres per radian weighting the orientation residual.
+    pub length: f64,
+}
+
+/// Levenberg–Marquardt on the weighted 6-D pose residual from `q` (updated in place, kept in
+/// the limits by [`into_limits`]): `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, λ adapted per step. Returns the
+/// final (position error m, orientation error rad).
+pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) -> (f64, f64) {
+    let n = robot.dof();
+    let mut jbuf = [0.0; 6 * MAX_DOF];
+    let j = &mut jbuf[..6 * n];
+    let mut lambda2 = 1e-6 * robot.reach() * robot.reach();
+    let mut pose = robot.jacobian(q, j);
+    let mut err = pose_error(target, &pose);
+    let cost = |e: (f64, f64)| e.0 * e.0 + p.length * p.length * e.1 * e.1;
+    for _ in 0..p.iters {
+        if err.0 < p.tol_pos && err.1 < p.tol_rot {
+            break;
+        }
+        let w = rotation_vector(&(target.rot * pose.rot.transpose()));
+        let dp = target.pos - pose.pos;
+        let e = Vector6::new(dp[0], dp[1], dp[2], p.length * w[0], p.length * w[1], p.length * w[2]);
+        let row = |r: usize, k: usize| if r < 3 { j[r * n + k] } else { p.length * j[r * n + k] };
+        let mut a = Matrix6::<f64>::zeros();
+        for r in 0..6 {
+            for c in r..6 {
+                let v = (0..n).map(|k| row(r, k) * row(c, k)).sum::<f64>();
+                a[(r, c)] = v;
+                a[(c, r)] = v;
+            }
+            a[(r, r)] += lambda2;
+        }
+        let Some(y) = a.cholesky().map(|ch| ch.solve(&e)) else {
+            lambda2 *= 10.0;
+            continue;
+        };
+        let mut trial = [0.0; MAX_DOF];
+        for k in 0..n {
+            let dq = (0..6).map(|r| row(r, k) * y[r]).sum::<f64>();
+            trial[k] = into_limits(q[k] + dq, robot.limits()[k]);
+        }
+        let et = pose_error(target, &robot.fk(&trial[..n]));
+        if cost(et) < cost(err) {
+            q.copy_from_slice(&trial[..n]);
+            lambda2 = (lambda2 * 0.1).max(1e-18);
+            pose = robot.jacobian(q, j);
+            err = et;
+        } else {
+            lambda2 *= 10.0;
+            if lambda2 > 1e6 {
+                break;
+            }
+        }
+    }
+    err
+}
