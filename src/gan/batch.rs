@@ -26,6 +26,9 @@ pub(super) struct Batch<'a> {
     pub cfg: &'a TrainConfig,
     pub robot: &'a Robot,
     pub train: &'a Dataset,
+    /// Conditioning vectors of the training samples (N × cdim).
+    pub cond: &'a [f64],
+    pub cdim: usize,
     pub idx: &'a [usize],
     pub step: u64,
     /// 1 / reach: targets are normalised by the reach.
@@ -51,6 +54,11 @@ impl Batch<'_> {
     pub fn x(&self, r: usize) -> &[f64] {
         let i = self.idx[r];
         &self.train.x[3 * i..3 * i + 3]
+    }
+    /// Conditioning vector of real sample `r` (its position, or its pose features).
+    pub fn cond(&self, r: usize) -> &[f64] {
+        let i = self.idx[r];
+        &self.cond[i * self.cdim..(i + 1) * self.cdim]
     }
     /// Joints of real sample `r`.
     pub fn q(&self, r: usize) -> &[f64] {

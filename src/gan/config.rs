@@ -15,6 +15,28 @@ crate::error::named_enum! {
     }
 }
 
+crate::error::named_enum! {
+    /// What the generator is conditioned on.
+    pub enum Target("target") {
+        /// End-effector positions (N, 3): the orientation is free.
+        Position = "position",
+        /// Full poses: position plus orientation (the first two columns of R, a continuous
+        /// rotation encoding without the quaternion's sign ambiguity).
+        Pose = "pose",
+    }
+}
+
+impl Target {
+    /// Length of the conditioning vector: position (3), plus the rotation's first two
+    /// columns (6) for poses.
+    pub fn cond_dim(self) -> usize {
+        match self {
+            Target::Position => 3,
+            Target::Pose => 9,
+        }
+    }
+}
+
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -64,6 +86,8 @@ pub struct TrainConfig {
     pub val_samples: usize,
     /// Global gradient-norm clip per step (0 = off).
     pub grad_clip: f64,
+    /// Target kind: positions (the paper) or full poses.
+    pub target: Target,
 }
 
 impl Default for TrainConfig {
@@ -91,6 +115,7 @@ impl Default for TrainConfig {
             val_fraction: 0.1,
             val_samples: 500,
             grad_clip: 10.0,
+            target: Target::Position,
         }
     }
 }
@@ -130,6 +155,12 @@ impl TrainConfig {
         }
         if self.noise_dim == 0 {
             return bad("noise_dim", "must be >= 1".into());
+        }
+        if self.target == Target::Pose && self.mode == Mode::GanPso {
+            return bad(
+                "mode",
+                "pose targets train with mode = \"gan\" (the swarm refinement W of gan-pso works on positions)".into(),
+            );
         }
         if self.d_steps == 0 {
             return bad("d_steps", "must be >= 1".into());

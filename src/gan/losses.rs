@@ -26,8 +26,8 @@ pub(super) fn adversarial(model: &mut IkModel, b: &Batch, w: &mut Work, fake: &F
     let (mg, nin_d, nout, d) = (b.mg(), b.nin_d, b.nout, b.d);
     for r in 0..mg {
         let row = &mut w.din_fake[r * nin_d..(r + 1) * nin_d];
-        row[..3].copy_from_slice(&w.din_real[(r / b.g) * nin_d..(r / b.g) * nin_d + 3]);
-        row[3..].copy_from_slice(&fake.unit[r * nout..(r + 1) * nout]);
+        row[..b.cdim].copy_from_slice(&w.din_real[(r / b.g) * nin_d..(r / b.g) * nin_d + b.cdim]);
+        row[b.cdim..].copy_from_slice(&fake.unit[r * nout..(r + 1) * nout]);
     }
     let logits = model.discriminator.forward(&w.din_fake[..mg * nin_d], mg, &mut w.dcache);
     *loss += weight * bce_with_logits_label(logits, 1.0, &mut w.dlogit_grad[..mg]);
@@ -47,7 +47,7 @@ pub(super) fn adversarial(model: &mut IkModel, b: &Batch, w: &mut Work, fake: &F
             let (c, s) = (fake.raw[o] as f64, fake.raw[o + 1] as f64);
             let nrm = (c * c + s * s).sqrt().max(1e-6);
             let (uc, us) = (c / nrm, s / nrm);
-            let gi = r * nin_d + 3 + 2 * j;
+            let gi = r * nin_d + b.cdim + 2 * j;
             let (gc, gs) = (w.dinput_grad[gi] as f64, w.dinput_grad[gi + 1] as f64);
             let dot = uc * gc + us * gs;
             w.graw[o] += ((gc - uc * dot) / nrm) as Float;

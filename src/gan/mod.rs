@@ -10,8 +10,8 @@ mod state;
 mod train;
 
 pub use checkpoint::{load, save, FORMAT_NAME, FORMAT_VERSION};
-pub use config::{Mode, TrainConfig};
-pub use model::{decode_q, encode_q, History, IkModel};
+pub use config::{Mode, Target, TrainConfig};
+pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{raw_errors, split_for_training, train, train_checkpointed, train_from, EpochReport};
 

@@ -1,7 +1,8 @@
 //! The trained IK model: conditional generator G(x, z) → q (and its discriminator), the
 //! robot it belongs to, its config and training history.
 
-use super::config::TrainConfig;
+use super::config::{Target, TrainConfig};
+use crate::kinematics::Frame;
 use crate::nn::{Activation, Float, Init, Mlp};
 use crate::rng::{normal, stream, tag, Rng};
 use crate::robot::Robot;
@@ -46,17 +47,34 @@ mod nan_as_null {
 /// Writes a generator input row: `x·scale`, one-hot(code % codes), standard-normal noise.
 #[inline]
 pub(crate) fn fill_row(row: &mut [Float], x: &[f64], scale: f64, codes: usize, code: usize, r: &mut Rng) {
-    for (v, xi) in row[..3].iter_mut().zip(x) {
-        *v = (xi * scale) as Float;
-    }
+    write_cond(row, x, scale);
+    let c = x.len();
     if codes > 0 {
-        let oh = &mut row[3..3 + codes];
+        let oh = &mut row[c..c + codes];
         oh.fill(0.0);
         oh[code % codes] = 1.0;
     }
-    for v in row[3 + codes..].iter_mut() {
+    for v in row[c + codes..].iter_mut() {
         *v = normal(r) as Float;
     }
+}
+
+/// Writes a conditioning vector into the first `x.len()` entries of `row`: the position
+/// scaled by `scale` (1 / reach), then the rotation features (already in [-1, 1]) as they are.
+#[inline]
+pub(crate) fn write_cond(row: &mut [Float], x: &[f64], scale: f64) {
+    for (v, xi) in row[..3].iter_mut().zip(x) {
+        *v = (xi * scale) as Float;
+    }
+    for (v, xi) in row[3..x.len()].iter_mut().zip(&x[3..]) {
+        *v = *xi as Float;
+    }
+}
+
+/// The conditioning vector of a pose model: position, then the first two columns of R.
+pub fn pose_cond(f: &Frame) -> [f64; 9] {
+    let r = &f.rot;
+    [f.pos[0], f.pos[1], f.pos[2], r[(0, 0)], r[(1, 0)], r[(2, 0)], r[(0, 1)], r[(1, 1)], r[(2, 1)]]
 }
 
 /// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
@@ -95,10 +113,11 @@ impl IkModel {
         config.validate()?;
         let d = robot.dof();
         let act = Activation::LeakyRelu(config.leaky_slope);
-        let mut gs = vec![3 + config.codes + config.noise_dim];
+        let c = config.target.cond_dim();
+        let mut gs = vec![c + config.codes + config.noise_dim];
         gs.extend(&config.hidden);
         gs.push(2 * d);
-        let mut ds = vec![3 + 2 * d];
+        let mut ds = vec![c + 2 * d];
         ds.extend(&config.hidden);
         ds.push(1);
         let mut rg: Rng = stream(config.seed, 0, tag::INIT_GENERATOR);
@@ -140,7 +159,38 @@ impl IkModel {
     /// s of target i uses code `s % codes` and the noise stream (seed, i, s), so
     /// `n_samples >= codes` visits every code. Thread-count independent.
     pub fn predict(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
-        let n = crate::kinematics::check_batch("x", x, 3)?;
+        self.expect_target(Target::Position)?;
+        self.predict_cond(x, n_samples, seed)
+    }
+
+    /// [`IkModel::predict`] for a pose model: `poses` are the targets.
+    pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        self.expect_target(Target::Pose)?;
+        let cond: Vec<f64> = poses.iter().flat_map(pose_cond).collect();
+        self.predict_cond(&cond, n_samples, seed)
+    }
+
+    /// The target kind this model was trained for.
+    pub fn target(&self) -> Target {
+        self.config.target
+    }
+
+    /// A typed error when the model's target kind is not `kind`.
+    pub fn expect_target(&self, kind: Target) -> Result<()> {
+        if self.config.target == kind {
+            return Ok(());
+        }
+        let (want, got) = match self.config.target {
+            Target::Position => ("positions (N, 3)", "poses"),
+            Target::Pose => ("poses (N, 4, 4) or (N, 7)", "positions"),
+        };
+        Err(Error::invalid("targets", format!("this model was trained on {want}; got {got}")))
+    }
+
+    /// Samples for conditioning vectors `cond` (N × cond_dim, positions unscaled).
+    pub(crate) fn predict_cond(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        let cd = self.config.target.cond_dim();
+        let n = crate::kinematics::check_batch("x", x, cd)?;
         if n_samples == 0 {
             return Err(Error::invalid("n_samples", "must be >= 1"));
         }
@@ -154,7 +204,7 @@ impl IkModel {
             for (k, row) in block.chunks_exact_mut(din).enumerate() {
                 let (i, s) = (c * chunk + k / n_samples, k % n_samples);
                 let mut r = stream(seed ^ tag::PREDICT, i as u64, s as u64);
-                self.fill_input(&x[3 * i..3 * i + 3], s, &mut r, row);
+                self.fill_input(&x[cd * i..cd * (i + 1)], s, &mut r, row);
             }
         });
         let mut raw = vec![0.0 as Float; rows * dout];

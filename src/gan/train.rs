@@ -4,9 +4,10 @@
 //! per-row independent.
 
 use super::batch::{Batch, Fake, Work};
+use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::losses;
-use super::model::{encode_q, fill_row, History, IkModel};
+use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::nn::{bce_with_logits_label, Cache, Float};
@@ -38,17 +39,27 @@ fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
     p
 }
 
-/// Raw-generator position errors (m) on `x` (N×3), one sample per target with fixed noise.
+/// Raw-generator position errors (m) on `x` (N × cond_dim: positions, or pose conditioning
+/// vectors for a pose model), one sample per target with fixed noise.
 pub fn raw_errors(model: &IkModel, x: &[f64], seed: u64) -> Result<Vec<f64>> {
     let d = model.dof();
-    let q = model.predict(x, 1, seed ^ tag::TRAIN_VALIDATION)?;
+    let q = model.predict_cond(x, 1, seed ^ tag::TRAIN_VALIDATION)?;
     Ok(q.chunks_exact(d)
-        .zip(x.chunks_exact(3))
+        .zip(x.chunks_exact(model.config.target.cond_dim()))
         .map(|(qi, xi)| {
             let p = model.robot.position(qi);
             ((p[0] - xi[0]).powi(2) + (p[1] - xi[1]).powi(2) + (p[2] - xi[2]).powi(2)).sqrt()
         })
         .collect())
+}
+
+/// The conditioning vectors of a dataset's samples (N × cond_dim): its positions, or for a
+/// pose model the FK pose of each q (position, first two rotation columns).
+fn conditioning(robot: &Robot, data: &Dataset, target: Target) -> Vec<f64> {
+    match target {
+        Target::Position => data.x.clone(),
+        Target::Pose => data.q.chunks_exact(data.dof).flat_map(|q| pose_cond(&robot.fk(q))).collect(),
+    }
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -105,12 +116,14 @@ pub fn train_from(
     let (train, val) = split_for_training(data, &cfg)?;
     let d = robot.dof();
     let g = cfg.rows_per_sample();
-    let (nin_g, nin_d) = (3 + cfg.codes + cfg.noise_dim, 3 + 2 * d);
+    let cdim = cfg.target.cond_dim();
+    let (nin_g, nin_d) = (cdim + cfg.codes + cfg.noise_dim, cdim + 2 * d);
+    let (cond, val_cond) = (conditioning(&robot, &train, cfg.target), conditioning(&robot, &val, cfg.target));
     let n = train.len();
     let bs = cfg.batch_size.min(n);
     let scale = 1.0 / robot.reach();
     let n_val = cfg.val_samples.min(val.len());
-    let val_x = if n_val > 0 { val.x[..3 * n_val].to_vec() } else { train.x[..3 * bs.min(n)].to_vec() };
+    let val_x = if n_val > 0 { val_cond[..cdim * n_val].to_vec() } else { cond[..cdim * bs.min(n)].to_vec() };
     let start = Instant::now();
     let t0 = model.history.time.last().copied().unwrap_or(0.0);
     let mut w = Work {
@@ -138,6 +151,8 @@ pub fn train_from(
                 cfg: &cfg,
                 robot: &robot,
                 train: &train,
+                cond: &cond,
+                cdim,
                 idx,
                 step,
                 scale,
@@ -185,10 +200,8 @@ pub fn train_from(
 fn fill_real(b: &Batch, w: &mut Work) {
     for r in 0..b.m() {
         let row = &mut w.din_real[r * b.nin_d..(r + 1) * b.nin_d];
-        for (v, xi) in row[..3].iter_mut().zip(b.x(r)) {
-            *v = (xi * b.scale) as Float;
-        }
-        encode_q(b.q(r), &mut row[3..]);
+        write_cond(row, b.cond(r), b.scale);
+        encode_q(b.q(r), &mut row[b.cdim..]);
     }
 }
 
@@ -198,7 +211,7 @@ fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) {
         let noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
         for c in 0..b.g {
             let row = &mut gin[(r * b.g + c) * b.nin_g..(r * b.g + c + 1) * b.nin_g];
-            fill_row(row, b.x(r), b.scale, b.cfg.codes, c, &mut noise.clone());
+            fill_row(row, b.cond(r), b.scale, b.cfg.codes, c, &mut noise.clone());
         }
     }
 }
@@ -292,10 +305,10 @@ fn discriminator_steps(
             let gr = r * b.g + (b.step as usize + r + k) % b.g;
             let (real, fk) =
                 (&w.din_real[r * nin_d..(r + 1) * nin_d], &mut w.din_fake[r * nin_d..(r + 1) * nin_d]);
-            fk[..3].copy_from_slice(&real[..3]);
+            fk[..b.cdim].copy_from_slice(&real[..b.cdim]);
             match (refined, cfg.d_sees_refined) {
-                (Some(rf), true) if gr < rf.len() => encode_q(&rf[gr].q, &mut fk[3..]),
-                _ => fk[3..].copy_from_slice(&fake_unit[gr * nout..(gr + 1) * nout]),
+                (Some(rf), true) if gr < rf.len() => encode_q(&rf[gr].q, &mut fk[b.cdim..]),
+                _ => fk[b.cdim..].copy_from_slice(&fake_unit[gr * nout..(gr + 1) * nout]),
             }
         }
         w.dg.zero();

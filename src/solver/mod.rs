@@ -46,6 +46,27 @@ pub struct SolveConfig {
     pub explore: usize,
     /// Standard deviation (rad) of the exploration seeds.
     pub explore_spread: f64,
+    /// Pose targets: largest orientation error (rad) of a valid solution.
+    pub tol_rot: f64,
+    /// Pose targets: metres per radian weighting the orientation residual of the polish.
+    pub length_scale: f64,
+    /// Pose targets: Levenberg–Marquardt iterations per seed.
+    pub pose_iters: usize,
+    /// Pose targets: where the polish starts — generator samples (the product), or, for the
+    /// ablation without the generator, uniform draws in the joint box or the zero pose.
+    pub seeds: Seeds,
+}
+
+crate::error::named_enum! {
+    /// Seeds of the pose polish.
+    pub enum Seeds("seeds") {
+        /// Generator samples (one per code, cycling).
+        Generator = "generator",
+        /// Uniform in the joint box (the ablation without the generator).
+        Uniform = "uniform",
+        /// The zero pose (clamped into the limits), then uniform draws.
+        Zero = "zero",
+    }
 }
 
 impl Default for SolveConfig {
@@ -60,6 +81,10 @@ impl Default for SolveConfig {
             refine_config: None,
             explore: 8,
             explore_spread: 0.5,
+            tol_rot: 1e-6,
+            length_scale: 0.2,
+            pose_iters: 60,
+            seeds: Seeds::Generator,
         }
     }
 }
@@ -74,6 +99,8 @@ pub struct Solutions {
     pub q: Vec<f64>,
     /// N×k position errors (m), NaN for absent rows.
     pub error: Vec<f64>,
+    /// N×k orientation errors (rad) for pose targets; NaN for position targets and absent rows.
+    pub rot_error: Vec<f64>,
     /// N×k: whether the row collides (false for absent rows).
     pub collision: Vec<bool>,
     /// N×k: error ≤ tol and collision-free.
@@ -87,9 +114,11 @@ pub struct Solutions {
 /// Wide-swarm restarts tried when no generator sample refined to a valid solution.
 const FALLBACK_TRIES: usize = 4;
 
-struct Cand {
+pub(crate) struct Cand {
     q: Vec<f64>,
     error: f64,
+    /// Orientation error (rad), NaN for position targets.
+    rot: f64,
     collision: bool,
 }
 
@@ -114,8 +143,26 @@ impl SolveConfig {
         Ok(())
     }
 
+    /// The pose options: tolerances and length scale finite and > 0, iterations >= 1.
+    fn validate_pose(&self) -> Result<()> {
+        let ok = self.tol_rot.is_finite()
+            && self.tol_rot > 0.0
+            && self.length_scale.is_finite()
+            && self.length_scale > 0.0;
+        if !ok || self.pose_iters == 0 {
+            return Err(Error::invalid(
+                "solve",
+                format!(
+                    "tol_rot {} and length_scale {} must be finite and > 0, pose_iters {} >= 1",
+                    self.tol_rot, self.length_scale, self.pose_iters
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Generator samples tried per target.
-    fn samples(&self) -> usize {
+    pub(crate) fn samples(&self) -> usize {
         if self.candidates == 0 {
             (4 * self.n_solutions).max(4)
         } else {
@@ -132,6 +179,7 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
         return Err(Error::shape("x", "(N, 3) with N >= 1", "(0, 3)"));
     }
     cfg.validate()?;
+    model.expect_target(crate::gan::Target::Position)?;
     let search = Search::new(model, cfg)?;
     let per_target: Vec<(Vec<Cand>, usize)> = (0..n)
         .into_par_iter()
@@ -144,7 +192,7 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
 }
 
 /// The per-target candidates into the N×k arrays of [`Solutions`].
-fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &SolveConfig) -> Solutions {
+pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &SolveConfig) -> Solutions {
     let (n, k) = (per_target.len(), cfg.n_solutions);
     let mut out = Solutions {
         n,
@@ -152,6 +200,7 @@ fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &SolveConfig) -> 
         dof: d,
         q: vec![f64::NAN; n * k * d],
         error: vec![f64::NAN; n * k],
+        rot_error: vec![f64::NAN; n * k],
         collision: vec![false; n * k],
         valid: vec![false; n * k],
         reachable: vec![false; n],
@@ -163,8 +212,9 @@ fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &SolveConfig) -> 
             let r = i * k + s;
             out.q[r * d..(r + 1) * d].copy_from_slice(&c.q);
             out.error[r] = c.error;
+            out.rot_error[r] = c.rot;
             out.collision[r] = c.collision;
-            out.valid[r] = c.error <= cfg.tol && !c.collision;
+            out.valid[r] = c.error <= cfg.tol && !(c.rot > cfg.tol_rot) && !c.collision;
             out.reachable[i] |= out.valid[r];
         }
     }
@@ -259,13 +309,14 @@ impl<'a> Search<'a> {
             let c = match cfg.refine {
                 Refine::None => Cand {
                     error: (robot.position(&q) - target).norm(),
+                    rot: f64::NAN,
                     collision: robot.in_collision(&q),
                     q: q.clone(),
                 },
                 Refine::Pso => {
                     let rf = self.refiner.refine(target, &q, (i * self.samples + s) as u64);
                     evals += rf.evaluations;
-                    Cand { q: rf.q, error: rf.error, collision: rf.clearance < 0.0 }
+                    Cand { q: rf.q, error: rf.error, rot: f64::NAN, collision: rf.clearance < 0.0 }
                 }
             };
             if cfg.refine == Refine::Pso && !self.valid(&c) {
@@ -304,7 +355,7 @@ impl<'a> Search<'a> {
             let rf = self.fallback.refine(target, &q, (i * FALLBACK_TRIES + s) as u64);
             evals += rf.evaluations;
             if rf.error <= self.cfg.tol && rf.clearance >= 0.0 {
-                cands.push(Cand { q: rf.q, error: rf.error, collision: false });
+                cands.push(Cand { q: rf.q, error: rf.error, rot: f64::NAN, collision: false });
                 break;
             }
         }
@@ -326,7 +377,7 @@ impl<'a> Search<'a> {
                     continue;
                 }
                 if cands.iter().all(|o| joint_distance(&o.q, &seed) >= cfg.distinct) {
-                    cands.push(Cand { q: seed, error, collision: false });
+                    cands.push(Cand { q: seed, error, rot: f64::NAN, collision: false });
                     if cands.len() >= cfg.n_solutions {
                         return;
                     }
@@ -335,6 +386,9 @@ impl<'a> Search<'a> {
         }
     }
 }
+
+mod pose;
+pub use pose::solve_poses;
 
 #[cfg(test)]
 mod tests;
