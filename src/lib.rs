@@ -2,7 +2,7 @@
 // The layers, lowest first. A module may use only modules of earlier layers; `|` separates
 // peers of one layer, which do not use each other. `tests/layers.rs` reads this line and
 // fails on any import against it (ARCHITECTURE.md explains each layer).
-// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
+// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> cli -> python
 
 // Layer 0: foundations.
 pub mod error;
@@ -27,6 +27,9 @@ pub mod solver;
 pub mod evaluate;
 pub mod trajectory;
 pub mod tune;
+// Layer 10: the command line (the binary and the Python console script share it).
+#[cfg(feature = "cli-core")]
+pub mod cli;
 
 pub use error::{Error, Result};
 pub use robot::{preset, Robot};

@@ -11,7 +11,10 @@ pub use checkpoint::{load, save, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, TrainConfig};
 pub use model::{decode_q, encode_q, History, IkModel};
 pub use state::TrainState;
-pub use train::{raw_errors, split_for_training, train, train_checkpointed, train_from, EpochReport};
+pub use train::{
+    raw_errors, split_for_training, train, train_checkpointed, train_from, train_resumable, Checkpointing,
+    EpochReport,
+};
 
 #[cfg(test)]
 pub(crate) mod testing;

@@ -399,7 +399,40 @@ fn batch_step(
     Ok((d_loss, g_loss, refined))
 }
 
-/// Trains with a checkpoint file (the CLI's `--resume` and the sweeps use this): resumes
+/// A training run's checkpoint file and what to do with it (see [`train_resumable`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Checkpointing<'a> {
+    /// The checkpoint file (written atomically).
+    pub path: &'a std::path::Path,
+    /// Write it every `every` epochs (0 = only at the end or when stopped).
+    pub every: usize,
+    /// Continue from the file, which must then exist.
+    pub resume: bool,
+}
+
+/// The checkpoint rule of every front end (the CLI's `train --resume` and Python's
+/// `train(checkpoint=, resume=)`): a run resumes if and only if `resume` is set. With
+/// `resume` the checkpoint must exist; without it an existing checkpoint is an error naming
+/// the file — it is never silently deleted nor silently resumed. Then as
+/// [`train_checkpointed`].
+pub fn train_resumable(
+    robot: &Robot,
+    data: &Dataset,
+    cfg: &TrainConfig,
+    ck: &Checkpointing<'_>,
+    progress: &mut dyn FnMut(&EpochReport) -> bool,
+) -> Result<(IkModel, TrainState)> {
+    match (ck.resume, ck.path.exists()) {
+        (true, false) => Err(Error::file(ck.path, "no checkpoint to resume from")),
+        (false, true) => Err(Error::file(
+            ck.path,
+            "a checkpoint already exists: resume from it (--resume, resume=True) or remove it",
+        )),
+        _ => train_checkpointed(robot, data, cfg, ck.path, ck.every, progress),
+    }
+}
+
+/// Trains with a checkpoint file (front ends call [`train_resumable`]): resumes
 /// from `checkpoint` when it exists — its config must equal `cfg` except for `epochs` —,
 /// writes it every `every` epochs (0 = only at the end) and whenever `progress` stops the
 /// run. Returns the model and state; `state.epoch < cfg.epochs` means it was stopped.

@@ -79,10 +79,13 @@ impl Bar {
 /// Trains a model on `dataset` for `robot`. The GIL is released while training; `progress`
 /// draws a bar on stderr; `callback(report: dict) -> bool | None` runs after each epoch
 /// (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt. With
-/// `checkpoint` (a path), training resumes from that file when it exists and writes it every
-/// `checkpoint_every` epochs (0 = at the end) and when stopped, atomically.
+/// `checkpoint` (a path), training writes that file every `checkpoint_every` epochs (0 = at
+/// the end) and when stopped, atomically; it resumes from it if and only if `resume=True`
+/// (the CLI's rule, `gan::train_resumable`): resuming needs the file, and an existing file
+/// without `resume` is a ModelFileError naming it.
 #[pyfunction]
-#[pyo3(signature = (robot, dataset, config=None, progress=true, callback=None, checkpoint=None, checkpoint_every=0))]
+#[pyo3(signature = (robot, dataset, config=None, progress=true, callback=None, checkpoint=None, checkpoint_every=0, resume=false))]
+#[allow(clippy::too_many_arguments)] // the Python signature
 pub fn train(
     py: Python<'_>,
     robot: &PyRobot,
@@ -92,6 +95,7 @@ pub fn train(
     callback: Option<Py<PyAny>>,
     checkpoint: Option<PathBuf>,
     checkpoint_every: usize,
+    resume: bool,
 ) -> PyResult<PyIkModel> {
     let cfg = config.map(|c| c.inner.clone()).unwrap_or_default();
     let (r, d) = (&robot.inner, &dataset.inner);
@@ -131,7 +135,10 @@ pub fn train(
             })
         };
         match &checkpoint {
-            Some(p) => gan::train_checkpointed(r, d, &cfg, p, checkpoint_every, &mut report).map(|(m, _)| m),
+            Some(path) => {
+                let plan = gan::Checkpointing { path, every: checkpoint_every, resume };
+                gan::train_resumable(r, d, &cfg, &plan, &mut report).map(|(m, _)| m)
+            }
             None => gan::train(r, d, &cfg, &mut report),
         }
     });

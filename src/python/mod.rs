@@ -1,5 +1,6 @@
 //! PyO3 bindings (feature `python`): convert, call the core, convert. No logic lives here.
 
+mod cli;
 mod config;
 mod conv;
 mod dataset;
@@ -41,5 +42,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::centroid_gap, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::collision_rate, m)?)?;
+    cli::register(m)?;
     Ok(())
 }
