@@ -1,9 +1,6 @@
-"""Command line of the Python package: ``python -m ganpso_rs <command>``.
-
-Commands:
-  demo        forward/inverse kinematics and collision checks of paper-arm, as a table
-  reproduce   the paper's experiments (GAN vs GAN-PSO 50/100, 3 600 / 7 200 samples):
-              results.md, results.json and figures into --out; prints the table
+"""``python -m ganpso_rs <command>``: the same command line as ``ganpso`` (``ganpso_rs.cli``):
+dataset, train, eval, solve, trajectory, tune, reproduce, sweep; plus ``demo`` (forward/inverse
+kinematics and collision checks of paper-arm, as a table).
 """
 
 import argparse
@@ -50,33 +47,14 @@ def demo(args) -> int:
     return 0
 
 
-def reproduce(args) -> int:
-    from .reproduce import run
-
-    kind = "tiny" if args.tiny else ("quick" if args.quick else "full")
-    res = run(args.out, kind=kind, seed=args.seed, progress=not args.no_progress)
-    print(res["table"])
-    print(f"\n{res['schedule']} run: {res['wall_time_s']:.1f} s; results in {args.out}/results.md")
-    return 0
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ganpso_rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="cmd", required=True)
-    d = sub.add_parser("demo", help="kinematics and collision table of paper-arm")
-    d.add_argument("--n", type=int, default=200_000)
-    d.add_argument("--seed", type=int, default=0)
-    d.set_defaults(fn=demo)
-    r = sub.add_parser("reproduce", help="the paper's experiments, tables and figures")
-    r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--quick", action="store_true", help="short schedule (about 3 minutes on 2 cores)")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
-    r.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)  # a few seconds, for tests
-    r.set_defaults(fn=reproduce)
-    args = p.parse_args(argv)
-    return args.fn(args)
+def demo_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="ganpso demo", description="kinematics and collision table of paper-arm")
+    p.add_argument("--n", type=int, default=200_000)
+    p.add_argument("--seed", type=int, default=0)
+    return demo(p.parse_args(argv))
 
 
 if __name__ == "__main__":
+    from .cli import main
+
     sys.exit(main())

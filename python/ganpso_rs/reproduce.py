@@ -248,6 +248,8 @@ def run(out: str, kind: str = "full", seed: int = 0, progress: bool = True, figu
     figures into ``out``. Returns the results dict (also written as JSON)."""
     import ganpso_rs as gp
 
+    if figures:
+        require_matplotlib()  # before any training, not after it
     t_start = time.perf_counter()
     sch = schedule(kind)
     os.makedirs(out, exist_ok=True)
@@ -490,3 +492,38 @@ def _markdown(result, table, etable, eqtable, figs) -> str:
             lines.append(f"- `{v}`")
     lines += ["", f"Total wall time: {result['wall_time_s']:.1f} s.", ""]
     return "\n".join(lines)
+
+
+def require_matplotlib() -> None:
+    """Fails fast (before any training) when the figures cannot be drawn."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as e:
+        raise ImportError(
+            "reproduce draws figures with matplotlib, which is not installed: "
+            "pip install 'ganpso_rs[plots]'  (or pip install matplotlib)"
+        ) from e
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """``ganpso reproduce --out DIR [--quick] [--seed S] [--no-progress]``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="ganpso reproduce", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--quick", action="store_true", help="short schedule (about 3 minutes on 2 cores)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    p.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)  # a few seconds, for tests
+    a = p.parse_args(argv)
+    try:
+        require_matplotlib()
+    except ImportError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    kind = "tiny" if a.tiny else ("quick" if a.quick else "full")
+    res = run(a.out, kind=kind, seed=a.seed, progress=not a.no_progress)
+    print(res["table"])
+    print(f"\n{res['schedule']} run: {res['wall_time_s']:.1f} s; results in {a.out}/results.md")
+    return 0

@@ -19,6 +19,11 @@ import os
 from typing import Any, Iterable, Optional, Union
 
 from . import analysis
+from ._core import run_config_defaults
+
+#: The run-config schema's defaults (robot, dataset, eval), from the Rust core (one schema for
+#: the CLI and the sweeps).
+_RUN = run_config_defaults()
 
 __all__ = ["sweep", "trial_name"]
 
@@ -110,14 +115,15 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     _remove_dead_temp_files(trial_dir)
     ck = os.path.join(trial_dir, "checkpoint.safetensors")
     resumed_from = 0
-    if os.path.exists(ck):  # an earlier attempt died mid-training
+    if os.path.exists(ck):  # an earlier attempt died mid-training: resume from it
         try:
             resumed_from = len(gp.IkModel.load(ck).history["val_error"])
         except gp.GanpsoError:
             resumed_from = 0  # train() reports an unusable checkpoint itself
     t0 = time.perf_counter()
     try:
-        model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every)
+        model = gp.train(robot, data, tc, progress=False, checkpoint=ck, checkpoint_every=checkpoint_every,
+                         resume=os.path.exists(ck))
         wall = time.perf_counter() - t0
         model.save(os.path.join(trial_dir, "model.safetensors"))
         ev = analysis.evaluate(model, test.x, n_solutions=8, n_latency=20)
@@ -145,8 +151,9 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
 
 
 def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: str = "local",
-          robot: str = "paper-arm", n_data: int = 7200, data_seed: int = 0, n_test: int = 1000,
-          test_seed: int = 999, checkpoint_every: int = 50, address: Optional[str] = None,
+          robot: str = _RUN["robot"], n_data: int = _RUN["dataset"]["n"],
+          data_seed: int = _RUN["dataset"]["seed"], n_test: int = _RUN["eval"]["n"],
+          test_seed: int = _RUN["eval"]["seed"], checkpoint_every: int = 50, address: Optional[str] = None,
           cpus_per_trial: int = 1, max_retries: int = 3, progress: bool = True) -> list[dict[str, Any]]:
     """Runs every configuration (dicts of TrainConfig keywords, optionally with a "name" and an
     "n_data" overriding the sweep's, or TrainConfig objects) and returns one row per trial (also written to
@@ -312,3 +319,37 @@ def tune(robot, dataset, config=None, particles: int = 8, iterations: int = 4, e
 
         return tune_on_ray(robot, dataset, config, **common, **ray_options)
     raise gp.InvalidValueError(f'backend: unknown backend {backend!r}; valid: "local", "ray"')
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """``ganpso sweep CONFIGS.json|toml --out DIR [--backend local|ray]``: a JSON list of
+    sweep configs, or a TOML run config (robot, [dataset], [eval], a base [train]) with
+    ``[[trial]]`` tables. Prints the summary table; exit status 1 if a trial did not finish."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="ganpso sweep", description=main.__doc__)
+    p.add_argument("configs", help="a .json list of configs or a .toml run config with [[trial]] tables")
+    p.add_argument("--out", required=True, help="output directory (shared by all hosts on Ray)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray address (backend ray)")
+    p.add_argument("--cpus-per-trial", type=int, default=1)
+    p.add_argument("--checkpoint-every", type=int, default=50)
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    kw: dict[str, Any] = {}
+    if a.configs.endswith(".toml"):
+        from ._core import load_sweep_file
+
+        f = load_sweep_file(a.configs)
+        run, configs = f["run"], f["trials"]
+        kw = dict(robot=run["robot"], n_data=run["dataset"]["n"], data_seed=run["dataset"]["seed"],
+                  n_test=run["eval"]["n"], test_seed=run["eval"]["seed"])
+    else:
+        with open(a.configs) as fh:
+            configs = json.load(fh)
+        if not isinstance(configs, list):
+            raise SystemExit(f"error: {a.configs}: expected a JSON list of config objects")
+    rows = sweep(configs, a.out, backend=a.backend, address=a.address, cpus_per_trial=a.cpus_per_trial,
+                 checkpoint_every=a.checkpoint_every, progress=not a.no_progress, **kw)
+    print(summary_table(rows))
+    return 0 if all(r.get("status") == "done" for r in rows) else 1
