@@ -216,3 +216,81 @@ fn readme_cli_example_runs() {
     }
     assert!(ran >= 5, "ran {ran} commands");
 }
+
+/// One checkpoint rule (`gan::train_resumable`): resume iff `--resume`; an existing checkpoint
+/// without it is an error naming the file, and `--resume` without one is an error too.
+#[test]
+fn a_checkpoint_is_resumed_only_when_asked_and_never_deleted() {
+    let d = dir("rule");
+    let cfg = write_config(&d, SMALL);
+    let out = d.join("m.safetensors");
+    let s = out.to_string_lossy().into_owned();
+    let resume = run(&["--quiet", "train", "--config", &cfg, "--out", &s, "--resume"]);
+    assert_eq!(resume.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&resume.stderr).contains("no checkpoint"));
+    assert!(run(&["--quiet", "train", "--config", &cfg, "--out", &s, "--epochs", "2"]).status.success());
+    let ckpt = d.join("m.safetensors.ckpt");
+    let before = std::fs::read(&ckpt).unwrap();
+    let again = run(&["--quiet", "train", "--config", &cfg, "--out", &s]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(err.contains("m.safetensors.ckpt") && err.contains("--resume"), "{err}");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), before, "the checkpoint is left as it was");
+}
+
+#[test]
+fn every_command_is_listed_and_python_ones_say_what_to_install() {
+    let help = run(&["--help"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    for c in ["dataset", "train", "eval", "solve", "trajectory", "tune", "reproduce", "sweep"] {
+        assert!(text.contains(&format!("  {c} ")), "{c}: {text}");
+    }
+    for c in ["reproduce", "sweep"] {
+        let out = run(&[c, "--out", "x"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(err.contains("pip install .") && err.contains(&format!("ganpso {c}")), "{err}");
+    }
+}
+
+#[test]
+fn trajectory_and_tune_print_json() {
+    let d = dir("traj");
+    let cfg = write_config(&d, SMALL);
+    let model = d.join("m.safetensors");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    assert!(run(&["--quiet", "train", "--config", &cfg, "--out", &s(&model)]).status.success());
+    let v = json(&run(&[
+        "--json",
+        "trajectory",
+        "--model",
+        &s(&model),
+        "--from",
+        "0.08,-0.03,0.08",
+        "--to",
+        "0.08,0.03,0.08",
+        "--steps",
+        "10",
+    ]));
+    assert_eq!(v["q"].as_array().unwrap().len(), 10);
+    assert_eq!(v["qdot"][0].as_array().unwrap().len(), 3);
+    assert!(v["switches"].is_array());
+    let wp = d.join("wp.txt");
+    std::fs::write(&wp, "# x y z\n0.08 -0.02 0.08\n0.08, 0.0, 0.08\n0.08 0.02 0.08\n").unwrap();
+    let v = json(&run(&["--json", "trajectory", "--model", &s(&model), "--waypoints", &s(&wp)]));
+    assert_eq!(v["q"].as_array().unwrap().len(), 3);
+    let v = json(&run(&[
+        "--json",
+        "--quiet",
+        "tune",
+        "--config",
+        &cfg,
+        "--particles",
+        "2",
+        "--iterations",
+        "1",
+        "--epochs",
+        "1",
+    ]));
+    assert!(v["best"]["lr"].as_f64().unwrap() > 0.0 && v["best"]["width"].as_u64().unwrap() >= 16);
+}

@@ -45,13 +45,17 @@ def test_interrupted_trial_resumes_from_its_checkpoint(tmp_path):
     part = gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1,
                     callback=lambda r: r["epoch"] < 2)
     assert len(part.history["val_error"]) == 2 and ck.exists()
-    resumed = gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1)
+    with pytest.raises(gp.ModelFileError, match="resume"):  # resumed only when asked to
+        gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1)
+    resumed = gp.train(robot, data, cfg, progress=False, checkpoint=ck, checkpoint_every=1, resume=True)
     full = gp.train(robot, data, cfg, progress=False)
     x = data.x[:50]
     assert (resumed.predict(x, 2) == full.predict(x, 2)).all()
     assert len(resumed.history["val_error"]) == 4
     with pytest.raises(gp.ModelFileError, match="different"):
-        gp.train(robot, data, cfg.replace(lr=0.01), progress=False, checkpoint=ck)
+        gp.train(robot, data, cfg.replace(lr=0.01), progress=False, checkpoint=ck, resume=True)
+    with pytest.raises(gp.ModelFileError, match="no checkpoint"):
+        gp.train(robot, data, cfg, progress=False, checkpoint=tmp_path / "none.safetensors", resume=True)
 
 
 def test_sweep_bad_input(tmp_path):
