@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 
+from .cli import main  # noqa: F401  (the command line; kept importable from here)
+
 
 def demo(args) -> int:
     import ganpso_rs as gp
@@ -55,6 +57,4 @@ def demo_main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from .cli import main
-
     sys.exit(main())

@@ -89,17 +89,21 @@ fn read(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })
 }
 
-/// A TOML error as a config error naming the key: the quoted field of an "unknown field"
-/// message, else the key on the line the error points at.
+/// A TOML error as a config error naming the key (`section.key`): the key on the line the
+/// error points at, under its `[section]`, else the quoted name of the message.
 fn toml_error(e: &toml::de::Error, text: &str, origin: &str) -> Error {
-    let quoted = e.message().split('`').nth(1).map(str::to_string);
     let on_line = || {
-        let start = e.span()?.start;
-        let line = text[..start].rsplit('\n').next().unwrap_or("").to_string() + &text[start..];
-        let key = line.lines().next()?.split('=').next()?.trim().trim_matches(['[', ']']).to_string();
-        (!key.is_empty()).then_some(key)
+        let start = e.span()?.start.min(text.len());
+        let line_start = text.get(..start)?.rfind('\n').map_or(0, |i| i + 1);
+        let line = text[line_start..].lines().next()?.trim();
+        let key = line.split('=').next()?.trim().trim_matches(['[', ']']).trim().to_string();
+        let section = text[..line_start].lines().rev().map(str::trim).find(|l| l.starts_with('['));
+        let section = section.filter(|_| !line.starts_with('['));
+        let prefix = section.map(|s| s.trim_matches(['[', ']']).trim().to_string() + ".");
+        (!key.is_empty()).then(|| prefix.unwrap_or_default() + &key)
     };
-    let key = quoted.or_else(on_line).unwrap_or_else(|| "?".into());
+    let quoted = || e.message().split('`').nth(1).map(str::to_string);
+    let key = on_line().or_else(quoted).unwrap_or_else(|| "?".into());
     Error::Config { key, reason: format!("{origin}: {e}") }
 }
 
@@ -147,9 +151,12 @@ mod tests {
         let e = RunConfig::from_toml_str("[train]\nepoch = 3\n", "x.toml").unwrap_err().to_string();
         assert!(e.contains("epoch") && e.contains("x.toml"), "{e}");
         let e = RunConfig::from_toml_str("[train]\nepochs = \"many\"\n", "x.toml").unwrap_err().to_string();
-        assert!(e.contains("\"epochs\"") && e.contains("x.toml"), "{e}");
-        let e = RunConfig::from_toml_str("[eval]\nn = -1\n", "y.toml").unwrap_err().to_string();
-        assert!(e.contains("\"n\"") && e.contains("y.toml"), "{e}");
+        assert!(e.contains("\"train.epochs\"") && e.contains("x.toml"), "{e}");
+        let e =
+            RunConfig::from_toml_str("robot = \"x\"\n[eval]\nn = -1\n", "y.toml").unwrap_err().to_string();
+        assert!(e.contains("\"eval.n\"") && e.contains("y.toml"), "{e}");
+        let e = RunConfig::from_toml_str("robots = 1\n", "z.toml").unwrap_err().to_string();
+        assert!(e.contains("\"robots\"") && e.contains("z.toml"), "{e}");
         assert_eq!(RunConfig::from_toml_str("", "z").unwrap(), RunConfig::default());
     }
 }

@@ -112,7 +112,7 @@ def test_a_bad_config_key_is_named_with_its_file(tmp_path):
     with pytest.raises(gp.ConfigError, match=r"epoch.*bad\.toml"):
         gp._core.load_run_config(str(bad))
     bad.write_text('[dataset]\nn = "many"\n')
-    with pytest.raises(gp.ConfigError, match=r"\"n\".*bad\.toml"):
+    with pytest.raises(gp.ConfigError, match=r"\"dataset\.n\".*bad\.toml"):
         gp._core.load_run_config(str(bad))
 
 
@@ -137,3 +137,18 @@ def test_one_schema_one_checkpoint_rule(tmp_path, model):
 def test_demo_is_still_a_command():
     out = run(module(), "demo", "--n", "1000")
     assert out.returncode == 0 and "paper-arm" in out.stdout
+
+
+def test_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
+    import signal
+
+    (tmp_path / "long.toml").write_text(SMALL.replace("epochs = 2", "epochs = 100000"))
+    p = subprocess.Popen([*console_script(), "--quiet", "--json", "train", "--config", str(tmp_path / "long.toml"),
+                          "--out", str(tmp_path / "m.safetensors"), "--checkpoint-every", "0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4)  # the interpreter and a few epochs
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert json.loads(out)["interrupted"] is True
+    assert (tmp_path / "m.safetensors.ckpt").exists() and not (tmp_path / "m.safetensors").exists()
