@@ -82,7 +82,7 @@ pub fn pose_from_quaternion(what: &str, v: &[f64]) -> Result<Frame> {
         return Err(Error::shape(what, "(7,) = x, y, z, qx, qy, qz, qw", format!("{} values", v.len())));
     }
     let n = (v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]).sqrt();
-    if !(n > 1e-12) || !n.is_finite() {
+    if n.is_nan() || n <= 1e-12 || !n.is_finite() {
         return Err(Error::invalid(what, "quaternion has zero norm"));
     }
     let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]));

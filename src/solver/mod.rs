@@ -214,7 +214,7 @@ pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &Solve
             out.error[r] = c.error;
             out.rot_error[r] = c.rot;
             out.collision[r] = c.collision;
-            out.valid[r] = c.error <= cfg.tol && !(c.rot > cfg.tol_rot) && !c.collision;
+            out.valid[r] = c.error <= cfg.tol && (c.rot.is_nan() || c.rot <= cfg.tol_rot) && !c.collision;
             out.reachable[i] |= out.valid[r];
         }
     }

@@ -81,7 +81,7 @@ fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
     let k = 8;
     let sol = solve_poses(m, &poses, &SolveConfig { n_solutions: k, ..Default::default() }).unwrap();
     let mut found = 0;
-    for i in 0..poses.len() {
+    for (i, pose) in poses.iter().enumerate() {
         assert!(sol.reachable[i], "pose {i} unsolved");
         for s in 0..k {
             let r = i * k + s;
@@ -90,7 +90,7 @@ fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
                 continue;
             }
             found += 1;
-            let (ep, er) = crate::kinematics::pose_error(&poses[i], &robot.fk(q));
+            let (ep, er) = crate::kinematics::pose_error(pose, &robot.fk(q));
             assert!(sol.valid[r] && ep <= 1e-6 && er <= 1e-6 && !robot.in_collision(q));
             assert!((ep - sol.error[r]).abs() < 1e-15 && (er - sol.rot_error[r]).abs() < 1e-15);
             assert!(robot.check_limits(q).is_ok());
