@@ -21,6 +21,29 @@ class Robot:
     @staticmethod
     def presets() -> list[str]: ...
     @staticmethod
+    def from_urdf(
+        path_or_xml: Union[str, PathLike[str]],
+        *,
+        base_link: Optional[str] = None,
+        tip_link: Optional[str] = None,
+        package_dirs: Union[None, str, PathLike[str], Sequence[Union[str, PathLike[str]]], dict[str, Union[str, PathLike[str]]]] = None,
+        allowed_pairs: Optional[Sequence[tuple[str, str]]] = None,
+        max_capsules: int = 3,
+        acm_samples: int = 10000,
+        acm_seed: int = 0,
+        ground: Optional[float] = 0.0,
+    ) -> "Robot":
+        """A robot from a URDF (path or XML text): the chain base_link → tip_link, collision
+        capsules fitted to each link's <collision> geometry."""
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def link_names(self) -> list[str]: ...
+    @property
+    def joint_types(self) -> list[str]: ...
+    @property
+    def description_hash(self) -> str: ...
+    @staticmethod
     def from_dh(
         dh: ArrayLike,
         convention: str = "standard",
@@ -134,6 +157,8 @@ class Solutions:
     @property
     def position_error(self) -> FloatArray: ...
     @property
+    def orientation_error(self) -> FloatArray: ...
+    @property
     def collision(self) -> BoolArray: ...
     @property
     def valid(self) -> BoolArray: ...
@@ -147,7 +172,11 @@ class Solutions:
 class IkModel:
     """A trained conditional generator with its robot, config and history."""
 
-    def predict(self, x: ArrayLike, n_samples: int = 1, seed: int = 0) -> FloatArray: ...
+    def predict(self, x: ArrayLike, n_samples: int = 1, seed: int = 0) -> FloatArray:
+        """Raw generator samples for targets: positions (N, 3) or, for a pose model, poses
+        (N, 4, 4) / position + quaternion (N, 7) with (qx, qy, qz, qw)."""
+    @property
+    def target(self) -> str: ...
     def solve(
         self,
         x: ArrayLike,

@@ -91,6 +91,62 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Positions {
     }
 }
 
+/// Targets: positions `(N, 3)`, homogeneous poses `(N, 4, 4)` or position + quaternion
+/// `(N, 7)` = (x, y, z, qx, qy, qz, qw) (scalar last, as scipy and ROS; normalised); a single
+/// target drops the batch axis. Rotations must be orthonormal within 1e-6; errors name the row.
+pub enum Targets {
+    Positions(Batch),
+    Poses { poses: Vec<Frame>, single: bool },
+}
+
+impl Targets {
+    /// (number of targets, single)
+    pub fn len_single(&self) -> (usize, bool) {
+        match self {
+            Targets::Positions(b) => (b.n, b.single),
+            Targets::Poses { poses, single } => (poses.len(), *single),
+        }
+    }
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Targets {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let a = obj.extract::<Array>()?;
+        let (n, width, single) = match a.shape.as_slice() {
+            [3] => return Ok(Targets::Positions(a.batch("x", 3)?)),
+            [_, 3] => return Ok(Targets::Positions(a.batch("x", 3)?)),
+            [4, 4] => (1, 16, true),
+            [n, 4, 4] => (*n, 16, false),
+            [7] => (1, 7, true),
+            [n, 7] => (*n, 7, false),
+            s => {
+                return Err(Error::shape(
+                    "targets",
+                    "(N, 3) positions, (N, 4, 4) poses or (N, 7) position + quaternion",
+                    shape_str(s),
+                )
+                .into())
+            }
+        };
+        let poses = a
+            .data
+            .chunks_exact(width)
+            .take(n)
+            .enumerate()
+            .map(|(i, row)| {
+                let what = format!("target row {i}");
+                if width == 16 {
+                    crate::kinematics::pose_from_matrix(&what, row)
+                } else {
+                    crate::kinematics::pose_from_quaternion(&what, row)
+                }
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Targets::Poses { poses, single })
+    }
+}
+
 /// One point or vector `(3,)`.
 pub struct Vec3(pub Vector3<f64>);
 

@@ -1,7 +1,7 @@
 //! `train`, `IkModel` and `Solutions` (mirrors `gan/` and `solver.rs`).
 
 use super::config::PyTrainConfig;
-use super::conv::{out_shape, to_array, Array, Positions};
+use super::conv::{to_array, Array, Targets};
 use super::dataset::PyDataset;
 use super::robot::PyRobot;
 use crate::gan::{self, EpochReport, IkModel};
@@ -168,6 +168,12 @@ impl PySolutions {
     fn position_error<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         to_array(py, self.inner.error.clone(), &self.shape(&[]))
     }
+    /// Orientation errors (N, k) in radians for pose targets (NaN for position targets and
+    /// absent rows).
+    #[getter]
+    fn orientation_error<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_array(py, self.inner.rot_error.clone(), &self.shape(&[]))
+    }
     /// Whether each row collides (N, k).
     #[getter]
     fn collision<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -215,14 +221,19 @@ impl PyIkModel {
     fn predict<'py>(
         &self,
         py: Python<'py>,
-        x: Positions,
+        x: Targets,
         n_samples: usize,
         seed: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let b = x.0;
         let m = &self.inner;
-        let out = py.detach(|| m.predict(&b.data, n_samples, seed))?;
-        to_array(py, out, &out_shape(&b, &[n_samples, m.dof()]))
+        let (n, single) = x.len_single();
+        let out = py.detach(|| match &x {
+            Targets::Positions(b) => m.predict(&b.data, n_samples, seed),
+            Targets::Poses { poses, .. } => m.predict_poses(poses, n_samples, seed),
+        })?;
+        let mut shape = if single { vec![] } else { vec![n] };
+        shape.extend([n_samples, m.dof()]);
+        to_array(py, out, &shape)
     }
 
     /// Distinct collision-free solutions: x (N, 3) → Solutions with q (N, k, dof).
@@ -234,7 +245,7 @@ impl PyIkModel {
     fn solve(
         &self,
         py: Python<'_>,
-        x: Positions,
+        x: Targets,
         n_solutions: usize,
         refine: &str,
         seed: u64,
@@ -244,7 +255,7 @@ impl PyIkModel {
         explore: usize,
     ) -> PyResult<PySolutions> {
         let refine: Refine = refine.parse()?;
-        let b = x.0;
+        let (_, single) = x.len_single();
         let cfg = SolveConfig {
             n_solutions,
             refine,
@@ -256,8 +267,11 @@ impl PyIkModel {
             ..SolveConfig::default()
         };
         let m = &self.inner;
-        let sol = py.detach(|| solve(m, &b.data, &cfg))?;
-        Ok(PySolutions { inner: sol, single: b.single })
+        let sol = py.detach(|| match &x {
+            Targets::Positions(b) => solve(m, &b.data, &cfg),
+            Targets::Poses { poses, .. } => crate::solver::solve_poses(m, poses, &cfg),
+        })?;
+        Ok(PySolutions { inner: sol, single })
     }
 
     /// A continuous, collision-free joint trajectory along a Cartesian path (T, 3): dict with
@@ -309,6 +323,11 @@ impl PyIkModel {
     #[getter]
     fn robot(&self) -> PyRobot {
         PyRobot { inner: self.inner.robot.clone() }
+    }
+    /// "position" or "pose": what the model's targets are.
+    #[getter]
+    fn target(&self) -> &'static str {
+        self.inner.target().name()
     }
     #[getter]
     fn config(&self) -> PyTrainConfig {

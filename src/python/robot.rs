@@ -64,6 +64,26 @@ impl PyRobot {
 }
 
 /// Joint limits `(n, 2)` of a DH table of `n` rows.
+/// `package_dirs` as a list of folders or a dict NAME → folder.
+fn package_dirs_of(obj: Option<&Bound<'_, PyAny>>) -> PyResult<crate::urdf::PackageDirs> {
+    use crate::urdf::PackageDirs;
+    let Some(obj) = obj else { return Ok(PackageDirs::None) };
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut map = Vec::new();
+        for (k, v) in d.iter() {
+            map.push((k.extract::<String>()?, v.extract::<std::path::PathBuf>()?));
+        }
+        return Ok(PackageDirs::Map(map));
+    }
+    if let Ok(p) = obj.extract::<std::path::PathBuf>() {
+        return Ok(PackageDirs::List(vec![p]));
+    }
+    let list: Vec<std::path::PathBuf> = obj.extract().map_err(|_| {
+        Error::invalid("package_dirs", "must be a folder, a list of folders or a dict NAME -> folder")
+    })?;
+    Ok(PackageDirs::List(list))
+}
+
 fn limits_of(l: Array, n: usize) -> crate::Result<Vec<[f64; 2]>> {
     let (v, m) = l.rows("joint_limits", 2)?;
     if m != n {
@@ -84,6 +104,64 @@ impl PyRobot {
     #[staticmethod]
     fn presets() -> Vec<&'static str> {
         k::PRESETS.to_vec()
+    }
+
+    /// A robot from a URDF file path or URDF XML text: the chain from `base_link` (default the
+    /// root) to `tip_link` (default the single leaf; an error lists the leaves otherwise),
+    /// joint names/types/limits from the file, collision capsules fitted to each link's
+    /// `<collision>` primitives and meshes (STL, OBJ). `package_dirs`: folders (list) or
+    /// NAME → folder (dict) for `package://NAME/...` URIs; the URDF's own folders are tried
+    /// too. `allowed_pairs`: link pairs never checked; `acm_samples`/`acm_seed`: the
+    /// never-in-collision pass over random configurations (0 = off).
+    #[staticmethod]
+    #[pyo3(signature = (path_or_xml, *, base_link=None, tip_link=None, package_dirs=None, allowed_pairs=None, max_capsules=3, acm_samples=10_000, acm_seed=0, ground=Some(0.0)))]
+    #[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
+    fn from_urdf(
+        py: Python<'_>,
+        path_or_xml: std::path::PathBuf,
+        base_link: Option<String>,
+        tip_link: Option<String>,
+        package_dirs: Option<&Bound<'_, PyAny>>,
+        allowed_pairs: Option<Vec<(String, String)>>,
+        max_capsules: usize,
+        acm_samples: usize,
+        acm_seed: u64,
+        ground: Option<f64>,
+    ) -> PyResult<Self> {
+        let package_dirs = package_dirs_of(package_dirs)?;
+        let opts = crate::urdf::UrdfOptions {
+            base_link,
+            tip_link,
+            package_dirs,
+            max_capsules,
+            acm_samples,
+            acm_seed,
+            allowed_pairs: allowed_pairs.unwrap_or_default(),
+            ground,
+        };
+        let src = path_or_xml.to_string_lossy().into_owned();
+        Ok(PyRobot { inner: py.detach(|| crate::robot::Robot::from_urdf(&src, &opts))? })
+    }
+
+    /// Joint names (the URDF's, or `joint1`… for DH tables).
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.inner.joint_names().to_vec()
+    }
+    /// Names of the frames `frames(q)` returns: the base link, then each joint's child link.
+    #[getter]
+    fn link_names(&self) -> Vec<String> {
+        self.inner.link_names().to_vec()
+    }
+    /// Joint types: "revolute", "continuous" or "prismatic".
+    #[getter]
+    fn joint_types(&self) -> Vec<String> {
+        self.inner.joint_types().iter().map(|t| format!("{t:?}").to_lowercase()).collect()
+    }
+    /// Hash of the kinematic + collision description (models and datasets are matched by it).
+    #[getter]
+    fn description_hash(&self) -> String {
+        self.inner.spec().description_hash()
     }
 
     /// A robot from a DH table `dh` (n, 4) with columns [theta_offset, d, a, alpha].
