@@ -294,3 +294,69 @@ fn trajectory_and_tune_print_json() {
     ]));
     assert!(v["best"]["lr"].as_f64().unwrap() > 0.0 && v["best"]["width"].as_u64().unwrap() >= 16);
 }
+
+const TWO_LINK_URDF: &str = r#"<robot name="two">
+  <link name="base"><collision><geometry><cylinder radius="0.03" length="0.05"/></geometry></collision></link>
+  <link name="upper"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.02" length="0.2"/></geometry></collision></link>
+  <link name="fore"><collision><origin xyz="0.075 0 0"/><geometry><box size="0.15 0.02 0.02"/></geometry></collision></link>
+  <link name="tip"/>
+  <joint name="yaw" type="revolute"><parent link="base"/><child link="upper"/><origin xyz="0 0 0.05"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3"/></joint>
+  <joint name="pitch" type="revolute"><parent link="upper"/><child link="fore"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2"/></joint>
+  <joint name="flange" type="fixed"><parent link="fore"/><child link="tip"/><origin xyz="0.15 0 0"/></joint>
+</robot>"#;
+
+#[test]
+fn urdf_robots_on_the_command_line() {
+    let d = dir("urdf");
+    let urdf = d.join("two.urdf");
+    std::fs::write(&urdf, TWO_LINK_URDF).unwrap();
+    let u = urdf.to_str().unwrap();
+    let info = json(&run(&["robot", "info", u, "--json"]));
+    assert_eq!(info["dof"], 2);
+    assert_eq!(info["joints"][1]["name"], "pitch");
+    assert_eq!(info["links"], serde_json::json!(["base", "upper", "fore"]));
+    assert_eq!(info["bodies"].as_array().unwrap().len(), 3);
+    let preset = json(&run(&["robot", "info", "panda", "--json"]));
+    assert_eq!(preset["dof"], 7);
+    // dataset → train → solve on the URDF robot; the dataset is tied to it by its hash.
+    let data = d.join("data.npz");
+    let model = d.join("m.safetensors");
+    run(&["dataset", "--robot", u, "--n", "800", "--out", data.to_str().unwrap(), "--quiet"]);
+    run(&[
+        "train",
+        "--robot",
+        u,
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--quiet",
+    ]);
+    let r = ganpso_rs::robot::Robot::from_urdf(TWO_LINK_URDF, &Default::default()).unwrap();
+    let p = r.position(&[0.3, 0.5]);
+    let x = format!("{:?},{:?},{:?}", p[0], p[1], p[2]);
+    let sol = json(&run(&["solve", "--model", model.to_str().unwrap(), "--x", &x, "--json"]));
+    assert_eq!(sol[0]["reachable"], true, "{sol}");
+    // The dataset of one robot is refused for another, naming both.
+    let other = bin()
+        .args([
+            "train",
+            "--robot",
+            "paper-arm",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            d.join("x.safetensors").to_str().unwrap(),
+            "--epochs",
+            "1",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && err.contains("two") && err.contains("paper-arm"), "{err}");
+}

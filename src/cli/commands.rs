@@ -4,18 +4,48 @@ use super::{bar, checkpoint_path, print_json, Hooks, Output, RunConfig};
 use crate::dataset::Dataset;
 use crate::evaluate::evaluate_with;
 use crate::gan::{self, Checkpointing};
-use crate::robot::{preset, Robot};
+use crate::robot::Robot;
 use crate::solver::{solve as solve_targets, Refine, SolveConfig};
 use crate::{Error, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 
+/// Which robot: a preset name or a `.urdf` file (overrides the config's `robot`).
+#[derive(Args, Clone, Default)]
+pub(crate) struct RobotArgs {
+    /// A preset (paper-arm, puma560, ur5, panda) or a .urdf file.
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// URDF: the last link of the chain (needed when the tree has several leaves).
+    #[arg(long)]
+    pub tip_link: Option<String>,
+    /// URDF: the first link of the chain (default: the root).
+    #[arg(long)]
+    pub base_link: Option<String>,
+    /// URDF: a folder holding `package://NAME/...` packages (repeatable).
+    #[arg(long = "package-dir")]
+    pub package_dirs: Vec<PathBuf>,
+}
+
+impl RobotArgs {
+    /// The config with these flags applied, and its robot loaded.
+    pub fn robot(&self, cfg: &mut RunConfig) -> Result<Robot> {
+        if let Some(r) = &self.robot {
+            cfg.robot = r.clone();
+        }
+        cfg.tip_link = self.tip_link.clone().or(cfg.tip_link.take());
+        cfg.base_link = self.base_link.clone().or(cfg.base_link.take());
+        cfg.package_dirs.extend(self.package_dirs.iter().cloned());
+        cfg.robot_source().load()
+    }
+}
+
 #[derive(Args)]
 pub(crate) struct DatasetArgs {
     #[arg(long)]
     config: Option<PathBuf>,
-    #[arg(long)]
-    robot: Option<String>,
+    #[command(flatten)]
+    robot: RobotArgs,
     #[arg(long)]
     n: Option<usize>,
     #[arg(long)]
@@ -36,6 +66,8 @@ pub(crate) struct TrainArgs {
     data: Option<PathBuf>,
     #[arg(long)]
     out: PathBuf,
+    #[command(flatten)]
+    robot: RobotArgs,
     #[arg(long)]
     epochs: Option<usize>,
     #[arg(long)]
@@ -83,9 +115,9 @@ pub(crate) struct SolveArgs {
 }
 
 pub(crate) fn dataset(out: Output, a: &DatasetArgs) -> Result<()> {
-    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
-    let name = a.robot.clone().unwrap_or(cfg.robot);
-    let robot = preset(&name)?;
+    let mut cfg = RunConfig::load_or_default(a.config.as_deref())?;
+    let robot = a.robot.robot(&mut cfg)?;
+    let name = robot.name().to_string();
     let n = a.n.unwrap_or(cfg.dataset.n);
     let seed = a.seed.unwrap_or(cfg.dataset.seed);
     let t = std::time::Instant::now();
@@ -121,7 +153,7 @@ pub(crate) fn train(out: Output, a: &TrainArgs, hooks: &Hooks) -> Result<bool> {
     cfg.train.epochs = a.epochs.unwrap_or(cfg.train.epochs);
     cfg.train.seed = a.seed.unwrap_or(cfg.train.seed);
     cfg.train.validate()?;
-    let robot = preset(&cfg.robot)?;
+    let robot = a.robot.robot(&mut cfg)?;
     let ds = training_data(a.data.as_deref(), &robot, &cfg)?;
     let ckpt = checkpoint_path(&a.out);
     let total = cfg.train.epochs;

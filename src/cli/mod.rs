@@ -4,6 +4,7 @@
 
 mod commands;
 mod motion;
+mod robot_info;
 pub mod run_config;
 
 pub use run_config::{DatasetSection, EvalSection, RunConfig, SweepFile};
@@ -69,6 +70,9 @@ enum Cmd {
     Trajectory(motion::TrajectoryArgs),
     /// Tune learning rate and hidden width with a swarm (the paper's Algorithm 2).
     Tune(motion::TuneArgs),
+    /// Describe a robot (preset or URDF): joints, limits, links, capsules, allowed pairs.
+    #[command(subcommand)]
+    Robot(robot_info::RobotCmd),
     /// The paper's experiments, tables and figures (Python package; see --help).
     #[command(disable_help_flag = true)]
     Reproduce(Delegated),
@@ -102,6 +106,7 @@ pub fn run(argv: Vec<String>, hooks: &Hooks) -> Result<Outcome> {
         Cmd::Solve(a) => done(commands::solve(out, &a)),
         Cmd::Trajectory(a) => done(motion::trajectory(out, &a)),
         Cmd::Tune(a) => done(motion::tune(out, &a)),
+        Cmd::Robot(c) => done(robot_info::run(out, &c)),
         Cmd::Reproduce(d) => Ok(delegated("reproduce", out, d)),
         Cmd::Sweep(d) => Ok(delegated("sweep", out, d)),
     }

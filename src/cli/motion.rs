@@ -4,7 +4,6 @@ use super::commands::{parse_target, training_data};
 use super::{bar, print_json, Output, RunConfig};
 use crate::gan;
 use crate::pso::PsoConfig;
-use crate::robot::preset;
 use crate::trajectory::{trajectory as follow, TrajectoryConfig};
 use crate::tune::{tune as tune_swarm, TuneConfig};
 use crate::{Error, Result};
@@ -45,6 +44,8 @@ pub(crate) struct TuneArgs {
     /// Dataset file; default: generate from the config's [dataset] section.
     #[arg(long)]
     data: Option<PathBuf>,
+    #[command(flatten)]
+    robot: super::commands::RobotArgs,
     #[arg(long, default_value_t = 8)]
     particles: usize,
     #[arg(long, default_value_t = 4)]
@@ -128,8 +129,8 @@ fn rows_of3(v: &[f64]) -> Vec<Vec<f64>> {
 }
 
 pub(crate) fn tune(out: Output, a: &TuneArgs) -> Result<()> {
-    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
-    let robot = preset(&cfg.robot)?;
+    let mut cfg = RunConfig::load_or_default(a.config.as_deref())?;
+    let robot = a.robot.robot(&mut cfg)?;
     let data = training_data(a.data.as_deref(), &robot, &cfg)?;
     let tc = TuneConfig {
         pso: PsoConfig {

@@ -11,8 +11,15 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
-    /// Robot preset name.
+    /// Robot: a preset name or a `.urdf` file.
     pub robot: String,
+    /// URDF robots: first and last link of the chain, and folders for `package://` URIs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_link: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_link: Option<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub package_dirs: Vec<std::path::PathBuf>,
     pub dataset: DatasetSection,
     pub train: TrainConfig,
     pub eval: EvalSection,
@@ -40,6 +47,9 @@ impl Default for RunConfig {
     fn default() -> Self {
         RunConfig {
             robot: "paper-arm".into(),
+            base_link: None,
+            tip_link: None,
+            package_dirs: Vec::new(),
             dataset: DatasetSection::default(),
             train: TrainConfig::default(),
             eval: EvalSection::default(),
@@ -60,6 +70,16 @@ impl Default for EvalSection {
 }
 
 impl RunConfig {
+    /// The robot this config names (a preset or a URDF with its options).
+    pub fn robot_source(&self) -> crate::urdf::RobotSource {
+        crate::urdf::RobotSource {
+            robot: self.robot.clone(),
+            base_link: self.base_link.clone(),
+            tip_link: self.tip_link.clone(),
+            package_dirs: self.package_dirs.clone(),
+        }
+    }
+
     /// Parses and validates TOML text; `origin` (usually the file name) is named in errors,
     /// beside the offending key (`train.epochs`, `epoch`, ...).
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {

@@ -31,6 +31,9 @@ pub struct Dataset {
     pub x: Vec<f64>,
     pub seed: u64,
     pub collision_free: bool,
+    /// [`crate::robot::RobotSpec::description_hash`] of the robot (empty for files that predate it).
+    #[serde(default)]
+    pub robot_hash: String,
 }
 
 /// Mean and standard deviation per column.
@@ -47,6 +50,8 @@ struct Meta {
     dof: usize,
     seed: u64,
     collision_free: bool,
+    #[serde(default)]
+    robot_hash: String,
 }
 
 fn column_stats(data: &[f64], w: usize) -> Stats {
@@ -122,7 +127,8 @@ impl Dataset {
         }
         q.truncate(n * d);
         x.truncate(n * 3);
-        Ok(Dataset { robot: robot.name().to_string(), dof: d, q, x, seed, collision_free })
+        let robot_hash = robot.spec().description_hash();
+        Ok(Dataset { robot: robot.name().to_string(), dof: d, q, x, seed, collision_free, robot_hash })
     }
 
     /// Builds a dataset from arrays (checks shapes and finiteness).
@@ -133,7 +139,16 @@ impl Dataset {
         if n != nx {
             return Err(Error::shape("x", format!("({n}, 3) to match q"), format!("({nx}, 3)")));
         }
-        Ok(Dataset { robot: robot.name().to_string(), dof: d, q, x, seed: 0, collision_free: false })
+        let robot_hash = robot.spec().description_hash();
+        Ok(Dataset {
+            robot: robot.name().to_string(),
+            dof: d,
+            q,
+            x,
+            seed: 0,
+            collision_free: false,
+            robot_hash,
+        })
     }
 
     /// Checks the arrays of a dataset built elsewhere (e.g. deserialised): `q` N×dof and `x`
@@ -192,6 +207,18 @@ impl Dataset {
 
     /// Checks that this dataset belongs to `robot`.
     pub fn check_robot(&self, robot: &Robot) -> Result<()> {
+        let hash = robot.spec().description_hash();
+        if !self.robot_hash.is_empty() && self.robot_hash != hash {
+            return Err(Error::invalid(
+                "dataset",
+                format!(
+                    "dataset is for robot {:?} (description hash {}), not {:?} (hash {hash}): another chain or collision geometry",
+                    self.robot,
+                    self.robot_hash,
+                    robot.name()
+                ),
+            ));
+        }
         if self.robot != robot.name() || self.dof != robot.dof() {
             return Err(Error::invalid(
                 "dataset",
@@ -215,6 +242,7 @@ impl Dataset {
             dof: self.dof,
             seed: self.seed,
             collision_free: self.collision_free,
+            robot_hash: self.robot_hash.clone(),
         };
         let meta = serde_json::to_vec(&meta).expect("meta serialises");
         write_npz(
@@ -274,7 +302,8 @@ impl Dataset {
             q,
             x,
             seed: meta.as_ref().map(|m| m.seed).unwrap_or(0),
-            collision_free: meta.map(|m| m.collision_free).unwrap_or(false),
+            collision_free: meta.as_ref().is_some_and(|m| m.collision_free),
+            robot_hash: meta.map(|m| m.robot_hash).unwrap_or_default(),
         })
     }
 }

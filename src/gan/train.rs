@@ -406,7 +406,7 @@ pub fn train_checkpointed(
         let s = s.ok_or_else(|| Error::file(checkpoint, "not a checkpoint (no training state)"))?;
         let mut m = m;
         m.config.epochs = cfg.epochs; // the one field a resumed run may change
-        if m.config != *cfg || m.robot.name() != robot.name() {
+        if m.config != *cfg || m.robot.spec().description_hash() != robot.spec().description_hash() {
             return Err(Error::file(checkpoint, "checkpoint was written for a different robot or config"));
         }
         (m, s)

@@ -87,11 +87,15 @@ impl Robot {
 }
 
 impl RobotSpec {
-    /// A 64-bit FNV-1a hash of the kinematic and collision description (everything but the
-    /// name), hex: two robots with the same hash compute the same FK and collisions.
+    /// A 64-bit FNV-1a hash of the kinematic and self-collision description (everything but
+    /// the name and the environment), hex: robots with one hash compute the same FK and
+    /// self-collisions.
     pub fn description_hash(&self) -> String {
         let mut unnamed = self.clone();
         unnamed.name.clear();
+        // The environment (ground, obstacles) is not part of the robot.
+        unnamed.collision.obstacles.clear();
+        unnamed.collision.ground = None;
         let text = serde_json::to_string(&unnamed).unwrap_or_default();
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in text.bytes() {

@@ -179,3 +179,46 @@ pub fn robot_from_chain(chain: &UrdfChain, opts: &UrdfOptions) -> Result<Robot> 
     }
     Robot::with_collision(kin, model)
 }
+
+/// A robot named on a command line or in a run config: a preset name, or a `.urdf` file
+/// with the options of [`UrdfOptions`] that a command line can set.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RobotSource {
+    pub robot: String,
+    pub base_link: Option<String>,
+    pub tip_link: Option<String>,
+    pub package_dirs: Vec<std::path::PathBuf>,
+}
+
+impl RobotSource {
+    /// Whether `robot` names a URDF file (ends in `.urdf` or `.xml`, or is a path that exists).
+    pub fn is_urdf(&self) -> bool {
+        let p = Path::new(&self.robot);
+        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+        ext.eq_ignore_ascii_case("urdf") || ext.eq_ignore_ascii_case("xml") || p.is_file()
+    }
+
+    /// The robot: the preset, or the URDF read with these options.
+    pub fn load(&self) -> Result<Robot> {
+        if !self.is_urdf() {
+            if self.base_link.is_some() || self.tip_link.is_some() {
+                return Err(Error::invalid(
+                    "--tip-link/--base-link",
+                    format!("apply to URDF robots, not the preset {:?}", self.robot),
+                ));
+            }
+            return crate::robot::preset(&self.robot);
+        }
+        let opts = UrdfOptions {
+            base_link: self.base_link.clone(),
+            tip_link: self.tip_link.clone(),
+            package_dirs: if self.package_dirs.is_empty() {
+                PackageDirs::None
+            } else {
+                PackageDirs::List(self.package_dirs.clone())
+            },
+            ..Default::default()
+        };
+        Robot::from_urdf(&self.robot, &opts)
+    }
+}

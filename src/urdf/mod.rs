@@ -11,7 +11,7 @@ pub mod fit;
 pub mod mesh;
 pub mod parse;
 
-pub use build::{robot_from_chain, UrdfOptions};
+pub use build::{robot_from_chain, RobotSource, UrdfOptions};
 
 pub use fit::{
     chain_capsules, fit_capsules, fit_mesh_capsules, fit_report, geometry_capsules, FitCapsule, FitReport,
