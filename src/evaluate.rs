@@ -2,10 +2,11 @@
 //! with the metrics of the design (errors in mm in the report).
 
 use crate::gan::IkModel;
+use crate::kinematics::{pose_error, Frame};
 use crate::metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, position_errors, ErrorStats,
 };
-use crate::solver::{solve, Refine, SolveConfig};
+use crate::solver::{solve, solve_poses, Refine, Seeds, SolveConfig};
 use crate::Result;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -96,4 +97,154 @@ pub fn evaluate_with(model: &IkModel, x: &[f64], sc: &SolveConfig) -> Result<Eva
         unflagged_collisions: unflagged,
         solve_seconds,
     })
+}
+
+/// Raw-generator metrics of a pose model (the IKFlow/PAIK protocol).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseRaw {
+    pub median_mm: f64,
+    pub mean_mm: f64,
+    pub median_deg: f64,
+    pub mean_deg: f64,
+    /// Share of raw samples outside the joint limits (decoding clamps into the limits, so 0).
+    pub outside_limits: f64,
+    /// Share of raw samples in collision (self, ground or obstacles).
+    pub colliding: f64,
+}
+
+/// One seeding of the pose solver: success, diversity, time to the first solution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseSolve {
+    /// Share of targets with at least one valid (≤ tol m, ≤ tol_rot rad, in limits,
+    /// collision-free) solution.
+    pub success: f64,
+    /// Valid distinct solutions per target (of `n_solutions` asked).
+    pub mean_solutions: f64,
+    /// Time to the first solution of one target (µs): median and 99th percentile.
+    pub first_median_us: f64,
+    pub first_p99_us: f64,
+    /// Batch throughput, one solution per target, all threads (targets/s).
+    pub batch_per_s: f64,
+    /// Returned rows that collide, are outside the limits or miss the tolerance (must be 0).
+    pub unflagged_invalid: usize,
+}
+
+/// A pose model's evaluation: raw generator, the solver seeded by it, and the ablation
+/// seeded uniformly in the joint box (same polish, same budget).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseEvaluation {
+    pub targets: usize,
+    pub n_solutions: usize,
+    pub raw: PoseRaw,
+    pub generator: PoseSolve,
+    pub uniform: PoseSolve,
+}
+
+fn quantile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
+    let d = model.dof();
+    let q = model.predict_poses(poses, 1, seed)?;
+    let (mut ep, mut er) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
+    let (mut outside, mut colliding) = (0usize, 0usize);
+    for (qi, t) in q.chunks_exact(d).zip(poses) {
+        let (p, r) = pose_error(t, &model.robot.fk(qi));
+        ep.push(p * 1e3);
+        er.push(r.to_degrees());
+        outside += usize::from(model.robot.check_limits(qi).is_err());
+        colliding += usize::from(model.robot.in_collision(qi));
+    }
+    let n = poses.len() as f64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    Ok(PoseRaw {
+        mean_mm: mean(&ep),
+        mean_deg: mean(&er),
+        median_mm: quantile(&mut ep, 0.5),
+        median_deg: quantile(&mut er, 0.5),
+        outside_limits: outside as f64 / n,
+        colliding: colliding as f64 / n,
+    })
+}
+
+fn pose_solve(model: &IkModel, poses: &[Frame], sc: &SolveConfig, timed: usize) -> Result<PoseSolve> {
+    let sol = solve_poses(model, poses, sc)?;
+    let d = model.dof();
+    let unflagged = (0..sol.q.len() / d)
+        .filter(|&r| {
+            let q = &sol.q[r * d..(r + 1) * d];
+            if q[0].is_nan() || !sol.valid[r] {
+                return false;
+            }
+            let (p, o) = pose_error(&poses[r / sol.k], &model.robot.fk(q));
+            model.robot.in_collision(q)
+                || model.robot.check_limits(q).is_err()
+                || p > sc.tol
+                || o > sc.tol_rot
+        })
+        .count();
+    let one = SolveConfig { n_solutions: 1, explore: 0, ..sc.clone() };
+    let mut first: Vec<f64> = Vec::with_capacity(timed);
+    for t in poses.iter().take(timed) {
+        let start = Instant::now();
+        solve_poses(model, std::slice::from_ref(t), &one)?;
+        first.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    let start = Instant::now();
+    solve_poses(model, poses, &one)?;
+    let batch = poses.len() as f64 / start.elapsed().as_secs_f64();
+    let n = poses.len() as f64;
+    Ok(PoseSolve {
+        success: sol.reachable.iter().filter(|r| **r).count() as f64 / n,
+        mean_solutions: sol.valid.iter().filter(|v| **v).count() as f64 / n,
+        first_median_us: quantile(&mut first.clone(), 0.5),
+        first_p99_us: quantile(&mut first, 0.99),
+        batch_per_s: batch,
+        unflagged_invalid: unflagged,
+    })
+}
+
+/// Evaluates a pose model on `poses` with `sc` (its `seeds` is overridden: generator, then
+/// uniform); the first `timed` targets are also solved one by one for the latency figures.
+pub fn evaluate_poses(
+    model: &IkModel,
+    poses: &[Frame],
+    sc: &SolveConfig,
+    timed: usize,
+) -> Result<PoseEvaluation> {
+    if poses.is_empty() {
+        return Err(crate::Error::invalid("poses", "no targets to evaluate"));
+    }
+    let raw = pose_raw(model, poses, sc.seed)?;
+    let generator = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
+    let uniform = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
+    Ok(PoseEvaluation { targets: poses.len(), n_solutions: sc.n_solutions, raw, generator, uniform })
+}
+
+/// The evaluation of a position or a pose model (serialised as the inner one).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum AnyEvaluation {
+    Position(Evaluation),
+    Pose(PoseEvaluation),
+}
+
+/// Evaluates `model` on `n` held-out, collision-free, reachable targets drawn with `seed`
+/// (FK of random in-limit configurations: positions, or poses for a pose model) — what
+/// `ganpso eval` and `gp.evaluate` report. Pose models also time the first 200 targets one
+/// by one.
+pub fn evaluate_held_out(model: &IkModel, n: usize, seed: u64, sc: &SolveConfig) -> Result<AnyEvaluation> {
+    let data = crate::dataset::Dataset::generate(&model.robot, n, seed, true)?;
+    match model.target() {
+        crate::gan::Target::Position => Ok(AnyEvaluation::Position(evaluate_with(model, &data.x, sc)?)),
+        crate::gan::Target::Pose => {
+            let poses: Vec<Frame> = data.q.chunks_exact(data.dof).map(|q| model.robot.fk(q)).collect();
+            Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, 200.min(n))?))
+        }
+    }
 }

@@ -198,16 +198,26 @@ pub(crate) fn train(out: Output, a: &TrainArgs, hooks: &Hooks) -> Result<bool> {
 pub(crate) fn eval(out: Output, a: &EvalArgs) -> Result<()> {
     let cfg = RunConfig::load_or_default(a.config.as_deref())?;
     let (m, _) = gan::load(&a.model)?;
+    let sc = SolveConfig {
+        n_solutions: a.n_solutions.unwrap_or(cfg.eval.n_solutions),
+        explore: a.explore,
+        ..Default::default()
+    };
+    if m.target() == gan::Target::Pose && a.data.is_none() {
+        let ev = crate::evaluate::evaluate_held_out(
+            &m,
+            a.n.unwrap_or(cfg.eval.n),
+            a.seed.unwrap_or(cfg.eval.seed),
+            &sc,
+        )?;
+        print_json(&ev);
+        return Ok(());
+    }
     let x = match &a.data {
         Some(p) => Dataset::load(p)?.x,
         None => {
             Dataset::generate(&m.robot, a.n.unwrap_or(cfg.eval.n), a.seed.unwrap_or(cfg.eval.seed), true)?.x
         }
-    };
-    let sc = SolveConfig {
-        n_solutions: a.n_solutions.unwrap_or(cfg.eval.n_solutions),
-        explore: a.explore,
-        ..Default::default()
     };
     let spin = bar(out, None, "{spinner} evaluating {msg} {elapsed_precise}");
     spin.set_message(format!("{} targets", x.len() / 3));
