@@ -1,0 +1,94 @@
+"""Robots from URDF and full-pose targets through the Python API."""
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+import ganpso_rs as gp
+
+ERD = os.environ.get("ERD_ROOT")
+
+
+def test_urdf_from_text_names_and_errors(tmp_path):
+    xml = """<robot name="r"><link name="a"/><link name="b"/><link name="c1"/><link name="c2"/>
+      <joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>
+      <joint name="k1" type="fixed"><parent link="b"/><child link="c1"/><origin xyz="0.1 0 0"/></joint>
+      <joint name="k2" type="fixed"><parent link="b"/><child link="c2"/><origin xyz="0 0.1 0"/></joint></robot>"""
+    with pytest.raises(gp.ConfigError, match="tip_link"):
+        gp.Robot.from_urdf(xml)
+    r = gp.Robot.from_urdf(xml, tip_link="c1")
+    assert r.joint_types == ["continuous"] and r.dof == 1
+    np.testing.assert_allclose(r.position([np.pi / 2]), [0.0, 0.1, 0.0], atol=1e-12)
+    with pytest.raises(gp.GanpsoError, match="nope.urdf"):
+        gp.Robot.from_urdf(str(tmp_path / "nope.urdf"))
+    with pytest.raises(gp.GanpsoError):
+        gp.Robot.from_urdf("<robot name='x'><link name='a'>")
+
+
+@pytest.mark.skipif(ERD is None, reason="example-robot-data not installed (ERD_ROOT)")
+def test_panda_urdf_equals_preset_and_pickles():
+    urdf = pathlib.Path(ERD) / "robots/panda_description/urdf/panda.urdf"
+    u = gp.Robot.from_urdf(urdf, base_link="panda_link0", tip_link="panda_link8", package_dirs=[ERD])
+    p = gp.Robot.preset("panda")
+    q = np.random.default_rng(0).uniform(p.joint_limits[:, 0], p.joint_limits[:, 1], (200, 7))
+    np.testing.assert_allclose(u.fk(q), p.fk(q), atol=1e-12)
+    assert u.link_names[0] == "panda_link0" and len(u.bodies) >= 8
+    import pickle
+
+    back = pickle.loads(pickle.dumps(u))
+    assert back.description_hash == u.description_hash
+    np.testing.assert_array_equal(back.clearance(q), u.clearance(q))
+    same = gp.Robot.from_urdf(urdf, base_link="panda_link0", tip_link="panda_link8", package_dirs={"example-robot-data": ERD})
+    assert same.description_hash == u.description_hash
+
+
+@pytest.fixture(scope="module")
+def pose_model():
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 3000, seed=1)
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=8, epochs=3, hidden=[64, 64, 64])
+    return gp.train(ur5, data, cfg, progress=False)
+
+
+def _quat_xyzw(R):
+    """Rotation matrix → unit quaternion (x, y, z, w), Shepperd's method."""
+    t = np.trace(R)
+    if t > 0:
+        w = np.sqrt(1 + t) / 2
+        return np.array([(R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w])
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    v = np.zeros(3)
+    v[i] = np.sqrt(1 + R[i, i] - R[j, j] - R[k, k]) / 2
+    v[j] = (R[j, i] + R[i, j]) / (4 * v[i])
+    v[k] = (R[k, i] + R[i, k]) / (4 * v[i])
+    return np.array([*v, (R[k, j] - R[j, k]) / (4 * v[i])])
+
+
+def test_pose_targets_all_forms_and_kind_errors(pose_model):
+    ur5 = pose_model.robot
+    q = gp.generate_dataset(ur5, 10, seed=3).q
+    T = ur5.fk(q)
+    sol = pose_model.solve(T, n_solutions=4)
+    assert sol.q.shape == (10, 4, 6) and sol.orientation_error.shape == (10, 4)
+    assert sol.reachable.all()
+    one = pose_model.solve(T[0], n_solutions=2)
+    assert one.q.shape == (2, 6)
+    quat = np.array([_quat_xyzw(R) for R in T[:, :3, :3]])
+    s7 = pose_model.solve(np.hstack([T[:, :3, 3], quat]), n_solutions=4)
+    assert s7.reachable.all()
+    assert (s7.position_error[s7.valid] <= 1e-6).all() and (s7.orientation_error[s7.valid] <= 1e-6).all()
+    assert pose_model.predict(T, n_samples=3).shape == (10, 3, 6)
+    with pytest.raises(gp.InvalidValueError, match="poses"):
+        pose_model.solve(T[:, :3, 3])
+    bad = T.copy()
+    bad[2, 0, 0] += 0.01
+    with pytest.raises(gp.InvalidValueError, match="row 2"):
+        pose_model.solve(bad)
+    zq = np.zeros((1, 7))
+    with pytest.raises(gp.InvalidValueError, match="zero"):
+        pose_model.solve(zq)
+    ev = gp.evaluate(pose_model, n=30, seed=4, n_solutions=4)
+    assert ev["generator"]["unflagged_invalid"] == 0 and ev["uniform"]["unflagged_invalid"] == 0
+    assert 0.0 <= ev["generator"]["success"] <= 1.0 and ev["raw"]["outside_limits"] == 0.0
