@@ -201,6 +201,9 @@ class IkModel:
     def dof(self) -> int: ...
     def save(self, path: Union[str, PathLike[str]]) -> None: ...
     @staticmethod
+    def pretrained(name: str) -> "IkModel":
+        """A pose model shipped in the package: "ur5" or "panda"."""
+    @staticmethod
     def load(path: Union[str, PathLike[str]]) -> "IkModel": ...
 
 def train(

@@ -348,6 +348,25 @@ impl PyIkModel {
         let (m, _) = py.detach(|| gan::load(&path))?;
         Ok(PyIkModel { inner: m })
     }
+    /// A model shipped in the package (`python/ganpso_rs/models/NAME-pose.safetensors`, pose
+    /// targets), trained by `ganpso train --config configs/NAME-pose.toml` from its seed.
+    #[staticmethod]
+    fn pretrained(py: Python<'_>, name: &str) -> PyResult<Self> {
+        let file: PathBuf = py.import("ganpso_rs")?.getattr("__file__")?.extract()?;
+        let dir = file.parent().map(|p| p.join("models")).unwrap_or_default();
+        let path = dir.join(format!("{name}-pose.safetensors"));
+        if !path.is_file() {
+            let mut names: Vec<String> = std::fs::read_dir(&dir)
+                .map(|rd| {
+                    rd.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix("-pose.safetensors").map(str::to_string))
+                        .collect()
+                })
+                .unwrap_or_default();
+            names.sort();
+            return Err(crate::Error::invalid("pretrained", format!("no shipped model {name:?}; shipped: {names:?}")).into());
+        }
+        Self::load(py, path)
+    }
     fn __repr__(&self) -> String {
         format!(
             "IkModel(robot={:?}, mode={:?}, epochs_trained={})",
