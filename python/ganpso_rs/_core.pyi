@@ -187,6 +187,8 @@ class IkModel:
         tol: float = 1e-6,
         distinct: float = 0.1,
         explore: int = 8,
+        tol_rot: float = 1e-6,
+        seeds: str = "generator",
     ) -> Solutions: ...
     def trajectory(
         self, path: ArrayLike, dt: float = 0.01, max_step: float = 0.2, tol: float = 1e-6, seed: int = 0

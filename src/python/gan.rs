@@ -236,11 +236,14 @@ impl PyIkModel {
         to_array(py, out, &shape)
     }
 
-    /// Distinct collision-free solutions: x (N, 3) → Solutions with q (N, k, dof).
+    /// Distinct collision-free solutions: targets → Solutions with q (N, k, dof). Targets are
+    /// positions (N, 3), or for a pose model poses (N, 4, 4) / position + quaternion (N, 7).
     /// refine="pso" refines generator samples by the swarm + polish and returns only valid
-    /// solutions; "none" returns raw samples, flagged. An unreachable target is reported by
-    /// `reachable`, not raised; NaN targets raise.
-    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1, explore=8))]
+    /// solutions; "none" returns raw samples, flagged. Pose targets: a Levenberg–Marquardt
+    /// polish seeded by `seeds` ("generator", or the ablations "uniform" / "zero"), valid
+    /// within `tol` m and `tol_rot` rad. An unreachable target is reported by `reachable`,
+    /// not raised; NaN targets raise.
+    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1, explore=8, tol_rot=1e-6, seeds="generator"))]
     #[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
     fn solve(
         &self,
@@ -253,8 +256,11 @@ impl PyIkModel {
         tol: f64,
         distinct: f64,
         explore: usize,
+        tol_rot: f64,
+        seeds: &str,
     ) -> PyResult<PySolutions> {
         let refine: Refine = refine.parse()?;
+        let seeds: crate::solver::Seeds = seeds.parse()?;
         let (_, single) = x.len_single();
         let cfg = SolveConfig {
             n_solutions,
@@ -264,6 +270,8 @@ impl PyIkModel {
             tol,
             distinct,
             explore,
+            tol_rot,
+            seeds,
             ..SolveConfig::default()
         };
         let m = &self.inner;
@@ -358,12 +366,18 @@ impl PyIkModel {
         if !path.is_file() {
             let mut names: Vec<String> = std::fs::read_dir(&dir)
                 .map(|rd| {
-                    rd.filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix("-pose.safetensors").map(str::to_string))
-                        .collect()
+                    rd.filter_map(|e| {
+                        e.ok()?.file_name().to_str()?.strip_suffix("-pose.safetensors").map(str::to_string)
+                    })
+                    .collect()
                 })
                 .unwrap_or_default();
             names.sort();
-            return Err(crate::Error::invalid("pretrained", format!("no shipped model {name:?}; shipped: {names:?}")).into());
+            return Err(crate::Error::invalid(
+                "pretrained",
+                format!("no shipped model {name:?}; shipped: {names:?}"),
+            )
+            .into());
         }
         Self::load(py, path)
     }
