@@ -45,6 +45,12 @@ pub enum Error {
     /// A user callback (e.g. a Python objective) failed; the message is the callback's.
     #[error("callback failed: {0}")]
     Callback(String),
+    /// A size above its stated limit or a request above the memory budget (`crate::limits`).
+    #[error("{what}: {reason}")]
+    Resource { what: String, reason: String },
+    /// The work was cancelled (Ctrl-C) before it finished (`crate::cancel`).
+    #[error("cancelled: {what}")]
+    Cancelled { what: String },
 }
 
 impl Error {

@@ -3,11 +3,13 @@
 // The layers, lowest first. A module may use only modules of earlier layers; `|` separates
 // peers of one layer, which do not use each other. `tests/layers.rs` reads this line and
 // fails on any import against it (ARCHITECTURE.md explains each layer).
-// LAYERS: error -> rng -> io -> nn | kinematics -> collision -> robot -> urdf -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
+// LAYERS: error -> limits | cancel -> rng -> io -> nn | kinematics -> collision -> robot -> urdf -> dataset -> metrics -> pso -> refine -> gan -> solver -> evaluate | trajectory | tune -> python
 
 // Layer 0: foundations.
+pub mod cancel;
 pub mod error;
 pub mod io;
+pub mod limits;
 pub mod rng;
 // Layer 1: independent cores.
 pub mod kinematics;

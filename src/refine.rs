@@ -57,7 +57,7 @@ impl Default for RefineConfig {
 
 impl RefineConfig {
     pub fn validate(&self) -> Result<()> {
-        self.pso.validate()?;
+        self.pso.validate_run()?;
         let nonneg = |what: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())

@@ -113,6 +113,7 @@ pub fn trajectory(model: &IkModel, path: &[f64], cfg: &TrajectoryConfig) -> Resu
     if t_n < 2 {
         return Err(Error::shape("path", "(T, 3) with T >= 2", format!("({t_n}, 3)")));
     }
+    crate::limits::check_count("path length", t_n, crate::limits::MAX_TRAJECTORY)?;
     if !(cfg.dt.is_finite() && cfg.dt > 0.0) {
         return Err(Error::invalid("dt", format!("must be finite and > 0, got {}", cfg.dt)));
     }
@@ -165,6 +166,7 @@ pub fn trajectory(model: &IkModel, path: &[f64], cfg: &TrajectoryConfig) -> Resu
             best = Some((q, sw, ms, fail, motion));
         }
     }
+    crate::cancel::check("trajectory")?; // a cancelled solve above left waypoints unsolved
     let (q, switches, max_step, _, _) = best.expect("at least one start");
     let mut qdot = vec![0.0; t_n * d];
     let mut error = vec![f64::NAN; t_n];

@@ -75,6 +75,7 @@ impl TuneConfig {
                 reason: format!("need 0 < lr_min < lr_max, got {} and {}", self.lr_min, self.lr_max),
             });
         }
+        crate::limits::check_count("width_max", self.width_max, crate::limits::MAX_HIDDEN_WIDTH)?;
         if !(self.width_min >= 1 && self.width_min <= self.width_max) {
             return Err(Error::Config {
                 key: "width_min".into(),

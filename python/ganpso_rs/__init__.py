@@ -28,8 +28,10 @@ from ._core import (
     evaluate,
     generate_dataset,
     grmse_percent,
+    memory_budget,
     num_threads,
     pso_minimize,
+    set_memory_budget,
     train,
     tune_bounds,
     tune_decode,
@@ -44,6 +46,7 @@ from .errors import (
     InvalidValueError,
     JointLimitError,
     ModelFileError,
+    ResourceLimitError,
     ShapeError,
 )
 
@@ -59,6 +62,8 @@ __all__ = [
     "Solutions",
     "pso_minimize",
     "num_threads",
+    "set_memory_budget",
+    "memory_budget",
     "Swarm",
     "tune",
     "tune_bounds",
@@ -81,4 +86,5 @@ __all__ = [
     "ConfigError",
     "ConvergenceError",
     "CallbackError",
+    "ResourceLimitError",
 ]

@@ -41,6 +41,11 @@ class CallbackError(GanpsoError, RuntimeError):
     """A user callback failed."""
 
 
+class ResourceLimitError(InvalidValueError):
+    """A size above its stated limit, or a request whose memory would exceed the budget
+    (``gp.set_memory_budget``); the message says how much it would need."""
+
+
 __all__ = [
     "GanpsoError",
     "InvalidValueError",
@@ -51,4 +56,5 @@ __all__ = [
     "ConfigError",
     "ConvergenceError",
     "CallbackError",
+    "ResourceLimitError",
 ]

@@ -75,6 +75,8 @@ impl Dataset {
             return Err(Error::invalid("n", "a dataset needs at least 1 sample"));
         }
         let d = robot.dof();
+        crate::limits::check_count("dataset n", n, crate::limits::MAX_DATASET)?;
+        crate::limits::check_bytes("dataset", crate::limits::bytes_of(&[n, d + 3], 8))?;
         let lim = robot.limits();
         let block = |b: usize| -> (Vec<f64>, Vec<f64>) {
             let mut r = stream(seed, b as u64, tag::DATASET);
@@ -240,12 +242,14 @@ impl Dataset {
         };
         let (qs, q) = get("q")?;
         let (xs, x) = get("x")?;
-        if qs.len() != 2 || xs.len() != 2 || xs[1] != 3 || qs[0] != xs[0] || qs[1] == 0 {
+        if qs.len() != 2 || xs.len() != 2 || xs[1] != 3 || qs[0] != xs[0] || qs[1] == 0 || qs[0] == 0 {
             return Err(Error::file(
                 path,
-                format!("shapes q {qs:?} and x {xs:?} do not form (N, dof) and (N, 3)"),
+                format!("shapes q {qs:?} and x {xs:?} do not form (N, dof) and (N, 3) with N >= 1"),
             ));
         }
+        crate::limits::check_count("dataset n", qs[0], crate::limits::MAX_DATASET)
+            .map_err(|e| Error::file(path, e.to_string()))?;
         if let Some(i) = q.iter().chain(&x).position(|v| !v.is_finite()) {
             return Err(Error::file(path, format!("non-finite value at flat index {i}")));
         }

@@ -75,11 +75,16 @@ fn parse_npy(name: &str, b: &[u8]) -> std::result::Result<NpyArray, String> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse::<usize>().map_err(|_| format!("array {name:?}: bad shape {s:?}")))
         .collect::<std::result::Result<_, _>>()?;
-    let count: usize = shape.iter().product();
+    // The header's claim is checked against the bytes present before anything is allocated
+    // (a shape whose product overflows is corrupt, not empty).
+    let count = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .ok_or_else(|| format!("array {name:?}: shape {shape:?} overflows"))?;
     let body = &b[start + hlen..];
     match descr {
         "<f8" => {
-            if body.len() != count * 8 {
+            if Some(body.len()) != count.checked_mul(8) {
                 return Err(format!("array {name:?}: {} data bytes for shape {shape:?}", body.len()));
             }
             let data = body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();

@@ -77,3 +77,38 @@ fn corrupt_and_foreign_files_are_typed_errors() {
     assert!(matches!(Dataset::load(&tmp("nope.npz")).unwrap_err(), Error::Io { .. }));
     assert!(Dataset::generate(&robot, 0, 0, true).is_err());
 }
+
+#[test]
+fn oversized_dataset_is_a_resource_error_before_allocating() {
+    let robot = preset("paper-arm").unwrap();
+    for n in [1usize << 62, 1_000_000_000_000, crate::limits::MAX_DATASET + 1] {
+        let e = Dataset::generate(&robot, n, 0, true).unwrap_err();
+        assert!(matches!(e, Error::Resource { .. }), "{e}");
+    }
+}
+
+#[test]
+fn npz_header_whose_shape_overflows_is_a_file_error() {
+    let p = tmp("overflow.npz");
+    let arr = NpyArray::F64 { shape: vec![1, 3], data: vec![0.0; 3] };
+    write_npz(&p, &[("q", arr.clone()), ("x", arr)]).unwrap();
+    let mut bytes = std::fs::read(&p).unwrap();
+    // Rewrite both shapes "(1, 3)" as a product that overflows usize (same length).
+    let from = b"(1, 3)";
+    let to = b"(9999999999999999999, 9)";
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i..].starts_with(from) {
+            out.extend_from_slice(to);
+            i += from.len();
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    bytes = out;
+    std::fs::write(&p, &bytes).unwrap();
+    let e = Dataset::load(&p).unwrap_err();
+    assert!(matches!(e, Error::File { .. }), "{e}");
+}

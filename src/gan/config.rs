@@ -116,6 +116,31 @@ impl TrainConfig {
         self.codes.max(1)
     }
 
+    /// The sizes against `crate::limits` (widths, depth, noise, batch, epochs) and the
+    /// memory of both networks with their Adam state and one minibatch's activations.
+    fn check_limits(&self) -> Result<()> {
+        use crate::limits::{self as l, check_count};
+        check_count("hidden (layers)", self.hidden.len(), l::MAX_HIDDEN_LAYERS)?;
+        for &w in &self.hidden {
+            check_count("hidden (width)", w, l::MAX_HIDDEN_WIDTH)?;
+        }
+        check_count("noise_dim", self.noise_dim, l::MAX_NOISE_DIM)?;
+        check_count("batch_size", self.batch_size, l::MAX_BATCH_SIZE)?;
+        check_count("epochs", self.epochs, l::MAX_EPOCHS)?;
+        check_count("d_steps", self.d_steps, l::MAX_ITERATIONS)?;
+        check_count("val_samples", self.val_samples, l::MAX_DATASET)?;
+        let widths =
+            std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.hidden.iter().copied());
+        let weights: usize =
+            widths.clone().zip(self.hidden.iter().copied().chain([1])).map(|(a, b)| (a + 1) * b).sum();
+        let widest = widths.max().unwrap_or(1);
+        // G and D, each with gradients and two Adam moments (f32); activations of a batch.
+        let net = l::bytes_of(&[weights], 2 * 4 * 4);
+        let act =
+            l::bytes_of(&[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2)], 4);
+        l::check_bytes("model", net.zip(act).and_then(|(a, b)| a.checked_add(b)))
+    }
+
     /// Checks every field; the error names the key.
     pub fn validate(&self) -> Result<()> {
         let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
@@ -134,6 +159,7 @@ impl TrainConfig {
         if self.d_steps == 0 {
             return bad("d_steps", "must be >= 1".into());
         }
+        self.check_limits()?;
         let pos = |key: &str, v: f64| -> Result<()> {
             if v.is_finite() && v > 0.0 {
                 Ok(())

@@ -145,6 +145,10 @@ impl IkModel {
             return Err(Error::invalid("n_samples", "must be >= 1"));
         }
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
+        crate::limits::check_count("n_samples", n_samples, crate::limits::MAX_SAMPLES)?;
+        crate::limits::check_count("predict targets", n, crate::limits::MAX_TARGETS)?;
+        let per_row = 4 * (din + dout) + 8 * d;
+        crate::limits::check_bytes("predict", crate::limits::bytes_of(&[n, n_samples], per_row))?;
         let rows = n * n_samples;
         // Inputs, network and decoding all run in fixed chunks of targets (each row's noise
         // depends only on (seed, target, sample)), so the result is thread-count independent.

@@ -2,6 +2,7 @@ use super::testing::{data, quick_cfg, tmp, trained};
 use super::*;
 use crate::dataset::Dataset;
 use crate::robot::preset;
+use crate::Error;
 
 #[test]
 fn training_cuts_the_validation_error_by_a_large_factor() {
@@ -137,4 +138,54 @@ fn trains_on_a_redundant_arm() {
     let (e0, e1) = (mean(raw_errors(&untrained, x, 3).unwrap()), mean(raw_errors(&m, x, 3).unwrap()));
     eprintln!("panda raw error: untrained {:.1} mm, trained {:.1} mm", e0 * 1e3, e1 * 1e3);
     assert!(e1 < e0 / 2.0);
+}
+
+#[test]
+fn oversized_requests_are_resource_errors_before_allocating() {
+    let robot = preset("paper-arm").unwrap();
+    let m = IkModel::new(&robot, &TrainConfig { hidden: vec![8], ..TrainConfig::default() }).unwrap();
+    for n in [1usize << 62, 1_000_000_000] {
+        let e = m.predict(&[0.1, 0.2, 0.3], n, 0).unwrap_err();
+        assert!(matches!(e, Error::Resource { .. }), "{e}");
+    }
+    let bad = [
+        TrainConfig { hidden: vec![1_000_000_000], ..TrainConfig::default() },
+        TrainConfig { noise_dim: 1_000_000_000_000, ..TrainConfig::default() },
+        TrainConfig { batch_size: usize::MAX, ..TrainConfig::default() },
+        TrainConfig { hidden: vec![8; 1000], ..TrainConfig::default() },
+    ];
+    for c in bad {
+        let e = c.validate().unwrap_err();
+        assert!(matches!(e, Error::Resource { .. }), "{:?}: {e}", &c.hidden[..1]);
+    }
+    let mut c = TrainConfig::default();
+    c.refine.pso.particles = 1_000_000_000;
+    assert!(matches!(c.validate().unwrap_err(), Error::Config { .. }));
+}
+
+#[test]
+fn model_file_claiming_huge_networks_is_a_file_error() {
+    let m = trained();
+    let p = tmp("huge_meta.safetensors");
+    save(m, None, &p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    let text = String::from_utf8_lossy(&bytes).to_string();
+    let from = "\\\"noise_dim\\\":3";
+    assert!(text.contains(from), "metadata layout changed");
+    // Same length: keeps the header's offsets valid.
+    let patched = bytes_replace(&bytes, from.as_bytes(), b"\\\"noise_dim\\\":9");
+    std::fs::write(&p, &patched).unwrap();
+    let _ = load(&p); // a small change must load or fail cleanly
+    let patched = bytes_replace(&bytes, b"\\\"hidden\\\":[64,64,64]", b"\\\"hidden\\\":[99999999]");
+    std::fs::write(&p, &patched).unwrap();
+    let e = load(&p).unwrap_err();
+    assert!(matches!(e, Error::File { .. }) && e.to_string().contains("limit"), "{e}");
+}
+
+fn bytes_replace(b: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    let i = b.windows(from.len()).position(|w| w == from).expect("pattern present");
+    let mut out = b[..i].to_vec();
+    out.extend_from_slice(to);
+    out.extend_from_slice(&b[i + from.len()..]);
+    out
 }

@@ -58,6 +58,13 @@ fn finite_non_negative(what: &str, v: f64) -> Result<()> {
 }
 
 impl PsoConfig {
+    /// [`PsoConfig::validate`] plus the iteration limit, for runs whose loop this crate drives
+    /// (an ask/tell [`crate::pso::Swarm`] is driven, and stopped, by its caller).
+    pub fn validate_run(&self) -> Result<()> {
+        self.validate()?;
+        crate::limits::check_count("PsoConfig.iterations", self.iterations, crate::limits::MAX_ITERATIONS)
+    }
+
     /// Checks every field; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
         if self.particles == 0 {
@@ -66,6 +73,7 @@ impl PsoConfig {
         if self.iterations == 0 {
             return Err(Error::invalid("PsoConfig.iterations", "must be >= 1, got 0"));
         }
+        crate::limits::check_count("PsoConfig.particles", self.particles, crate::limits::MAX_PARTICLES)?;
         finite_non_negative("PsoConfig.inertia", self.inertia)?;
         finite_non_negative("PsoConfig.c_p", self.c_p)?;
         finite_non_negative("PsoConfig.c_g", self.c_g)?;

@@ -171,6 +171,7 @@ impl State {
                 ),
             ));
         }
+        crate::limits::check_bytes("swarm", crate::limits::bytes_of(&[p, 3 * d + 2], 8))?;
         let k = seed_rows(init, d, p)?;
         let (lo, hi) = (bounds.lower(), bounds.upper());
         let Workspace { x, v, pbest_x, pbest_cost, cost, g, vmax, rngs } = &mut ws;
@@ -377,8 +378,10 @@ fn run(
     ws: &mut Workspace,
 ) -> Result<PsoResult> {
     let d = bounds.dim();
+    cfg.validate_run()?;
     let mut st = State::start(std::mem::take(ws), bounds, cfg, init, swarm)?;
     loop {
+        crate::cancel::check("swarm")?;
         score(obj, mode, &st.ws.x, d, &mut st.ws.cost)?;
         st.absorb(bounds, cfg);
         if st.finished(cfg) {

@@ -411,13 +411,14 @@ fn ask_tell_errors() {
 fn absurd_sizes_and_ranges_are_errors_not_panics() {
     let b = Bounds::uniform(2, -1.0, 1.0).unwrap();
     assert!(Swarm::new(b.clone(), cfg(3, usize::MAX, 0), None, 0).is_ok());
+    // Sizes above `crate::limits` are resource errors (issue 14).
     assert!(matches!(
         Swarm::new(b.clone(), cfg(usize::MAX / 2, 1, 0), None, 0),
-        Err(Error::InvalidValue { .. })
+        Err(Error::InvalidValue { .. } | Error::Resource { .. })
     ));
     assert!(matches!(
         minimize(&Builtin::Sphere, &b, &cfg(1 << 40, 1, 0), None),
-        Err(Error::InvalidValue { .. })
+        Err(Error::InvalidValue { .. } | Error::Resource { .. })
     ));
     assert!(matches!(Bounds::new(vec![-1e308], vec![1e308]), Err(Error::InvalidValue { .. })));
 }
@@ -431,5 +432,15 @@ fn inconsistent_states_are_rejected() {
         let bad = good.replacen(from, to, 1);
         assert_ne!(bad, good, "{from} not in the state");
         assert!(matches!(Swarm::from_json(&bad), Err(Error::Config { .. })), "{to}");
+    }
+}
+
+#[test]
+fn oversized_swarms_are_resource_errors() {
+    for c in [
+        PsoConfig { particles: 1_000_000_000, ..Default::default() },
+        PsoConfig { iterations: 1_000_000_000, ..Default::default() },
+    ] {
+        assert!(matches!(c.validate_run().unwrap_err(), Error::Resource { .. }));
     }
 }

@@ -3,7 +3,7 @@
 //! `impl From<Error> for PyErr` lets every binding end in a plain `?` (polars' pattern).
 
 use crate::Error;
-use pyo3::exceptions::PyRuntimeError;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyModule, PyType};
@@ -20,6 +20,8 @@ fn class_name(e: &Error) -> &'static str {
         Error::Config { .. } => "ConfigError",
         Error::Convergence { .. } => "ConvergenceError",
         Error::Callback(_) => "CallbackError",
+        Error::Resource { .. } => "ResourceLimitError",
+        Error::Cancelled { .. } => "KeyboardInterrupt", // raised as the built-in (below)
     }
 }
 
@@ -28,6 +30,9 @@ static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
 
 impl From<Error> for PyErr {
     fn from(e: Error) -> PyErr {
+        if matches!(e, Error::Cancelled { .. }) {
+            return PyKeyboardInterrupt::new_err(e.to_string());
+        }
         Python::attach(|py| {
             let msg = e.to_string();
             let cls = ERRORS

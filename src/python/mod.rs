@@ -20,6 +20,20 @@ fn num_threads() -> usize {
     rayon::current_num_threads()
 }
 
+/// Sets the memory budget (bytes, > 0) one request may use; larger requests raise
+/// ResourceLimitError before allocating. Default: half the physical memory, or the
+/// environment variable GANPSO_MEMORY_BUDGET.
+#[pyfunction]
+fn set_memory_budget(bytes: u64) -> PyResult<()> {
+    Ok(crate::limits::set_memory_budget(bytes)?)
+}
+
+/// The current memory budget (bytes).
+#[pyfunction]
+fn memory_budget() -> u64 {
+    crate::limits::memory_budget()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -35,6 +49,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pso::tune, m)?)?;
     m.add_class::<pso::PySwarm>()?;
     m.add_function(wrap_pyfunction!(num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(set_memory_budget, m)?)?;
+    m.add_function(wrap_pyfunction!(memory_budget, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_decode, m)?)?;
     m.add_function(wrap_pyfunction!(pso::tune_trial, m)?)?;

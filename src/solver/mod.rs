@@ -99,6 +99,9 @@ impl SolveConfig {
         if self.n_solutions == 0 {
             return Err(Error::invalid("n_solutions", "must be >= 1"));
         }
+        crate::limits::check_count("n_solutions", self.n_solutions, crate::limits::MAX_SOLUTIONS)?;
+        crate::limits::check_count("candidates", self.candidates, crate::limits::MAX_SAMPLES)?;
+        crate::limits::check_count("explore", self.explore, crate::limits::MAX_EXPLORE)?;
         if !(self.explore_spread.is_finite() && self.explore_spread >= 0.0) {
             return Err(Error::invalid(
                 "explore_spread",
@@ -132,6 +135,8 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
         return Err(Error::shape("x", "(N, 3) with N >= 1", "(0, 3)"));
     }
     cfg.validate()?;
+    let per_target = cfg.n_solutions * (8 * model.dof() + 8 + 2) + cfg.samples() * 8 * model.dof();
+    crate::limits::check_bytes("solve", crate::limits::bytes_of(&[n], per_target))?;
     let search = Search::new(model, cfg)?;
     let per_target: Vec<(Vec<Cand>, usize)> = (0..n)
         .into_par_iter()

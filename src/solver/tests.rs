@@ -52,3 +52,16 @@ fn solver_returns_distinct_exact_collision_free_solutions() {
     let raw = solve(m, &test.x[..30], &SolveConfig { refine: Refine::None, ..Default::default() }).unwrap();
     assert!(raw.error.iter().filter(|e| !e.is_nan()).all(|e| *e > 0.0));
 }
+
+#[test]
+fn oversized_solve_options_are_resource_errors() {
+    let bad = [
+        SolveConfig { n_solutions: 1 << 62, ..Default::default() },
+        SolveConfig { n_solutions: 1_000_000_000, ..Default::default() },
+        SolveConfig { candidates: 1_000_000_000, ..Default::default() },
+        SolveConfig { explore: 1_000_000_000, ..Default::default() },
+    ];
+    for c in bad {
+        assert!(matches!(c.validate().unwrap_err(), Error::Resource { .. }));
+    }
+}
