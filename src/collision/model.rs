@@ -60,25 +60,20 @@ impl Obstacle {
         let name = name.into();
         let what = format!("obstacle {name:?}");
         ensure_finite(&what, rotation.as_slice())?;
-        ensure_finite(&what, translation.as_slice())?;
+        crate::limits::check_coords(&format!("{what} center"), translation.as_slice())?;
         let bad = |r: String| Err(Error::invalid(what.clone(), r));
+        let size = |name: &str, v: f64| crate::limits::check_size(&format!("{what} {name}"), v, false);
         match &shape {
-            ObstacleShape::Sphere { radius } => {
-                if !(radius.is_finite() && *radius > 0.0) {
-                    return bad(format!("sphere radius must be finite and > 0, got {radius}"));
-                }
-            }
+            ObstacleShape::Sphere { radius } => size("sphere radius", *radius)?,
             ObstacleShape::Box { half_extents } => {
-                if half_extents.iter().any(|h| !(h.is_finite() && *h > 0.0)) {
-                    return bad(format!("box half extents must be finite and > 0, got {half_extents:?}"));
+                for h in half_extents {
+                    size("box half extents", *h)?;
                 }
             }
             ObstacleShape::Capsule { a, b, radius } => {
-                ensure_finite(&what, a)?;
-                ensure_finite(&what, b)?;
-                if !(radius.is_finite() && *radius > 0.0) {
-                    return bad(format!("capsule radius must be finite and > 0, got {radius}"));
-                }
+                crate::limits::check_coords(&format!("{what} end a"), a)?;
+                crate::limits::check_coords(&format!("{what} end b"), b)?;
+                size("capsule radius", *radius)?;
             }
         }
         let orth = (rotation.transpose() * rotation - Matrix3::identity()).abs().max();
@@ -376,12 +371,7 @@ impl CollisionModel {
     /// Sets the capsule radius of a body (finite, ≥ 0).
     pub fn set_radius(&mut self, body: usize, radius: f64) -> Result<()> {
         self.check_body(body)?;
-        if !(radius.is_finite() && radius >= 0.0) {
-            return Err(Error::invalid(
-                format!("radius of body {:?}", self.bodies[body].name),
-                format!("must be finite and >= 0, got {radius}"),
-            ));
-        }
+        crate::limits::check_size(&format!("radius of body {:?}", self.bodies[body].name), radius, true)?;
         self.bodies[body].radius = radius;
         self.bodies[body].radii.clear(); // one radius for every capsule of the body now
         self.rebuild();
@@ -427,7 +417,7 @@ impl CollisionModel {
     /// Turns the ground plane on at height `z` (base frame), or off with `None`.
     pub fn set_ground(&mut self, z: Option<f64>) -> Result<()> {
         if let Some(z) = z {
-            ensure_finite("ground height", &[z])?;
+            crate::limits::check_coords("ground height", &[z])?;
         }
         self.ground = z;
         self.rebuild();
@@ -467,18 +457,35 @@ impl CollisionModel {
         self.derived = d;
     }
 
-    /// Restores derived state after deserialisation and checks every body's frames.
+    /// Allowed pairs, ground and obstacles of a deserialised model, as the mutators check them.
+    fn validate_environment(&mut self) -> Result<()> {
+        let n = self.bodies.len();
+        if let Some(&(i, j)) = self.allowed.iter().find(|&&(i, j)| !(i < j && j < n)) {
+            return Err(Error::invalid(
+                "allowed pair",
+                format!("({i}, {j}) needs i < j < {n} (the number of bodies)"),
+            ));
+        }
+        if let Some(z) = self.ground {
+            crate::limits::check_coords("ground height", &[z])?;
+        }
+        let obstacles = std::mem::take(&mut self.obstacles);
+        for o in obstacles {
+            let r = Matrix3::from_row_slice(&o.rotation);
+            self.obstacles.push(Obstacle::new(o.name, o.shape, r, Vector3::from(o.translation))?);
+        }
+        Ok(())
+    }
+
+    /// Restores derived state after deserialisation and checks everything the public
+    /// mutators check: bodies' frames, radii and offsets, allowed pairs, the ground and every
+    /// obstacle (rebuilt through [`Obstacle::new`]).
     pub fn validated(mut self, dof: usize) -> Result<Self> {
         self.check_dof(dof)?;
+        self.validate_environment()?;
         for b in &self.bodies {
-            if let Some(r) = std::iter::once(b.radius)
-                .chain(b.radii.iter().copied())
-                .find(|r| !(r.is_finite() && *r >= 0.0))
-            {
-                return Err(Error::invalid(
-                    format!("radius of body {:?}", b.name),
-                    format!("must be finite and >= 0, got {r}"),
-                ));
+            for r in std::iter::once(b.radius).chain(b.radii.iter().copied()) {
+                crate::limits::check_size(&format!("radius of body {:?}", b.name), r, true)?;
             }
             if !b.radii.is_empty() && b.radii.len() != b.segments.len() {
                 return Err(Error::invalid(
@@ -494,7 +501,7 @@ impl CollisionModel {
                             format!("frame {} > dof {dof}", p.frame),
                         ));
                     }
-                    ensure_finite(&format!("body {:?}", b.name), &p.offset)?;
+                    crate::limits::check_coords(&format!("body {:?}", b.name), &p.offset)?;
                 }
             }
         }

@@ -134,13 +134,26 @@ fn check_limits_table(limits: &[[f64; 2]], n: usize) -> Result<()> {
         return Err(Error::shape("joint_limits", format!("({n}, 2)"), format!("({}, 2)", limits.len())));
     }
     for (i, l) in limits.iter().enumerate() {
-        ensure_finite(&format!("joint_limits row {i}"), l)?;
+        crate::limits::check_coords(&format!("joint_limits row {i}"), l)?;
         if l[0] > l[1] {
             return Err(Error::invalid(
                 format!("joint_limits row {i}"),
                 format!("min {} > max {}", l[0], l[1]),
             ));
         }
+    }
+    Ok(())
+}
+
+/// Base and tool offsets within the accepted range, and a positive finite reach.
+fn check_extent(base: &Frame, tool: &Frame, reach: f64) -> Result<()> {
+    crate::limits::check_coords("base translation", base.pos.as_slice())?;
+    crate::limits::check_coords("tool translation", tool.pos.as_slice())?;
+    if !(reach.is_finite() && reach > 0.0) {
+        return Err(Error::invalid(
+            "reach",
+            format!("the chain's reach must be finite and > 0, got {reach} (all links of zero length?)"),
+        ));
     }
     Ok(())
 }
@@ -177,7 +190,7 @@ impl Chain {
             return Err(Error::shape("dh", format!("(n, 4) with n <= {MAX_DOF}"), format!("({n}, 4)")));
         }
         for (i, r) in dh.iter().enumerate() {
-            ensure_finite(
+            crate::limits::check_coords(
                 &format!("dh row {i} [theta_offset, d, a, alpha]"),
                 &[r.theta_offset, r.d, r.a, r.alpha],
             )?;
@@ -187,6 +200,7 @@ impl Chain {
         let base = base.unwrap_or_default();
         let tool = tool.unwrap_or_default();
         let reach = dh.iter().map(|r| r.a.hypot(r.d)).sum::<f64>() + tool.pos.norm();
+        check_extent(&base, &tool, reach)?;
         let links = dh.iter().map(|r| Link::Dh(convention, DhCached::new(r))).collect();
         Ok(Chain {
             name: name.into(),
@@ -222,6 +236,7 @@ impl Chain {
         for j in &joints {
             let what = format!("joint {:?}", j.name);
             let origin = Frame::from_row_major(&format!("{what} origin"), &j.origin)?;
+            crate::limits::check_coords(&format!("{what} origin"), origin.pos.as_slice())?;
             ensure_finite(&format!("{what} axis"), &j.axis)?;
             let axis = Vector3::from(j.axis);
             let norm = axis.norm();
@@ -241,6 +256,8 @@ impl Chain {
             });
         }
         check_limits_table(&limits, joints.len())?;
+        let base = base.unwrap_or_default();
+        check_extent(&base, &tool, reach)?;
         Ok(Chain {
             name: name.into(),
             joint_names: joints.iter().map(|j| j.name.clone()).collect(),
@@ -257,7 +274,7 @@ impl Chain {
             description: Description::Joints(joints),
             links,
             limits,
-            base: base.unwrap_or_default(),
+            base,
             tool,
             reach,
         })

@@ -1,6 +1,7 @@
 use super::*;
 use crate::collision::*;
 use crate::rng::{stream, uniform};
+use crate::Error;
 use nalgebra::{Matrix3, Vector3};
 
 type V = Vector3<f64>;
@@ -247,4 +248,92 @@ fn capsules_are_the_checked_segments_in_world_space() {
     let tip = robot.position(&q[3..]);
     let ends: Vec<V> = c.b[s * 3..].chunks_exact(3).map(|p| V::new(p[0], p[1], p[2])).collect();
     assert!(ends.iter().any(|e| (e - tip).norm() < 1e-12), "{ends:?} vs {tip}");
+}
+
+#[test]
+fn geometry_outside_the_accepted_range_is_rejected_on_every_path() {
+    let (id, o) = (Matrix3::identity(), V::zeros());
+    for shape in [
+        ObstacleShape::Box { half_extents: [1e300; 3] },
+        ObstacleShape::Box { half_extents: [2e5, 1.0, 1.0] },
+        ObstacleShape::Sphere { radius: 1e300 },
+        ObstacleShape::Capsule { a: [1e300, 0.0, 0.0], b: [0.0; 3], radius: 0.1 },
+    ] {
+        assert!(matches!(Obstacle::new("x", shape, id, o), Err(Error::InvalidValue { .. })));
+    }
+    let far = Obstacle::new("s", ObstacleShape::Sphere { radius: 0.01 }, id, V::new(1e300, 0.0, 0.0));
+    assert!(far.is_err());
+    // A deserialised model (pickling, model metadata) takes the same checks.
+    let mut robot = preset("paper-arm").unwrap();
+    let ok = Obstacle::new("b", ObstacleShape::Box { half_extents: [0.1; 3] }, id, V::new(1.0, 0.0, 0.0));
+    robot.collision_mut().add_obstacle(ok.unwrap());
+    let json = serde_json::to_string(&robot.spec()).unwrap();
+    assert!(Robot::from_spec(&serde_json::from_str(&json).unwrap()).is_ok());
+    for (from, to) in [
+        ("[0.1,0.1,0.1]", "[1e300,0.1,0.1]"),
+        ("[0.1,0.1,0.1]", "[-0.1,0.1,0.1]"),
+        ("[0.1,0.1,0.1]", "[0.0,0.1,0.1]"),
+        ("\"rotation\":[1.0", "\"rotation\":[2.0"),
+        ("\"allowed\":[[0,1]", "\"allowed\":[[0,9]"),
+    ] {
+        let bad = json.replacen(from, to, 1);
+        assert_ne!(bad, json, "{from} not in {json}");
+        let spec = serde_json::from_str(&bad).unwrap();
+        assert!(Robot::from_spec(&spec).is_err(), "{to} accepted");
+    }
+    // Chains: lengths within range and a positive reach.
+    use crate::kinematics::{Chain, DhConvention, DhRow};
+    let row = |a: f64| DhRow { theta_offset: 0.0, d: 0.0, a, alpha: 0.0 };
+    let chain = |rows: Vec<DhRow>| Chain::new("c", DhConvention::Standard, rows, None, None, None);
+    assert!(chain(vec![row(0.0); 3]).unwrap_err().to_string().contains("reach"));
+    assert!(chain(vec![row(1e300), row(1.0)]).is_err());
+    assert!(Chain::new("c", DhConvention::Standard, vec![row(1.0)], Some(vec![[-1e308, 1e308]]), None, None)
+        .is_err());
+    assert!(chain(vec![row(1.0), row(0.5)]).is_ok());
+}
+
+#[test]
+fn huge_but_accepted_obstacles_match_the_closed_form() {
+    let mut robot = preset("paper-arm").unwrap();
+    robot.collision_mut().set_ground(None).unwrap();
+    // Arm stretched along +x at z = 0.03, forearm tip at x = 0.15, radius 0.006.
+    let q = [0.0, 0.0, 0.0];
+    let (mut face_ref, mut sphere_ref) = (None, None);
+    for h in [0.01, 1.0, 1e3, 1e4, 1e5] {
+        let gap = 0.01;
+        let bx = Obstacle::new(
+            "box",
+            ObstacleShape::Box { half_extents: [h; 3] },
+            Matrix3::identity(),
+            V::new(0.15 + gap + h, 0.0, 0.03),
+        )
+        .unwrap();
+        robot.collision_mut().clear_obstacles();
+        robot.collision_mut().add_obstacle(bx);
+        // The face nearest the arm stays at x = 0.15 + gap whatever the size.
+        let c = robot.contact(&q);
+        assert!(matches!(c.pair, ClosestPair::Obstacle(..)), "{c:?}");
+        let face = *face_ref.get_or_insert(c.clearance);
+        assert!((c.clearance - face).abs() < 1e-9 && face > 0.0, "h {h}: {c:?} vs {face}");
+        // The arm inside a box of that size collides.
+        robot.collision_mut().clear_obstacles();
+        let inside = Obstacle::new(
+            "box",
+            ObstacleShape::Box { half_extents: [h.max(1.0); 3] },
+            Matrix3::identity(),
+            V::zeros(),
+        )
+        .unwrap();
+        robot.collision_mut().add_obstacle(inside);
+        assert!(robot.in_collision(&q), "inside a box of half size {h}");
+        // A sphere beyond the tip: its surface stays `gap` from the tip whatever its size.
+        robot.collision_mut().clear_obstacles();
+        let center = V::new(0.15 + gap + h, 0.0, 0.03);
+        let s = Obstacle::new("s", ObstacleShape::Sphere { radius: h }, Matrix3::identity(), center);
+        robot.collision_mut().add_obstacle(s.unwrap());
+        let c = robot.contact(&q);
+        let want = *sphere_ref.get_or_insert(c.clearance);
+        assert!(matches!(c.pair, ClosestPair::Obstacle(..)), "{c:?}");
+        assert!((c.clearance - want).abs() < 1e-9, "sphere {h}: {c:?} vs {want}");
+    }
 }

@@ -114,3 +114,31 @@ def test_memory_budget_from_environment():
         capture_output=True, text=True, env=env, timeout=60,
     )
     assert p.stdout.strip() == "12345", p.stderr
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        "r.add_box([0.1, 0, 0.05], [1e300] * 3); r.clearance(np.zeros(3))",
+        "r.add_box([0.1, 0, 0.05], [2e5] * 3)",
+        "r.add_sphere([1e300, 0, 0], 0.01)",
+        "r.add_sphere([0, 0, 0], -1.0)",
+        "r.add_capsule([0, 0, 0], [1e7, 0, 0], 0.1)",
+        "gp.Robot.from_dh(np.zeros((3, 4)))",
+        "gp.Robot.from_dh([[0, 0, 1e300, 0]])",
+        "gp.Robot.from_dh([[0, 0, 1, 0]], joint_limits=[[-1e308, 1e308]])",
+    ],
+)
+def test_geometry_outside_the_range_is_a_value_error(call):
+    expect_error(call, cls="InvalidValueError")
+
+
+def test_unpickled_robot_takes_the_same_checks():
+    r = gp.Robot.preset("paper-arm")
+    r.add_box([0.3, 0, 0.05], [0.1, 0.1, 0.1])
+    fn, (state,) = r.__reduce__()
+    assert fn(state).clearance(np.zeros(3)) == r.clearance(np.zeros(3))
+    for good, bad in [("[0.1,0.1,0.1]", "[1e300,0.1,0.1]"), ("[0.1,0.1,0.1]", "[-0.1,0.1,0.1]")]:
+        assert good in state
+        with pytest.raises(gp.InvalidValueError):
+            fn(state.replace(good, bad, 1))
