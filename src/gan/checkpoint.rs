@@ -1,6 +1,8 @@
 //! Model files: one `.safetensors` file holding the generator and discriminator weights (and,
 //! for checkpoints, the Adam state) with JSON metadata (format, robot, config, history,
 //! epoch). Written atomically; corrupt, truncated or foreign files are [`Error::File`].
+//! Every tensor's bytes carry a CRC-32 in the metadata (key `crc32`), verified on load; files
+//! written before the checksums (no `crc32` key) still load, unchecked.
 
 use super::config::TrainConfig;
 use super::model::{History, IkModel};
@@ -16,6 +18,47 @@ use std::path::Path;
 pub const FORMAT_NAME: &str = "ganpso_rs-model";
 /// Bumped whenever the layout changes incompatibly.
 pub const FORMAT_VERSION: u32 = 1;
+
+/// CRC-32 (IEEE 802.3, reflected, as zlib and zip) of `bytes`, table-driven.
+fn crc32(bytes: &[u8]) -> u32 {
+    static TABLE: std::sync::OnceLock<[u32; 256]> = std::sync::OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        let mut t = [0u32; 256];
+        for (i, e) in t.iter_mut().enumerate() {
+            let mut c = i as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+            *e = c;
+        }
+        t
+    });
+    !bytes.iter().fold(!0u32, |c, &b| table[((c ^ b as u32) & 0xFF) as usize] ^ (c >> 8))
+}
+
+/// Metadata key of the per-tensor checksums: a JSON object tensor name → CRC-32 of its bytes.
+/// Files written before it existed have no such key and load unchecked.
+const CHECKSUM_KEY: &str = "crc32";
+
+/// Verifies every tensor of `st` against the checksums of the metadata (when present).
+fn verify_checksums(st: &SafeTensors<'_>, meta: &HashMap<String, String>, path: &Path) -> Result<()> {
+    let Some(js) = meta.get(CHECKSUM_KEY) else { return Ok(()) };
+    let sums: HashMap<String, u32> =
+        serde_json::from_str(js).map_err(|e| Error::file(path, format!("corrupt checksum metadata: {e}")))?;
+    for (name, view) in st.tensors() {
+        match sums.get(&name) {
+            None => return Err(Error::file(path, format!("tensor {name:?} has no checksum"))),
+            Some(&want) if crc32(view.data()) != want => {
+                return Err(Error::file(
+                    path,
+                    format!("tensor {name:?} fails its CRC-32 checksum (corrupt file)"),
+                ))
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
 
 fn f32_bytes(v: &[Float]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
@@ -50,6 +93,8 @@ pub fn save(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<
             t.push((format!("{tag}.v"), vec![v.len()], f32_bytes(v)));
         }
     }
+    let sums: HashMap<&str, u32> = t.iter().map(|(n, _, d)| (n.as_str(), crc32(d))).collect();
+    meta.insert(CHECKSUM_KEY.to_string(), js(serde_json::to_string(&sums))?);
     let views: Vec<(String, TensorView<'_>)> = t
         .iter()
         .map(|(n, s, d)| TensorView::new(Dtype::F32, s.clone(), d).map(|v| (n.clone(), v)))
@@ -102,6 +147,7 @@ pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     }
     let st =
         SafeTensors::deserialize(&bytes).map_err(|e| Error::file(path, format!("corrupt tensors: {e}")))?;
+    verify_checksums(&st, &meta, path)?;
     let bad_json =
         |what: &str, e: serde_json::Error| Error::file(path, format!("corrupt {what} metadata: {e}"));
     let spec: RobotSpec = serde_json::from_str(get("robot")?).map_err(|e| bad_json("robot", e))?;
@@ -147,4 +193,9 @@ pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
         }
     };
     Ok((model, state))
+}
+
+#[cfg(test)]
+pub(crate) fn crc32_for_tests(b: &[u8]) -> u32 {
+    crc32(b)
 }

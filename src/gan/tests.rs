@@ -189,3 +189,30 @@ fn bytes_replace(b: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
     out.extend_from_slice(&b[i + from.len()..]);
     out
 }
+
+#[test]
+fn crc32_matches_the_standard_check_value_and_flipped_weights_fail_to_load() {
+    assert_eq!(super::checkpoint::crc32_for_tests(b"123456789"), 0xCBF4_3926);
+    let p = tmp("flip.safetensors");
+    save(trained(), None, &p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize + 8;
+    // Flip one byte in each of several places of the tensor data.
+    for off in [0usize, 17, 1000, 4001] {
+        let mut b = bytes.clone();
+        b[header + off] ^= 0x10;
+        std::fs::write(&p, &b).unwrap();
+        let e = load(&p).unwrap_err();
+        assert!(matches!(e, Error::File { .. }) && e.to_string().contains("checksum"), "{e}");
+    }
+    // A file of the format before checksums (no `crc32` key) still loads.
+    use safetensors::SafeTensors;
+    let st = SafeTensors::deserialize(&bytes).unwrap();
+    let (_, h) = SafeTensors::read_metadata(&bytes).unwrap();
+    let mut meta = h.metadata().clone().unwrap();
+    assert!(meta.remove("crc32").is_some());
+    let old = safetensors::serialize(st.tensors(), Some(meta)).unwrap();
+    std::fs::write(&p, &old).unwrap();
+    let (m, _) = load(&p).unwrap();
+    assert_eq!(m.generator.tensors(), trained().generator.tensors());
+}

@@ -142,3 +142,21 @@ def test_unpickled_robot_takes_the_same_checks():
         assert good in state
         with pytest.raises(gp.InvalidValueError):
             fn(state.replace(good, bad, 1))
+
+
+def test_flipped_generator_weight_is_a_model_file_error_naming_the_tensor(model_file, tmp_path):
+    import json
+    import struct
+
+    raw = model_file.read_bytes()
+    (hlen,) = struct.unpack("<Q", raw[:8])
+    header = json.loads(raw[8 : 8 + hlen])
+    assert "crc32" in header["__metadata__"]
+    name = next(k for k in header if k.startswith("generator."))
+    start = 8 + hlen + header[name]["data_offsets"][0]
+    bad = bytearray(raw)
+    bad[start + 1] ^= 0x01
+    p = tmp_path / "flipped.safetensors"
+    p.write_bytes(bytes(bad))
+    out = expect_error(f"gp.IkModel.load({str(p)!r})", cls="ModelFileError")
+    assert name in out and "checksum" in out
