@@ -25,6 +25,17 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Array {
     type Error = PyErr;
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
         let np = obj.py().import("numpy")?;
+        // Complex input: only a zero imaginary part may be dropped (issue 14: never silently).
+        let real;
+        let obj = if np.call_method1("iscomplexobj", (obj,))?.is_truthy()? {
+            if np.call_method1("any", (np.call_method1("imag", (obj,))?,))?.is_truthy()? {
+                return Err(Error::invalid("array", "complex values with a non-zero imaginary part").into());
+            }
+            real = np.call_method1("real", (obj,))?;
+            real.as_borrowed()
+        } else {
+            obj
+        };
         let arr = np
             .call_method1("ascontiguousarray", (obj, "float64"))
             .map_err(|e| Error::invalid("array", format!("cannot be converted to a float64 array: {e}")))?

@@ -115,8 +115,9 @@ fn pso_config(config: Option<&PyPsoConfig>, kwargs: Option<&Bound<'_, PyDict>>) 
 /// Optional k×d seed positions.
 fn init_rows(init: Option<Array>, d: usize) -> PyResult<Option<Vec<f64>>> {
     match init {
-        Some(a) if a.data.len() % d != 0 => {
-            Err(Error::shape("init", format!("(k, {d})"), format!("{:?}", a.shape)).into())
+        // (k, d), or one (d,) row; anything else (e.g. (2, 1) for d = 2) is a shape error.
+        Some(a) if !matches!(a.shape.as_slice(), [_, w] if *w == d) && a.shape != [d] => {
+            Err(Error::shape("init", format!("(k, {d}) or ({d},)"), format!("{:?}", a.shape)).into())
         }
         Some(a) => Ok(Some(a.data)),
         None => Ok(None),
