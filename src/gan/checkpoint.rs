@@ -72,6 +72,24 @@ fn tensors_of(prefix: &str, m: &Mlp<Float>, out: &mut Vec<(String, Vec<usize>, V
 
 /// Saves `model` (and optionally the training state, for `--resume`) to `path`.
 pub fn save(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<()> {
+    let bytes = to_bytes_named(model, state, path)?;
+    crate::io::atomic_write(path, |f| {
+        use std::io::Write;
+        f.write_all(&bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+    })
+}
+
+/// The bytes of a model file of `model` (what [`save`] writes; pickling uses it).
+pub fn to_bytes(model: &IkModel) -> Result<Vec<u8>> {
+    to_bytes_named(model, None, Path::new("<memory>"))
+}
+
+/// A model from the bytes of a model file (validated as [`load`] validates a file).
+pub fn from_bytes(bytes: &[u8]) -> Result<IkModel> {
+    Ok(parse(bytes, Path::new("<memory>"))?.0)
+}
+
+fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<Vec<u8>> {
     let mut t: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     tensors_of("generator", &model.generator, &mut t);
     tensors_of("discriminator", &model.discriminator, &mut t);
@@ -100,12 +118,7 @@ pub fn save(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<
         .map(|(n, s, d)| TensorView::new(Dtype::F32, s.clone(), d).map(|v| (n.clone(), v)))
         .collect::<std::result::Result<_, _>>()
         .map_err(|e| Error::file(path, format!("cannot build tensor: {e}")))?;
-    let bytes = safetensors::serialize(views, Some(meta))
-        .map_err(|e| Error::file(path, format!("cannot serialise: {e}")))?;
-    crate::io::atomic_write(path, |f| {
-        use std::io::Write;
-        f.write_all(&bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
-    })
+    safetensors::serialize(views, Some(meta)).map_err(|e| Error::file(path, format!("cannot serialise: {e}")))
 }
 
 fn read_tensors(st: &SafeTensors<'_>, prefix: &str, path: &Path) -> Result<Vec<Tensor<Float>>> {
@@ -127,8 +140,11 @@ fn f32_of(view: &TensorView<'_>, name: &str, path: &Path) -> Result<Vec<Float>> 
 
 /// Loads a model file; also returns the training state when the file is a checkpoint.
 pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
-    let bytes = crate::io::read(path)?;
-    let (_, header) = SafeTensors::read_metadata(&bytes)
+    parse(&crate::io::read(path)?, path)
+}
+
+fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
+    let (_, header) = SafeTensors::read_metadata(bytes)
         .map_err(|e| Error::file(path, format!("not a ganpso_rs model file (safetensors header: {e})")))?;
     let meta = header
         .metadata()
@@ -146,7 +162,7 @@ pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
         ));
     }
     let st =
-        SafeTensors::deserialize(&bytes).map_err(|e| Error::file(path, format!("corrupt tensors: {e}")))?;
+        SafeTensors::deserialize(bytes).map_err(|e| Error::file(path, format!("corrupt tensors: {e}")))?;
     verify_checksums(&st, &meta, path)?;
     let bad_json =
         |what: &str, e: serde_json::Error| Error::file(path, format!("corrupt {what} metadata: {e}"));

@@ -9,7 +9,7 @@ mod model;
 mod state;
 mod train;
 
-pub use checkpoint::{load, save, FORMAT_NAME, FORMAT_VERSION};
+pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, TrainConfig};
 pub use model::{decode_q, encode_q, History, IkModel};
 pub use state::TrainState;

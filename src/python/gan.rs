@@ -323,6 +323,24 @@ impl PyIkModel {
         let (m, _) = py.detach(|| gan::load(&path))?;
         Ok(PyIkModel { inner: m })
     }
+    /// Pickling: the state is the model file's bytes (re-validated and checksummed on arrival).
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, pyo3::types::PyBytes>,))> {
+        let py = slf.py();
+        let bytes = gan::to_bytes(&slf.borrow().inner)?;
+        Ok((py.get_type::<Self>().getattr("_from_bytes")?, (pyo3::types::PyBytes::new(py, &bytes),)))
+    }
+    #[staticmethod]
+    fn _from_bytes(py: Python<'_>, data: Vec<u8>) -> PyResult<Self> {
+        Ok(PyIkModel { inner: py.detach(|| gan::from_bytes(&data))? })
+    }
+    fn __copy__(&self) -> Self {
+        PyIkModel { inner: self.inner.clone() }
+    }
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        PyIkModel { inner: self.inner.clone() }
+    }
     fn __repr__(&self) -> String {
         format!(
             "IkModel(robot={:?}, mode={:?}, epochs_trained={})",

@@ -160,3 +160,30 @@ def test_flipped_generator_weight_is_a_model_file_error_naming_the_tensor(model_
     p.write_bytes(bytes(bad))
     out = expect_error(f"gp.IkModel.load({str(p)!r})", cls="ModelFileError")
     assert name in out and "checksum" in out
+
+
+def test_complex_with_imaginary_part_is_rejected_and_real_complex_accepted():
+    r = gp.Robot.preset("paper-arm")
+    q = np.array([0.3, 0.5, -0.4])
+    with pytest.raises(gp.InvalidValueError, match="imaginary"):
+        r.fk(np.array([0.3 + 1j, 0.5, -0.4]))
+    np.testing.assert_array_equal(r.fk(q.astype(complex)), r.fk(q))
+
+
+def test_pso_init_of_the_wrong_shape_is_a_shape_error():
+    with pytest.raises(gp.ShapeError):
+        gp.pso_minimize("sphere", ([-1, -1], [1, 1]), init=np.zeros((2, 1)))
+    res = gp.pso_minimize("sphere", ([-1, -1], [1, 1]), init=np.zeros((1, 2)), iterations=3)
+    assert res is not None
+
+
+def test_ik_model_pickles_and_deep_copies(model_file):
+    import copy
+    import pickle
+
+    m = gp.IkModel.load(model_file)
+    x = np.array([[0.08, 0.02, 0.06]])
+    want = m.predict(x, n_samples=4, seed=1)
+    for other in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m), copy.copy(m)):
+        np.testing.assert_array_equal(other.predict(x, n_samples=4, seed=1), want)
+        assert other.history["val_error"].tolist() == m.history["val_error"].tolist()
