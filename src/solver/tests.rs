@@ -124,3 +124,16 @@ fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
     let s = solve_poses(m, &[far], &SolveConfig::default()).unwrap();
     assert!(!s.reachable[0] && s.q.iter().all(|v| v.is_nan()));
 }
+
+#[test]
+fn oversized_solve_options_are_resource_errors() {
+    let bad = [
+        SolveConfig { n_solutions: 1 << 62, ..Default::default() },
+        SolveConfig { n_solutions: 1_000_000_000, ..Default::default() },
+        SolveConfig { candidates: 1_000_000_000, ..Default::default() },
+        SolveConfig { explore: 1_000_000_000, ..Default::default() },
+    ];
+    for c in bad {
+        assert!(matches!(c.validate().unwrap_err(), Error::Resource { .. }));
+    }
+}
