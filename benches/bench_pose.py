@@ -57,7 +57,10 @@ def rtb_peer(robot_name, q, n_timed):
         import roboticstoolbox as rtb
     except ImportError:
         return None
-    peer = {"panda": rtb.models.Panda, "ur5": rtb.models.UR5}[robot_name]()
+    # The DH models (the URDF ones fetch meshes from GitHub, unreachable here). Their
+    # kinematics differ slightly from the presets' (Panda: hand as tool), so each solver gets
+    # the poses of its own FK of the same configurations.
+    peer = {"panda": rtb.models.DH.Panda, "ur5": rtb.models.DH.UR5}[robot_name]().ets()
     Ts = [peer.fkine(qi) for qi in q]
     ok, times = 0, []
     sols = []
@@ -67,14 +70,14 @@ def rtb_peer(robot_name, q, n_timed):
         dt = (time.perf_counter() - t) * 1e6
         if i < n_timed:
             times.append(dt)
-        qs, success = r[0], r[1]
+        qs, success = r.q, r.success
         if success:
             E = np.linalg.inv(T.A) @ peer.fkine(qs).A
             ang = np.arccos(np.clip((np.trace(E[:3, :3]) - 1) / 2, -1, 1))
             if np.linalg.norm(E[:3, 3]) <= 1e-6 and ang <= 1e-6:
                 ok += 1
                 sols.append(qs)
-    return {"peer": f"roboticstoolbox {rtb.__version__} {robot_name} ik_LM", "success": ok / len(Ts),
+    return {"peer": f"roboticstoolbox {rtb.__version__} DH {robot_name} ets().ik_LM", "success": ok / len(Ts),
             "first_median_us": pct(times, 50), "first_p99_us": pct(times, 99), "solutions": np.array(sols)}
 
 

@@ -21,6 +21,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         from .__main__ import demo_main
 
         return demo_main(argv[1:])
+    if argv[:1] == ["panda"]:
+        return panda_demo(argv[1:])
     sys.stdout.flush()
     try:
         out = _core.cli_main(argv)
@@ -34,6 +36,38 @@ def main(argv: Optional[list[str]] = None) -> int:
     else:
         from .sweep import main as run
     return run(args)
+
+
+def panda_demo(argv: list[str]) -> int:
+    """``ganpso panda [N]``: full-pose IK on the Franka Panda with the shipped model — N
+    random reachable poses, solved exactly and collision-free; prints a small table."""
+    import time
+
+    import numpy as np
+
+    import ganpso_rs as gp
+
+    n = int(argv[0]) if argv else 200
+    model = gp.IkModel.pretrained("panda")
+    robot = model.robot
+    poses = robot.fk(gp.generate_dataset(robot, n, seed=2026).q)
+    t = time.perf_counter()
+    sol = model.solve(poses, n_solutions=8)
+    dt = time.perf_counter() - t
+    ok = sol.valid
+    rows = [
+        ("poses", f"{n}"),
+        ("solved (<= 1e-6 m, 1e-6 rad, in limits, collision-free)", f"{100 * sol.reachable.mean():.2f} %"),
+        ("distinct solutions per pose (of 8)", f"{sol.count.mean():.2f}"),
+        ("largest position error", f"{np.nanmax(sol.position_error[ok]):.2e} m"),
+        ("largest orientation error", f"{np.nanmax(sol.orientation_error[ok]):.2e} rad"),
+        ("colliding among returned", f"{int(robot.in_collision(sol.q[ok]).sum())}"),
+        ("time, all poses x 8 solutions", f"{dt * 1e3:.1f} ms"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

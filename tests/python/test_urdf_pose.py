@@ -92,3 +92,16 @@ def test_pose_targets_all_forms_and_kind_errors(pose_model):
     ev = gp.evaluate(pose_model, n=30, seed=4, n_solutions=4)
     assert ev["generator"]["unflagged_invalid"] == 0 and ev["uniform"]["unflagged_invalid"] == 0
     assert 0.0 <= ev["generator"]["success"] <= 1.0 and ev["raw"]["outside_limits"] == 0.0
+
+
+def test_shipped_pose_models_load_and_solve():
+    for name in ["panda"] + (["ur5"] if (pathlib.Path(gp.__file__).parent / "models/ur5-pose.safetensors").exists() else []):
+        m = gp.IkModel.pretrained(name)
+        assert m.target == "pose" and m.robot.name == name
+        poses = m.robot.fk(gp.generate_dataset(m.robot, 20, seed=77).q)
+        sol = m.solve(poses, n_solutions=4)
+        assert sol.reachable.mean() >= 0.95
+        ok = sol.valid
+        assert (sol.position_error[ok] <= 1e-6).all() and not m.robot.in_collision(sol.q[ok]).any()
+    with pytest.raises(gp.InvalidValueError, match="shipped"):
+        gp.IkModel.pretrained("kuka")
