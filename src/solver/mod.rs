@@ -227,8 +227,9 @@ pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &Solve
 }
 
 /// Generator samples of one thread: sample `s` of target `i` uses code `s % codes` and the
-/// noise stream `(seed ^ SOLVE_SAMPLE, i, s)`.
-struct Sampler<'a> {
+/// noise stream `(seed ^ SOLVE_SAMPLE, i, s)`; the target is a position or a pose's
+/// conditioning vector.
+pub(crate) struct Sampler<'a> {
     model: &'a IkModel,
     seed: u64,
     ws: Workspace1<Float>,
@@ -236,13 +237,13 @@ struct Sampler<'a> {
 }
 
 impl<'a> Sampler<'a> {
-    fn new(model: &'a IkModel, seed: u64) -> Self {
+    pub(crate) fn new(model: &'a IkModel, seed: u64) -> Self {
         let input = vec![0.0 as Float; model.generator.input_dim()];
         Sampler { model, seed, ws: model.generator.workspace1(), input }
     }
 
     #[inline]
-    fn sample(&mut self, x: &[f64; 3], i: usize, s: usize, q: &mut [f64]) {
+    pub(crate) fn sample(&mut self, x: &[f64], i: usize, s: usize, q: &mut [f64]) {
         let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
         self.model.fill_input(x, s, &mut r, &mut self.input);
         decode_q(self.model.generator.forward_one(&self.input, &mut self.ws), self.model.robot.limits(), q);

@@ -5,11 +5,10 @@
 //! Parallel over targets; every random draw comes from a stream keyed by (seed, target,
 //! sample), so results do not depend on the thread count.
 
-use super::{collect, Cand, Seeds, Solutions, SolveConfig};
-use crate::gan::{decode_q, pose_cond, IkModel, Target};
+use super::{collect, Cand, Sampler, Seeds, Solutions, SolveConfig};
+use crate::gan::{pose_cond, IkModel, Target};
 use crate::kinematics::{dls_pose, Frame, PosePolish};
 use crate::metrics::joint_distance;
-use crate::nn::{Float, Workspace1};
 use crate::rng::{normal, stream, tag, uniform};
 use crate::robot::Robot;
 use crate::{Error, Result};
@@ -42,37 +41,16 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     };
     let per_target: Vec<(Vec<Cand>, usize)> = (0..poses.len())
         .into_par_iter()
-        .map_init(|| PoseSampler::new(model, cfg.seed), |s, i| search.target(&poses[i], i, s))
+        .map_init(|| Sampler::new(model, cfg.seed), |s, i| search.target(&poses[i], i, s))
         .collect();
     Ok(collect(per_target, model.dof(), cfg))
 }
 
-/// Seeds of one thread: generator samples (stream `(seed ^ SOLVE_SAMPLE, i, s)`), or uniform
-/// draws (stream `(seed ^ SOLVE_FALLBACK, i, s)`).
-struct PoseSampler<'a> {
-    model: &'a IkModel,
-    seed: u64,
-    ws: Workspace1<Float>,
-    input: Vec<Float>,
-}
-
-impl<'a> PoseSampler<'a> {
-    fn new(model: &'a IkModel, seed: u64) -> Self {
-        let input = vec![0.0 as Float; model.generator.input_dim()];
-        PoseSampler { model, seed, ws: model.generator.workspace1(), input }
-    }
-
-    fn generator(&mut self, cond: &[f64; 9], i: usize, s: usize, q: &mut [f64]) {
-        let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
-        self.model.fill_input(cond, s, &mut r, &mut self.input);
-        decode_q(self.model.generator.forward_one(&self.input, &mut self.ws), self.model.robot.limits(), q);
-    }
-
-    fn uniform(&self, i: usize, s: usize, q: &mut [f64]) {
-        let mut r = stream(self.seed ^ tag::SOLVE_FALLBACK, i as u64, s as u64);
-        for (v, l) in q.iter_mut().zip(self.model.robot.limits()) {
-            *v = uniform(&mut r, l[0], l[1]);
-        }
+/// Uniform draws in the joint box for target `i`, restart `s`: stream `(seed ^ SOLVE_FALLBACK, i, s)`.
+fn uniform_seed(robot: &Robot, seed: u64, i: usize, s: usize, q: &mut [f64]) {
+    let mut r = stream(seed ^ tag::SOLVE_FALLBACK, i as u64, s as u64);
+    for (v, l) in q.iter_mut().zip(robot.limits()) {
+        *v = uniform(&mut r, l[0], l[1]);
     }
 }
 
@@ -109,19 +87,19 @@ impl PoseSearch<'_> {
         }
     }
 
-    fn seed(&self, sampler: &mut PoseSampler, cond: &[f64; 9], i: usize, s: usize, q: &mut [f64]) {
+    fn seed(&self, sampler: &mut Sampler, cond: &[f64; 9], i: usize, s: usize, q: &mut [f64]) {
         match self.cfg.seeds {
-            Seeds::Generator => sampler.generator(cond, i, s, q),
+            Seeds::Generator => sampler.sample(cond, i, s, q),
             Seeds::Zero if s == 0 => {
                 for (v, l) in q.iter_mut().zip(self.robot.limits()) {
                     *v = 0.0f64.clamp(l[0], l[1]);
                 }
             }
-            Seeds::Uniform | Seeds::Zero => sampler.uniform(i, s, q),
+            Seeds::Uniform | Seeds::Zero => uniform_seed(self.robot, self.cfg.seed, i, s, q),
         }
     }
 
-    fn target(&self, target: &Frame, i: usize, sampler: &mut PoseSampler) -> (Vec<Cand>, usize) {
+    fn target(&self, target: &Frame, i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
         let k = self.cfg.n_solutions;
         let cond = pose_cond(target);
         let mut cands: Vec<Cand> = Vec::new();
@@ -137,7 +115,7 @@ impl PoseSearch<'_> {
         }
         if cands.is_empty() {
             for s in 0..FALLBACK_TRIES {
-                sampler.uniform(i, self.samples + s, &mut q);
+                uniform_seed(self.robot, self.cfg.seed, i, self.samples + s, &mut q);
                 if let Some(c) = self.polish(target, &mut q) {
                     cands.push(c);
                     break;
