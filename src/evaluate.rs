@@ -152,6 +152,7 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     let d = model.dof();
     let q = model.predict_poses(poses, 1, seed)?;
     let (mut ep, mut er) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
+    // Errors in mm and degrees; statistics by the project's one definition (`error_stats`).
     let (mut outside, mut colliding) = (0usize, 0usize);
     for (qi, t) in q.chunks_exact(d).zip(poses) {
         let (p, r) = pose_error(t, &model.robot.fk(qi));
@@ -161,12 +162,12 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         colliding += usize::from(model.robot.in_collision(qi));
     }
     let n = poses.len() as f64;
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (sp, sr) = (error_stats(&ep), error_stats(&er));
     Ok(PoseRaw {
-        mean_mm: mean(&ep),
-        mean_deg: mean(&er),
-        median_mm: quantile(&mut ep, 0.5),
-        median_deg: quantile(&mut er, 0.5),
+        mean_mm: sp.mean,
+        mean_deg: sr.mean,
+        median_mm: sp.median,
+        median_deg: sr.median,
         outside_limits: outside as f64 / n,
         colliding: colliding as f64 / n,
     })

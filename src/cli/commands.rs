@@ -16,6 +16,13 @@ pub(crate) struct RobotArgs {
     /// A preset (paper-arm, puma560, ur5, panda) or a .urdf file.
     #[arg(long)]
     pub robot: Option<String>,
+    #[command(flatten)]
+    pub urdf: UrdfFlags,
+}
+
+/// The URDF options a command line can set.
+#[derive(Args, Clone, Default)]
+pub(crate) struct UrdfFlags {
     /// URDF: the last link of the chain (needed when the tree has several leaves).
     #[arg(long)]
     pub tip_link: Option<String>,
@@ -33,9 +40,9 @@ impl RobotArgs {
         if let Some(r) = &self.robot {
             cfg.robot = r.clone();
         }
-        cfg.tip_link = self.tip_link.clone().or(cfg.tip_link.take());
-        cfg.base_link = self.base_link.clone().or(cfg.base_link.take());
-        cfg.package_dirs.extend(self.package_dirs.iter().cloned());
+        cfg.tip_link = self.urdf.tip_link.clone().or(cfg.tip_link.take());
+        cfg.base_link = self.urdf.base_link.clone().or(cfg.base_link.take());
+        cfg.package_dirs.extend(self.urdf.package_dirs.iter().cloned());
         cfg.robot_source().load()
     }
 }

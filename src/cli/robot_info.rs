@@ -1,6 +1,6 @@
 //! `ganpso robot info ROBOT`: what the library made of a robot description.
 
-use super::commands::RobotArgs;
+use super::commands::{RobotArgs, UrdfFlags};
 use super::{print_json, Output, RunConfig};
 use crate::robot::Robot;
 use crate::Result;
@@ -16,25 +16,13 @@ pub(crate) enum RobotCmd {
 pub(crate) struct InfoArgs {
     /// A preset name or a .urdf file.
     robot: String,
-    /// URDF: the last link of the chain.
-    #[arg(long)]
-    tip_link: Option<String>,
-    /// URDF: the first link of the chain.
-    #[arg(long)]
-    base_link: Option<String>,
-    /// URDF: a folder holding `package://` packages (repeatable).
-    #[arg(long = "package-dir")]
-    package_dirs: Vec<std::path::PathBuf>,
+    #[command(flatten)]
+    urdf: UrdfFlags,
 }
 
 pub(crate) fn run(out: Output, c: &RobotCmd) -> Result<()> {
     let RobotCmd::Info(a) = c;
-    let flags = RobotArgs {
-        robot: Some(a.robot.clone()),
-        tip_link: a.tip_link.clone(),
-        base_link: a.base_link.clone(),
-        package_dirs: a.package_dirs.clone(),
-    };
+    let flags = RobotArgs { robot: Some(a.robot.clone()), urdf: a.urdf.clone() };
     let robot = flags.robot(&mut RunConfig::default())?;
     let info = describe(&robot);
     if out.json {

@@ -209,7 +209,7 @@ impl Dataset {
 
     /// Checks that this dataset belongs to `robot`.
     pub fn check_robot(&self, robot: &Robot) -> Result<()> {
-        let hash = robot.spec().description_hash();
+        let hash = if self.robot_hash.is_empty() { String::new() } else { robot.spec().description_hash() };
         if !self.robot_hash.is_empty() && self.robot_hash != hash {
             return Err(Error::invalid(
                 "dataset",

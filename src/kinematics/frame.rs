@@ -61,6 +61,12 @@ impl Frame {
     /// Reads a row-major homogeneous matrix; checks that the bottom row is (0,0,0,1) and
     /// the rotation orthonormal with determinant +1 (to 1e-9).
     pub fn from_row_major(what: &str, m: &[f64]) -> crate::Result<Frame> {
+        Self::from_row_major_within(what, m, 1e-9)
+    }
+
+    /// [`Frame::from_row_major`] with the orthonormality tolerance `tol` (largest entry of
+    /// RᵀR − I), e.g. the looser one of user-given target poses.
+    pub fn from_row_major_within(what: &str, m: &[f64], tol: f64) -> crate::Result<Frame> {
         if m.len() != 16 {
             return Err(crate::Error::shape(what, "(4, 4)", format!("{} values", m.len())));
         }
@@ -74,10 +80,10 @@ impl Frame {
         }
         let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
         let err = (rot.transpose() * rot - Matrix3::identity()).abs().max();
-        if err > 1e-9 || rot.determinant() < 0.0 {
+        if err > tol || rot.determinant() < 0.0 {
             return Err(crate::Error::invalid(
                 what,
-                "rotation block is not a proper rotation (orthonormal, det +1)",
+                format!("rotation block is not a proper rotation (orthonormal within {tol:.0e}, det +1; off by {err:.2e})"),
             ));
         }
         Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })

@@ -59,19 +59,7 @@ pub fn pose_error(target: &Frame, pose: &Frame) -> (f64, f64) {
 /// A target pose from a row-major 4×4 matrix (`what` names it in errors): finite, bottom row
 /// (0, 0, 0, 1), rotation orthonormal within [`ROTATION_TOL`] with determinant +1.
 pub fn pose_from_matrix(what: &str, m: &[f64]) -> Result<Frame> {
-    crate::error::ensure_finite(what, m)?;
-    if m.len() != 16 {
-        return Err(Error::shape(what, "(4, 4)", format!("{} values", m.len())));
-    }
-    let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
-    let orth = (rot.transpose() * rot - Matrix3::identity()).abs().max();
-    if orth > ROTATION_TOL || rot.determinant() < 0.0 || m[12..16] != [0.0, 0.0, 0.0, 1.0] {
-        return Err(Error::invalid(
-            what,
-            format!("not a rigid transform (rotation off orthonormal by {orth:.2e}, tolerance {ROTATION_TOL:.0e}; bottom row must be 0 0 0 1)"),
-        ));
-    }
-    Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })
+    Frame::from_row_major_within(what, m, ROTATION_TOL)
 }
 
 /// A target pose from position + quaternion `(x, y, z, qx, qy, qz, qw)` (scalar last, as

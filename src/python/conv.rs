@@ -125,8 +125,7 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Targets {
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
         let a = obj.extract::<Array>()?;
         let (n, width, single) = match a.shape.as_slice() {
-            [3] => return Ok(Targets::Positions(a.batch("x", 3)?)),
-            [_, 3] => return Ok(Targets::Positions(a.batch("x", 3)?)),
+            [3] | [_, 3] => return Ok(Targets::Positions(a.batch("x", 3)?)),
             [4, 4] => (1, 16, true),
             [n, 4, 4] => (*n, 16, false),
             [7] => (1, 7, true),

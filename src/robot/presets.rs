@@ -6,6 +6,7 @@ use super::Robot;
 use crate::collision::{Body, CollisionModel, FramePoint};
 use crate::kinematics::{preset_chain, Chain};
 use crate::Result;
+use std::sync::OnceLock;
 
 /// Random configurations (and seed) of the "never in collision" pass of the fitted presets.
 pub const PRESET_ACM_SAMPLES: usize = 10_000;
@@ -20,10 +21,19 @@ pub fn preset(name: &str) -> Result<Robot> {
         // Uniform capsules along the DH segments, radii per link (m).
         "puma560" => CollisionModel::uniform(&chain, &[0.06, 0.05, 0.04, 0.035, 0.03, 0.03]),
         // Capsules fitted to the manufacturers' collision meshes (see `fitted.rs`).
-        "panda" | "ur5" => fitted(&chain, name),
+        "panda" | "ur5" => fitted_cached(&chain, name),
         _ => CollisionModel::default_for(&chain),
     };
     Robot::with_collision(chain, collision)
+}
+
+/// [`fitted`] once per process: the never-colliding pass (10 000 configurations, ~30 ms)
+/// depends only on the preset, so later calls reuse its result.
+fn fitted_cached(chain: &Chain, name: &str) -> CollisionModel {
+    static PANDA: OnceLock<CollisionModel> = OnceLock::new();
+    static UR5: OnceLock<CollisionModel> = OnceLock::new();
+    let cell = if name == "panda" { &PANDA } else { &UR5 };
+    cell.get_or_init(|| fitted(chain, name)).clone()
 }
 
 /// The fitted bodies of `name` (one per link, in DH frames), the default allowed pairs and

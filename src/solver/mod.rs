@@ -226,6 +226,18 @@ pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &Solve
     out
 }
 
+/// Keeps one representative per solution: `c` is added unless a candidate within `distinct`
+/// (wrapped joint distance) is known, which `c` replaces when it is more exact.
+pub(crate) fn keep_distinct(cands: &mut Vec<Cand>, c: Cand, distinct: f64) {
+    if let Some(j) = cands.iter().position(|o| joint_distance(&o.q, &c.q) < distinct) {
+        if c.error < cands[j].error {
+            cands[j] = c;
+        }
+    } else {
+        cands.push(c);
+    }
+}
+
 /// Generator samples of one thread: sample `s` of target `i` uses code `s % codes` and the
 /// noise stream `(seed ^ SOLVE_SAMPLE, i, s)`; the target is a position or a pose's
 /// conditioning vector.
@@ -328,14 +340,7 @@ impl<'a> Search<'a> {
             if cfg.refine == Refine::Pso && !self.valid(&c) {
                 continue;
             }
-            // Keep one representative per solution: the better of two close candidates.
-            if let Some(j) = cands.iter().position(|o| joint_distance(&o.q, &c.q) < cfg.distinct) {
-                if c.error < cands[j].error {
-                    cands[j] = c;
-                }
-            } else {
-                cands.push(c);
-            }
+            keep_distinct(&mut cands, c, cfg.distinct);
             if cfg.refine == Refine::Pso && cands.len() >= cfg.n_solutions {
                 break;
             }

@@ -5,7 +5,7 @@
 //! Parallel over targets; every random draw comes from a stream keyed by (seed, target,
 //! sample), so results do not depend on the thread count.
 
-use super::{collect, Cand, Sampler, Seeds, Solutions, SolveConfig};
+use super::{collect, keep_distinct, Cand, Sampler, Seeds, Solutions, SolveConfig};
 use crate::gan::{pose_cond, IkModel, Target};
 use crate::kinematics::{dls_pose, Frame, PosePolish};
 use crate::metrics::joint_distance;
@@ -71,22 +71,6 @@ impl PoseSearch<'_> {
         Some(Cand { q: q.to_vec(), error, rot, collision: false })
     }
 
-    /// Keeps `c` unless a solution within `distinct` is known (then keeps the better one).
-    fn add(&self, cands: &mut Vec<Cand>, c: Cand) -> bool {
-        match cands.iter().position(|o| joint_distance(&o.q, &c.q) < self.cfg.distinct) {
-            Some(j) => {
-                if c.error < cands[j].error {
-                    cands[j] = c;
-                }
-                false
-            }
-            None => {
-                cands.push(c);
-                true
-            }
-        }
-    }
-
     fn seed(&self, sampler: &mut Sampler, cond: &[f64; 9], i: usize, s: usize, q: &mut [f64]) {
         match self.cfg.seeds {
             Seeds::Generator => sampler.sample(cond, i, s, q),
@@ -107,7 +91,7 @@ impl PoseSearch<'_> {
         for s in 0..self.samples {
             self.seed(sampler, &cond, i, s, &mut q);
             if let Some(c) = self.polish(target, &mut q) {
-                self.add(&mut cands, c);
+                keep_distinct(&mut cands, c, self.cfg.distinct);
                 if cands.len() >= k {
                     break;
                 }
