@@ -26,6 +26,8 @@ pub mod tag {
     pub const SOLVE_REFINE: u64 = 0x5E1F;
     pub const SOLVE_FALLBACK: u64 = 0xFA11;
     pub const SOLVE_EXPLORE: u64 = 0xE4_9103;
+    /// Pose solver: initial directions of the self-motion walk.
+    pub const SOLVE_WALK: u64 = 0x3A1C_57E9;
     /// Refinement: the seed particles drawn around a sample.
     pub const REFINE_SEEDS: u64 = 0x005E_ED0F_5EED;
 
@@ -33,7 +35,7 @@ pub mod tag {
     pub const NEVER_COLLIDING: u64 = 0xAC_3000;
 
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 15] = [
+    pub const ALL: [u64; 16] = [
         NEVER_COLLIDING,
         DATASET,
         INIT_GENERATOR,
@@ -47,6 +49,7 @@ pub mod tag {
         SOLVE_REFINE,
         SOLVE_FALLBACK,
         SOLVE_EXPLORE,
+        SOLVE_WALK,
         REFINE_SEEDS,
         0, // the swarm's own streams `(seed, swarm, particle)` use the seed unmixed
     ];

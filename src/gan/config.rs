@@ -88,6 +88,12 @@ pub struct TrainConfig {
     pub grad_clip: f64,
     /// Target kind: positions (the paper) or full poses.
     pub target: Target,
+    /// Pose targets: weight of the orientation part of the FK-consistency term,
+    /// `fk_weight · rot_weight · |ω|²` with ω the rotation vector (rad) from the generated
+    /// hand orientation to the target's (the position part is |Δp|² / reach²).
+    pub rot_weight: f64,
+    /// Learning-rate decay: epoch e trains with `lr · lr_decay^e` (both networks; 1 = constant).
+    pub lr_decay: f64,
 }
 
 impl Default for TrainConfig {
@@ -116,6 +122,8 @@ impl Default for TrainConfig {
             val_samples: 500,
             grad_clip: 10.0,
             target: Target::Position,
+            rot_weight: 1.0,
+            lr_decay: 1.0,
         }
     }
 }
@@ -224,6 +232,10 @@ impl TrainConfig {
         }
         nonneg("pull_weight", self.pull_weight)?;
         nonneg("grad_clip", self.grad_clip)?;
+        nonneg("rot_weight", self.rot_weight)?;
+        if !(self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
+            return bad("lr_decay", format!("must be in (0, 1], got {}", self.lr_decay));
+        }
         if self.adv_weight + self.fk_weight + self.pull_weight + self.wta_weight == 0.0 {
             return bad("adv_weight", "all generator loss weights are 0".into());
         }

@@ -8,10 +8,12 @@
 //! here and one call in `train::generator_step`.
 
 use super::batch::{Batch, Fake, Work};
+use super::config::Target;
 use super::model::IkModel;
-use crate::kinematics::{wrap_angle, MAX_DOF};
+use crate::kinematics::{rotation_vector, wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Float};
 use crate::refine::Refined;
+use nalgebra::{Matrix3, Vector3};
 
 /// Weight of the unit-norm term: keeps |(c, s)| near 1 so atan2 stays well conditioned.
 const NORM_WEIGHT: f64 = 0.1;
@@ -56,11 +58,15 @@ pub(super) fn adversarial(model: &mut IkModel, b: &Batch, w: &mut Work, fake: &F
     }
 }
 
-/// ‖FK(G(x, z)) − x‖² / reach²; its gradient is 2·Jᵥᵀ·(FK(q) − x) / reach².
+/// ‖FK(G(x, z)) − x‖² / reach²; its gradient is 2·Jᵥᵀ·(FK(q) − x) / reach². Pose targets
+/// add the orientation ([`fk_orientation`]).
 pub(super) fn fk_consistency(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
     let weight = b.cfg.fk_weight;
     if weight <= 0.0 {
         return;
+    }
+    if b.cfg.target == Target::Pose && b.cfg.rot_weight > 0.0 {
+        return fk_pose(b, fake, gq, loss);
     }
     let (mg, d, scale) = (b.mg(), b.d, b.scale);
     let inv = 1.0 / mg as f64;
@@ -76,6 +82,47 @@ pub(super) fn fk_consistency(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut 
             gq[r * d + j] += 2.0 * weight * inv * jt * scale;
         }
     }
+}
+
+/// The pose form of [`fk_consistency`]: the mean over the generator rows of [`fk_pose_row`].
+fn fk_pose(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let (mg, d) = (b.mg(), b.d);
+    let weight = b.cfg.fk_weight / mg as f64;
+    for r in 0..mg {
+        let g = &mut gq[r * d..(r + 1) * d];
+        let c = b.cond(r / b.g);
+        *loss += weight
+            * fk_pose_row(b.robot, &fake.q[r * d..(r + 1) * d], c, b.scale, b.cfg.rot_weight, weight, g);
+    }
+}
+
+/// `|Δp|²·scale² + rot_weight·|ω|²` of one generated `q` against the pose conditioning
+/// vector `c` (position, first two rotation columns), ω the rotation vector of `R_target·Rᵀ`;
+/// adds `weight ×` its gradient to `g`. To first order ω(q + dq) = ω − J_ω·dq, so the
+/// gradient is `2·(J_vᵀ·Δp·scale² − rot_weight·J_ωᵀ·ω)`.
+pub(super) fn fk_pose_row(
+    robot: &crate::robot::Robot,
+    q: &[f64],
+    c: &[f64],
+    scale: f64,
+    rot_weight: f64,
+    weight: f64,
+    g: &mut [f64],
+) -> f64 {
+    let d = q.len();
+    let mut jac = [0.0; 6 * MAX_DOF];
+    let pose = robot.jacobian(q, &mut jac[..6 * d]);
+    let (c1, c2) = (Vector3::new(c[3], c[4], c[5]), Vector3::new(c[6], c[7], c[8]));
+    let rt = Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]);
+    let w = rotation_vector(&(rt * pose.rot.transpose()));
+    let dp = pose.pos - Vector3::new(c[0], c[1], c[2]);
+    let s2 = scale * scale;
+    let e = [dp[0] * s2, dp[1] * s2, dp[2] * s2, -rot_weight * w[0], -rot_weight * w[1], -rot_weight * w[2]];
+    for (j, gj) in g.iter_mut().enumerate() {
+        let jt: f64 = (0..6).map(|k| jac[k * d + j] * e[k]).sum();
+        *gj += 2.0 * weight * jt;
+    }
+    dp.norm_squared() * s2 + rot_weight * w.norm_squared()
 }
 
 /// Pull of each refined row towards its W(G(z)) (wrapped joint differences squared).

@@ -20,4 +20,11 @@ impl TrainState {
             opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
         }
     }
+
+    /// Sets both learning rates for epoch `e`: the config's rates times `lr_decay^e`.
+    pub fn schedule(&mut self, cfg: &TrainConfig, e: usize) {
+        let f = cfg.lr_decay.powi(e.min(i32::MAX as usize) as i32);
+        self.opt_g.lr = cfg.lr * f;
+        self.opt_d.lr = cfg.lr_d.unwrap_or(cfg.lr) * f;
+    }
 }

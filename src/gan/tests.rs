@@ -216,3 +216,30 @@ fn crc32_matches_the_standard_check_value_and_flipped_weights_fail_to_load() {
     let (m, _) = load(&p).unwrap();
     assert_eq!(m.generator.tensors(), trained().generator.tensors());
 }
+
+#[test]
+fn pose_fk_term_gradient_matches_finite_differences() {
+    let robot = preset("panda").unwrap();
+    let q = [0.3, -0.4, 0.2, -1.9, 0.1, 1.6, 0.5];
+    let target = robot.fk(&[0.5, -0.2, 0.1, -1.5, 0.3, 1.2, 0.2]);
+    let c = super::model::pose_cond(&target);
+    let (scale, wr) = (1.0 / robot.reach(), 0.7);
+    let mut g = [0.0; 7];
+    let f0 = super::losses::fk_pose_row(&robot, &q, &c, scale, wr, 1.0, &mut g);
+    assert!(f0 > 1e-3, "the test pose must be away from the target");
+    for j in 0..7 {
+        let h = 1e-6;
+        let (mut qp, mut qm) = (q, q);
+        qp[j] += h;
+        qm[j] -= h;
+        let mut sink = [0.0; 7];
+        let fp = super::losses::fk_pose_row(&robot, &qp, &c, scale, wr, 1.0, &mut sink);
+        let fm = super::losses::fk_pose_row(&robot, &qm, &c, scale, wr, 1.0, &mut sink);
+        let fd = (fp - fm) / (2.0 * h);
+        assert!(
+            (fd - g[j]).abs() < 0.05 * fd.abs().max(1e-3),
+            "joint {j}: analytic {} vs numeric {fd}",
+            g[j]
+        );
+    }
+}

@@ -142,6 +142,7 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
         let e = state.epoch;
+        state.schedule(&cfg, e);
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
         let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
         for b in 0..nb {

@@ -141,3 +141,35 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
     }
     err
 }
+
+/// Projects `v` onto the null space of the 6×dof geometric Jacobian at `q` — the directions in
+/// which a redundant arm moves without moving its hand (its self-motion):
+/// `v ← v − Jᵀ(JJᵀ)⁻¹J·v`. Returns `false` (and leaves `v` unusable) when no such motion is
+/// left: the arm has at most 6 joints, or `v` lies in the row space of J.
+pub fn project_null_space(robot: &Chain, q: &[f64], v: &mut [f64]) -> bool {
+    let n = robot.dof();
+    if n <= 6 || v.len() != n {
+        return false;
+    }
+    let mut jbuf = [0.0; 6 * MAX_DOF];
+    let j = &mut jbuf[..6 * n];
+    robot.jacobian(q, j);
+    let mut a = Matrix6::<f64>::zeros();
+    let mut jv = Vector6::<f64>::zeros();
+    for r in 0..6 {
+        for c in r..6 {
+            let s = (0..n).map(|k| j[r * n + k] * j[c * n + k]).sum::<f64>();
+            a[(r, c)] = s;
+            a[(c, r)] = s;
+        }
+        a[(r, r)] += 1e-12;
+        jv[r] = (0..n).map(|k| j[r * n + k] * v[k]).sum::<f64>();
+    }
+    let before = v.iter().map(|x| x * x).sum::<f64>();
+    let Some(y) = a.cholesky().map(|ch| ch.solve(&jv)) else { return false };
+    for (k, vk) in v.iter_mut().enumerate() {
+        *vk -= (0..6).map(|r| j[r * n + k] * y[r]).sum::<f64>();
+    }
+    let after = v.iter().map(|x| x * x).sum::<f64>();
+    after.is_finite() && after > 1e-12 * before.max(1e-300)
+}

@@ -4,7 +4,6 @@
 use crate::gan::{decode_q, IkModel};
 
 use crate::kinematics::check_batch;
-use crate::metrics::joint_distance;
 use crate::nn::{Float, Workspace1};
 use crate::refine::{RefineConfig, Refiner};
 use crate::rng::{normal, stream, tag};
@@ -226,18 +225,6 @@ pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &Solve
     out
 }
 
-/// Keeps one representative per solution: `c` is added unless a candidate within `distinct`
-/// (wrapped joint distance) is known, which `c` replaces when it is more exact.
-pub(crate) fn keep_distinct(cands: &mut Vec<Cand>, c: Cand, distinct: f64) {
-    if let Some(j) = cands.iter().position(|o| joint_distance(&o.q, &c.q) < distinct) {
-        if c.error < cands[j].error {
-            cands[j] = c;
-        }
-    } else {
-        cands.push(c);
-    }
-}
-
 /// Generator samples of one thread: sample `s` of target `i` uses code `s % codes` and the
 /// noise stream `(seed ^ SOLVE_SAMPLE, i, s)`; the target is a position or a pose's
 /// conditioning vector.
@@ -304,6 +291,7 @@ impl<'a> Search<'a> {
             self.explore(&target, i, &mut cands);
         }
         // Valid first, then by error; ties by order of discovery (stable sort).
+        let mut cands = cands.into_vec();
         cands.sort_by(|a, b| self.valid(b).cmp(&self.valid(a)).then(a.error.total_cmp(&b.error)));
         cands.truncate(self.cfg.n_solutions);
         (cands, evals)
@@ -317,9 +305,9 @@ impl<'a> Search<'a> {
         xa: &[f64; 3],
         i: usize,
         sampler: &mut Sampler,
-    ) -> (Vec<Cand>, usize) {
+    ) -> (Distinct, usize) {
         let (cfg, robot) = (self.cfg, &self.model.robot);
-        let mut cands: Vec<Cand> = Vec::with_capacity(self.samples);
+        let mut cands = Distinct::new(cfg.distinct);
         let mut evals = 0;
         let mut q = vec![0.0; self.model.dof()];
         for s in 0..self.samples {
@@ -340,7 +328,7 @@ impl<'a> Search<'a> {
             if cfg.refine == Refine::Pso && !self.valid(&c) {
                 continue;
             }
-            keep_distinct(&mut cands, c, cfg.distinct);
+            cands.keep(c);
             if cfg.refine == Refine::Pso && cands.len() >= cfg.n_solutions {
                 break;
             }
@@ -357,7 +345,7 @@ impl<'a> Search<'a> {
         xa: &[f64; 3],
         i: usize,
         sampler: &mut Sampler,
-        cands: &mut Vec<Cand>,
+        cands: &mut Distinct,
     ) -> usize {
         let mut evals = 0;
         let mut q = vec![0.0; self.model.dof()];
@@ -366,7 +354,7 @@ impl<'a> Search<'a> {
             let rf = self.fallback.refine(target, &q, (i * FALLBACK_TRIES + s) as u64);
             evals += rf.evaluations;
             if rf.error <= self.cfg.tol && rf.clearance >= 0.0 {
-                cands.push(Cand { q: rf.q, error: rf.error, rot: f64::NAN, collision: false });
+                cands.push_new(Cand { q: rf.q, error: rf.error, rot: f64::NAN, collision: false });
                 break;
             }
         }
@@ -375,30 +363,31 @@ impl<'a> Search<'a> {
 
     /// Seeds drawn around the solutions found before exploring (those added here are not
     /// explored), polished; keeps the new distinct, exact, collision-free ones.
-    fn explore(&self, target: &Vector3<f64>, i: usize, cands: &mut Vec<Cand>) {
+    fn explore(&self, target: &Vector3<f64>, i: usize, cands: &mut Distinct) {
         let (cfg, robot) = (self.cfg, &self.model.robot);
         for fi in 0..cands.len() {
             for e in 0..cfg.explore {
                 let mut r = stream(cfg.seed ^ tag::SOLVE_EXPLORE, i as u64, (fi * cfg.explore + e) as u64);
                 let mut seed: Vec<f64> =
-                    cands[fi].q.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
+                    cands.get(fi).q.iter().map(|v| v + cfg.explore_spread * normal(&mut r)).collect();
                 self.refiner.bounds().clamp(&mut seed);
                 let error = self.refiner.polish(target, &mut seed);
                 if error > cfg.tol || robot.in_collision(&seed) {
                     continue;
                 }
-                if cands.iter().all(|o| joint_distance(&o.q, &seed) >= cfg.distinct) {
-                    cands.push(Cand { q: seed, error, rot: f64::NAN, collision: false });
-                    if cands.len() >= cfg.n_solutions {
-                        return;
-                    }
+                if cands.push_new(Cand { q: seed, error, rot: f64::NAN, collision: false })
+                    && cands.len() >= cfg.n_solutions
+                {
+                    return;
                 }
             }
         }
     }
 }
 
+mod distinct;
 mod pose;
+use distinct::Distinct;
 pub use pose::solve_poses;
 
 #[cfg(test)]

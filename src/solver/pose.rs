@@ -5,10 +5,9 @@
 //! Parallel over targets; every random draw comes from a stream keyed by (seed, target,
 //! sample), so results do not depend on the thread count.
 
-use super::{collect, keep_distinct, Cand, Sampler, Seeds, Solutions, SolveConfig};
+use super::{collect, Cand, Distinct, Sampler, Seeds, Solutions, SolveConfig};
 use crate::gan::{pose_cond, IkModel, Target};
-use crate::kinematics::{dls_pose, Frame, PosePolish};
-use crate::metrics::joint_distance;
+use crate::kinematics::{dls_pose, into_limits, project_null_space, Frame, PosePolish};
 use crate::rng::{normal, stream, tag, uniform};
 use crate::robot::Robot;
 use crate::{Error, Result};
@@ -16,6 +15,20 @@ use rayon::prelude::*;
 
 /// Uniform restarts tried (after the seeds) when no seed polished to a valid solution.
 const FALLBACK_TRIES: usize = 64;
+
+/// Self-motion step (largest joint change) in units of the `distinct` threshold.
+const WALK_STEP: f64 = 1.5;
+/// Polish iterations of a self-motion step (it starts next to the pose: a step that needs
+/// more is one off the manifold, and ends its walker).
+const WALK_ITERS: usize = 12;
+/// Smallest self-motion step (rad), for `distinct = 0`.
+const WALK_MIN_STEP: f64 = 0.01;
+
+/// Seeds per target when `candidates = 0`: four per solution asked, at most 64 — the
+/// self-motion walk, not more seeds, supplies a large `n_solutions` on a redundant arm.
+fn default_seeds(n_solutions: usize) -> usize {
+    4 * n_solutions.clamp(1, 16)
+}
 
 /// Solves IK for pose targets. An unreachable pose yields NaN rows and `reachable = false`
 /// after a bounded search (seeds + [`FALLBACK_TRIES`] restarts).
@@ -37,7 +50,7 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
             tol_rot: cfg.tol_rot,
             length: cfg.length_scale,
         },
-        samples: cfg.samples(),
+        samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
     };
     let per_target: Vec<(Vec<Cand>, usize)> = (0..poses.len())
         .into_par_iter()
@@ -64,7 +77,11 @@ struct PoseSearch<'a> {
 impl PoseSearch<'_> {
     /// Polishes `q` in place; the candidate if it is exact and collision-free.
     fn polish(&self, target: &Frame, q: &mut [f64]) -> Option<Cand> {
-        let (error, rot) = dls_pose(self.robot, target, q, &self.polish);
+        self.polish_with(target, q, &self.polish)
+    }
+
+    fn polish_with(&self, target: &Frame, q: &mut [f64], p: &PosePolish) -> Option<Cand> {
+        let (error, rot) = dls_pose(self.robot, target, q, p);
         if error > self.cfg.tol || rot > self.cfg.tol_rot || self.robot.in_collision(q) {
             return None;
         }
@@ -86,12 +103,12 @@ impl PoseSearch<'_> {
     fn target(&self, target: &Frame, i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
         let k = self.cfg.n_solutions;
         let cond = pose_cond(target);
-        let mut cands: Vec<Cand> = Vec::new();
+        let mut cands = Distinct::new(self.cfg.distinct);
         let mut q = vec![0.0; self.robot.dof()];
         for s in 0..self.samples {
             self.seed(sampler, &cond, i, s, &mut q);
             if let Some(c) = self.polish(target, &mut q) {
-                keep_distinct(&mut cands, c, self.cfg.distinct);
+                cands.keep(c);
                 if cands.len() >= k {
                     break;
                 }
@@ -101,40 +118,97 @@ impl PoseSearch<'_> {
             for s in 0..FALLBACK_TRIES {
                 uniform_seed(self.robot, self.cfg.seed, i, self.samples + s, &mut q);
                 if let Some(c) = self.polish(target, &mut q) {
-                    cands.push(c);
+                    cands.push_new(c);
                     break;
                 }
             }
         }
+        let seeded = cands.len();
+        self.walk(target, i, &mut cands, 0);
         if self.cfg.explore > 0 && cands.len() < k {
-            self.explore(target, i, &mut cands);
+            let before = cands.len();
+            self.explore(target, i, &mut cands, seeded);
+            self.walk(target, i, &mut cands, before);
         }
+        let mut cands = cands.into_vec();
         cands.sort_by(|a, b| a.error.total_cmp(&b.error));
         cands.truncate(k);
         (cands, 0)
     }
 
-    /// Polished seeds around the solutions found before exploring.
-    fn explore(&self, target: &Frame, i: usize, cands: &mut Vec<Cand>) {
+    /// Polished seeds around the first `sources` solutions (drawn with `explore_spread`);
+    /// keeps the new distinct ones.
+    fn explore(&self, target: &Frame, i: usize, cands: &mut Distinct, sources: usize) {
         let cfg = self.cfg;
-        for fi in 0..cands.len() {
+        for fi in 0..sources {
             for e in 0..cfg.explore {
                 let mut r = stream(cfg.seed ^ tag::SOLVE_EXPLORE, i as u64, (fi * cfg.explore + e) as u64);
-                let mut q: Vec<f64> = cands[fi]
+                let mut q: Vec<f64> = cands
+                    .get(fi)
                     .q
                     .iter()
                     .zip(self.robot.limits())
                     .map(|(v, l)| (v + cfg.explore_spread * normal(&mut r)).clamp(l[0], l[1]))
                     .collect();
                 if let Some(c) = self.polish(target, &mut q) {
-                    if cands.iter().all(|o| joint_distance(&o.q, &c.q) >= cfg.distinct) {
-                        cands.push(c);
-                        if cands.len() >= cfg.n_solutions {
-                            return;
-                        }
+                    if cands.push_new(c) && cands.len() >= cfg.n_solutions {
+                        return;
                     }
                 }
             }
         }
+    }
+
+    /// The self-motion of a redundant arm (dof > 6): from every solution at index ≥ `from`,
+    /// two walkers step along the Jacobian's null space (opposite initial directions, drawn
+    /// from the stream `(seed ^ SOLVE_WALK, i, solution)`, then continued by projection), each
+    /// step of [`WALK_STEP`] · `distinct` (largest joint change) polished back onto the pose;
+    /// a walker stops at its first step that fails, collides or is not distinct (a loop
+    /// closed, a limit reached, another walker's ground). Walkers advance in turns, so the
+    /// branches grow evenly; at most `2·n_solutions + 2·walkers` steps.
+    fn walk(&self, target: &Frame, i: usize, cands: &mut Distinct, from: usize) {
+        let (n, k) = (self.robot.dof(), self.cfg.n_solutions);
+        if n <= 6 || cands.len() >= k {
+            return;
+        }
+        let h = (WALK_STEP * self.cfg.distinct).max(WALK_MIN_STEP);
+        let mut walkers: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        for s in from..cands.len() {
+            let mut r = stream(self.cfg.seed ^ tag::SOLVE_WALK, i as u64, s as u64);
+            let dir: Vec<f64> = (0..n).map(|_| normal(&mut r)).collect();
+            let back: Vec<f64> = dir.iter().map(|v| -v).collect();
+            walkers.push((cands.get(s).q.clone(), dir));
+            walkers.push((cands.get(s).q.clone(), back));
+        }
+        let mut budget = 2 * k + walkers.len();
+        while !walkers.is_empty() && cands.len() < k && budget > 0 {
+            walkers.retain_mut(|(q, dir)| {
+                if cands.len() >= k || budget == 0 {
+                    return true;
+                }
+                budget -= 1;
+                self.step(target, q, dir, h, cands)
+            });
+        }
+    }
+
+    /// One walker step (see [`Self::walk`]); whether the walker goes on.
+    fn step(&self, target: &Frame, q: &mut Vec<f64>, dir: &mut [f64], h: f64, cands: &mut Distinct) -> bool {
+        if !project_null_space(self.robot, q, dir) {
+            return false;
+        }
+        let big = dir.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut next: Vec<f64> = q
+            .iter()
+            .zip(dir.iter())
+            .zip(self.robot.limits())
+            .map(|((v, d), l)| into_limits(v + h * d / big, *l))
+            .collect();
+        let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
+        let added = self.polish_with(target, &mut next, &p).is_some_and(|c| cands.push_new(c));
+        if added {
+            *q = next;
+        }
+        added
     }
 }

@@ -137,3 +137,67 @@ fn oversized_solve_options_are_resource_errors() {
         assert!(matches!(c.validate().unwrap_err(), Error::Resource { .. }));
     }
 }
+
+#[test]
+fn distinct_set_answers_as_a_linear_scan() {
+    use super::distinct::Distinct;
+    use crate::rng::{stream, uniform};
+    for (dof, delta) in [(7, 0.3), (3, 2.5), (2, 4.0), (6, 0.0), (7, 1e-3)] {
+        let mut r = stream(4, dof as u64, 0);
+        let mut set = Distinct::new(delta);
+        let mut scan: Vec<Cand> = Vec::new();
+        for t in 0..600 {
+            // Values cluster near ±π so the wrap-around cells are exercised.
+            let q: Vec<f64> = (0..dof)
+                .map(|_| if t % 3 == 0 { uniform(&mut r, 2.9, 3.5) } else { uniform(&mut r, -3.4, 3.4) })
+                .collect();
+            let error = uniform(&mut r, 0.0, 1.0);
+            let c = || Cand { q: q.clone(), error, rot: f64::NAN, collision: false };
+            match scan.iter().position(|o| joint_distance(&o.q, &q) < delta) {
+                Some(j) if error < scan[j].error => scan[j] = c(),
+                Some(_) => {}
+                None => scan.push(c()),
+            }
+            set.keep(c());
+        }
+        let got = set.into_vec();
+        assert_eq!(got.len(), scan.len(), "dof {dof}, distinct {delta}");
+        for (a, b) in got.iter().zip(&scan) {
+            assert_eq!(a.q, b.q);
+        }
+    }
+}
+
+#[test]
+fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
+    use crate::gan::{Mode, Target, TrainConfig};
+    let robot = crate::robot::preset("panda").unwrap();
+    let cfg =
+        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
+    let m = IkModel::new(&robot, &cfg).unwrap();
+    let poses = [
+        robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]),
+        robot.fk(&[-0.5, 0.4, -0.3, -1.2, 0.4, 1.4, -0.3]),
+    ];
+    let (k, delta) = (300, 0.01);
+    let cfg = SolveConfig {
+        n_solutions: k,
+        distinct: delta,
+        explore: 0,
+        seeds: Seeds::Uniform,
+        ..Default::default()
+    };
+    let sol = solve_poses(&m, &poses, &cfg).unwrap();
+    let d = 7;
+    for (i, pose) in poses.iter().enumerate() {
+        let rows: Vec<&[f64]> =
+            (0..k).map(|s| &sol.q[(i * k + s) * d..(i * k + s + 1) * d]).filter(|q| !q[0].is_nan()).collect();
+        // 64 uniform seeds alone give at most 64; the walk along the self-motion gives more.
+        assert!(rows.len() > 100, "pose {i}: only {} solutions", rows.len());
+        for (a, q) in rows.iter().enumerate() {
+            let (ep, er) = crate::kinematics::pose_error(pose, &robot.fk(q));
+            assert!(ep <= 1e-6 && er <= 1e-6 && !robot.in_collision(q) && robot.check_limits(q).is_ok());
+            assert!(rows[..a].iter().all(|o| joint_distance(q, o) >= delta));
+        }
+    }
+}
