@@ -66,6 +66,9 @@ fn follow(
     let mut max_step = 0.0f64;
     let mut failures = 0;
     for t in 1..t_n {
+        if crate::cancel::requested() {
+            break; // `trajectory` returns Cancelled before reading the short run
+        }
         let x = Vector3::new(path[3 * t], path[3 * t + 1], path[3 * t + 2]);
         let prev: Vec<f64> = q[(t - 1) * d..t * d].to_vec();
         // Continuation: polish from the previous waypoint.

@@ -115,6 +115,7 @@ pub fn score_trial(
     lr: f64,
     width: usize,
 ) -> Result<Trial> {
+    crate::cancel::check("tuner trial")?;
     let tc = TrainConfig { epochs, lr, hidden: vec![width; base.hidden.len()], ..base.clone() };
     tc.validate()?;
     let (_, val) = split_for_training(data, &tc)?;

@@ -2,16 +2,20 @@
 //! Everything but Ctrl-C handling lives in `ganpso_rs::cli`, shared with `pip install .`'s
 //! `ganpso` console script.
 
+use ganpso_rs::cancel;
 use ganpso_rs::cli::{run, Hooks, Outcome};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 fn main() -> ExitCode {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
-    let hooks = Hooks { stop: Box::new(move || stop.load(Ordering::SeqCst)) };
+    // Ctrl-C sets the cancel flag every long loop reads (a training saves its checkpoint
+    // first; the command exits 130); a second Ctrl-C exits at once.
+    let _ = ctrlc::set_handler(|| {
+        if cancel::requested() {
+            std::process::exit(130);
+        }
+        cancel::request();
+    });
+    let hooks = Hooks { stop: Box::new(cancel::requested) };
     match run(std::env::args().skip(1).collect(), &hooks) {
         Ok(Outcome::Exit(code)) => ExitCode::from(code),
         Ok(Outcome::Python { command, .. }) => {

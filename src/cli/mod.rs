@@ -13,8 +13,9 @@ use crate::Result;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
-/// What the front end supplies: `stop()` is polled during long work (the binary: a Ctrl-C
-/// flag; Python: `check_signals`); a stopped training saves its checkpoint and exits 130.
+/// What the front end supplies: `stop()` is polled after each epoch (both front ends:
+/// `crate::cancel::requested`, which Ctrl-C sets; the long loops also read that flag and
+/// stop inside their work); a stopped training saves its checkpoint and exits 130.
 pub struct Hooks {
     pub stop: Box<dyn Fn() -> bool + Send + Sync>,
 }
@@ -99,7 +100,7 @@ pub fn run(argv: Vec<String>, hooks: &Hooks) -> Result<Outcome> {
     };
     let out = cli.out;
     let done = |r: Result<()>| r.map(|()| Outcome::Exit(0));
-    match cli.cmd {
+    let outcome = match cli.cmd {
         Cmd::Dataset(a) => done(commands::dataset(out, &a)),
         Cmd::Train(a) => commands::train(out, &a, hooks).map(|ok| Outcome::Exit(if ok { 0 } else { 130 })),
         Cmd::Eval(a) => done(commands::eval(out, &a)),
@@ -109,6 +110,14 @@ pub fn run(argv: Vec<String>, hooks: &Hooks) -> Result<Outcome> {
         Cmd::Robot(c) => done(robot_info::run(out, &c)),
         Cmd::Reproduce(d) => Ok(delegated("reproduce", out, d)),
         Cmd::Sweep(d) => Ok(delegated("sweep", out, d)),
+    };
+    match outcome {
+        // Ctrl-C (`crate::cancel`) in a command other than train: nothing was written.
+        Err(crate::Error::Cancelled { what }) => {
+            eprintln!("interrupted ({what})");
+            Ok(Outcome::Exit(130))
+        }
+        other => other,
     }
 }
 

@@ -84,6 +84,9 @@ impl Dataset {
         crate::limits::check_bytes("dataset", crate::limits::bytes_of(&[n, d + 3], 8))?;
         let lim = robot.limits();
         let block = |b: usize| -> (Vec<f64>, Vec<f64>) {
+            if crate::cancel::requested() {
+                return (Vec::new(), Vec::new()); // the wave is discarded below
+            }
             let mut r = stream(seed, b as u64, tag::DATASET);
             let mut q = Vec::with_capacity(BLOCK * d);
             let mut x = Vec::with_capacity(BLOCK * 3);
@@ -109,6 +112,7 @@ impl Dataset {
             let wave = ((missing as f64 / accepted_rate.max(0.01) / BLOCK as f64).ceil() as usize + 1)
                 .clamp(1, 4096);
             let parts: Vec<_> = (next_block..next_block + wave).into_par_iter().map(block).collect();
+            crate::cancel::check("dataset generation")?;
             let got: usize = parts.iter().map(|p| p.1.len() / 3).sum();
             next_block += wave;
             accepted_rate = got as f64 / (wave * BLOCK) as f64;

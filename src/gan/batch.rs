@@ -31,6 +31,8 @@ pub(super) struct Batch<'a> {
     pub cdim: usize,
     pub idx: &'a [usize],
     pub step: u64,
+    /// The epoch (0-based) the batch belongs to.
+    pub epoch: usize,
     /// 1 / reach: targets are normalised by the reach.
     pub scale: f64,
     pub d: usize,

@@ -199,7 +199,25 @@ impl IkModel {
         crate::limits::check_count("predict targets", n, crate::limits::MAX_TARGETS)?;
         let per_row = 4 * (din + dout) + 8 * d;
         crate::limits::check_bytes("predict", crate::limits::bytes_of(&[n, n_samples], per_row))?;
-        let rows = n * n_samples;
+        // Blocks of whole targets, of about BLOCK_WORK multiply-adds: a bounded interval
+        // (~50 ms) between cancellation checks, and bounded scratch memory.
+        let block_rows = (BLOCK_WORK / self.generator.num_params().max(1)).clamp(1024, 1 << 16);
+        let per_block = (block_rows / n_samples).max(1);
+        let mut out = vec![0.0; n * n_samples * d];
+        for (bi, ob) in out.chunks_mut(per_block * n_samples * d).enumerate() {
+            crate::cancel::check("predict")?;
+            let i0 = bi * per_block;
+            let nt = ob.len() / (n_samples * d);
+            self.predict_block(&x[cd * i0..cd * (i0 + nt)], i0, n_samples, seed, ob);
+        }
+        Ok(out)
+    }
+
+    /// Samples of targets `i0..` (conditioning rows `x`) into `out`.
+    fn predict_block(&self, x: &[f64], i0: usize, n_samples: usize, seed: u64, out: &mut [f64]) {
+        let cd = self.config.target.cond_dim();
+        let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
+        let rows = x.len() / cd * n_samples;
         // Inputs, network and decoding all run in fixed chunks of targets (each row's noise
         // depends only on (seed, target, sample)), so the result is thread-count independent.
         let mut input = vec![0.0 as Float; rows * din];
@@ -207,19 +225,20 @@ impl IkModel {
         input.par_chunks_mut(chunk * n_samples * din).enumerate().for_each(|(c, block)| {
             for (k, row) in block.chunks_exact_mut(din).enumerate() {
                 let (i, s) = (c * chunk + k / n_samples, k % n_samples);
-                let mut r = stream(seed ^ tag::PREDICT, i as u64, s as u64);
+                let mut r = stream(seed ^ tag::PREDICT, (i0 + i) as u64, s as u64);
                 self.fill_input(&x[cd * i..cd * (i + 1)], s, &mut r, row);
             }
         });
         let mut raw = vec![0.0 as Float; rows * dout];
         self.generator.predict_batch(&input, rows, &mut raw);
-        let mut out = vec![0.0; rows * d];
         let lim = self.robot.limits();
         out.par_chunks_mut(chunk * d).zip(raw.par_chunks(chunk * dout)).for_each(|(oc, rc)| {
             for (o, r) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)) {
                 decode_q(r, lim, o);
             }
         });
-        Ok(out)
     }
 }
+
+/// Multiply-adds per block of [`IkModel::predict`] (between cancellation checks).
+const BLOCK_WORK: usize = 1 << 30;

@@ -139,37 +139,28 @@ pub fn train_from(
         dinput_grad: vec![0.0; bs * g * nin_d],
         graw: vec![0.0; bs * g * 2 * d],
     };
+    let tmpl = Batch {
+        cfg: &cfg,
+        robot: &robot,
+        train: &train,
+        cond: &cond,
+        cdim,
+        idx: &[],
+        step: 0,
+        epoch: 0,
+        scale,
+        d,
+        g,
+        nin_g,
+        nin_d,
+        nout: 2 * d,
+    };
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
         let e = state.epoch;
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
-        let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
-        for b in 0..nb {
-            let idx = &perm[b * bs..((b + 1) * bs).min(n)];
-            let step = (e * nb + b) as u64;
-            let batch = Batch {
-                cfg: &cfg,
-                robot: &robot,
-                train: &train,
-                cond: &cond,
-                cdim,
-                idx,
-                step,
-                scale,
-                d,
-                g,
-                nin_g,
-                nin_d,
-                nout: 2 * d,
-            };
-            let (ls_d, ls_g, refined) = batch_step(model, state, &batch, &mut w)?;
-            sum_d += ls_d;
-            sum_g += ls_g;
-            if let Some(r) = refined {
-                sum_ref += r.iter().map(|x| x.error).sum::<f64>();
-                n_ref += r.len();
-            }
-        }
+        let (sum_d, sum_g, sum_ref, n_ref) =
+            epoch_or_rollback(model, state, &Batch { epoch: e, ..tmpl }, &mut w, &perm, bs)?;
         state.epoch += 1;
         let errs = raw_errors(model, &val_x, cfg.seed)?;
         let val_mean = errs.iter().sum::<f64>() / errs.len() as f64;
@@ -194,6 +185,79 @@ pub fn train_from(
         }
     }
     Ok(())
+}
+
+/// [`run_epoch`], or on an error (cancellation, divergence) the model and optimiser put back
+/// as they were before the epoch — so what a caller keeps or checkpoints is a whole epoch.
+fn epoch_or_rollback(
+    model: &mut IkModel,
+    state: &mut TrainState,
+    tmpl: &Batch<'_>,
+    w: &mut Work,
+    perm: &[usize],
+    bs: usize,
+) -> Result<(f64, f64, f64, usize)> {
+    let before = (model.generator.clone(), model.discriminator.clone(), state.clone());
+    let out = run_epoch(model, state, tmpl, w, perm, bs);
+    if out.is_err() {
+        (model.generator, model.discriminator, *state) = before;
+    }
+    out
+}
+
+/// The minibatches of epoch `tmpl.epoch` over `perm`: (sum of D losses, sum of G losses, sum
+/// and count of refined errors). Checks for cancellation before each minibatch; a
+/// non-finite loss term or weight is [`Error::Convergence`] naming the epoch and the term.
+fn run_epoch(
+    model: &mut IkModel,
+    state: &mut TrainState,
+    tmpl: &Batch<'_>,
+    w: &mut Work,
+    perm: &[usize],
+    bs: usize,
+) -> Result<(f64, f64, f64, usize)> {
+    let n = perm.len();
+    let nb = n.div_ceil(bs);
+    let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
+    for b in 0..nb {
+        crate::cancel::check("training")?;
+        let idx = &perm[b * bs..((b + 1) * bs).min(n)];
+        let batch = Batch { idx, step: (tmpl.epoch * nb + b) as u64, ..*tmpl };
+        let (ls_d, ls_g, refined) = batch_step(model, state, &batch, w)?;
+        sum_d += ls_d;
+        sum_g += ls_g;
+        if let Some(r) = refined {
+            sum_ref += r.iter().map(|x| x.error).sum::<f64>();
+            n_ref += r.len();
+        }
+    }
+    for (net, p) in [("generator", model.generator.params()), ("discriminator", model.discriminator.params())]
+    {
+        if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+            return Err(diverged(tmpl, &format!("{net} weights"), f64::from(*v)));
+        }
+    }
+    Ok((sum_d, sum_g, sum_ref, n_ref))
+}
+
+/// Training diverged in `b`'s epoch: `term` became `value` (non-finite).
+fn diverged(b: &Batch<'_>, term: &str, value: f64) -> Error {
+    Error::Convergence {
+        what: format!(
+            "training diverged at epoch {}: {term} became {value} (lower lr or the loss weights, \
+             or check the data's scale)",
+            b.epoch + 1
+        ),
+    }
+}
+
+/// `Err(diverged)` when the running loss `total` stopped being finite after `term`.
+fn finite_after(b: &Batch<'_>, term: &str, total: f64) -> Result<()> {
+    if total.is_finite() {
+        Ok(())
+    } else {
+        Err(diverged(b, &format!("loss term {term:?}"), total))
+    }
 }
 
 /// Real pairs (x, enc(q)) into `w.din_real`.
@@ -271,7 +335,8 @@ fn batch_step(
     let fake = generate(model, b, w);
     let refined = refine_subset(b, &fake.q)?;
     let d_loss = discriminator_steps(model, state, b, w, &fake, refined.as_deref());
-    let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref());
+    finite_after(b, "discriminator", d_loss)?;
+    let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref())?;
     Ok((d_loss, g_loss, refined))
 }
 
@@ -327,7 +392,8 @@ fn discriminator_steps(
 }
 
 /// The generator step: the loss terms of [`super::losses`] (each a mean over the m·g
-/// generator rows), back through the generator, one Adam step. Returns the G loss.
+/// generator rows), back through the generator, one Adam step. Returns the G loss, or
+/// [`Error::Convergence`] naming the first term after which it is not finite.
 fn generator_step(
     model: &mut IkModel,
     state: &mut TrainState,
@@ -335,24 +401,29 @@ fn generator_step(
     w: &mut Work,
     fake: &Fake,
     refined: Option<&[Refined]>,
-) -> f64 {
+) -> Result<f64> {
     let mg = b.mg();
     let mut g_loss = 0.0;
     w.graw[..mg * b.nout].fill(0.0);
     losses::adversarial(model, b, w, fake, &mut g_loss);
+    finite_after(b, "adversarial", g_loss)?;
     // Joint-space gradients of the FK, pull and WTA terms, then through q = atan2(s, c).
     let mut gq = vec![0.0f64; mg * b.d];
     losses::fk_consistency(b, fake, &mut gq, &mut g_loss);
+    finite_after(b, "fk_consistency", g_loss)?;
     losses::pull_to_refined(b, fake, refined, &mut gq, &mut g_loss);
+    finite_after(b, "pull_to_refined", g_loss)?;
     losses::winner_takes_all(b, fake, &mut gq, &mut g_loss);
+    finite_after(b, "winner_takes_all", g_loss)?;
     losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
+    finite_after(b, "unit_norm", g_loss)?;
     w.gg.zero();
     model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg, None);
     if b.cfg.grad_clip > 0.0 {
         w.gg.clip_norm(b.cfg.grad_clip);
     }
     state.opt_g.step(&mut model.generator, &w.gg);
-    g_loss
+    Ok(g_loss)
 }
 
 /// A training run's checkpoint file and what to do with it (see [`train_resumable`]).
@@ -391,7 +462,7 @@ pub fn train_resumable(
 /// Trains with a checkpoint file (front ends call [`train_resumable`]): resumes
 /// from `checkpoint` when it exists — its config must equal `cfg` except for `epochs` —,
 /// writes it every `every` epochs (0 = only at the end) and whenever `progress` stops the
-/// run. Returns the model and state; `state.epoch < cfg.epochs` means it was stopped.
+/// run or it is cancelled ([`crate::cancel`]; the unfinished epoch is not kept). Returns the model and state; `state.epoch < cfg.epochs` means it was stopped.
 pub fn train_checkpointed(
     robot: &Robot,
     data: &Dataset,
@@ -418,10 +489,15 @@ pub fn train_checkpointed(
     while state.epoch < total && !stopped {
         let until = state.epoch.checked_div(every).map_or(total, |k| (k + 1) * every).min(total);
         let mut keep_going = true;
-        train_from(&mut model, &mut state, data, until, &mut |r| {
+        let run = train_from(&mut model, &mut state, data, until, &mut |r| {
             keep_going = progress(r);
             keep_going
-        })?;
+        });
+        // Cancelled (Ctrl-C) inside an epoch: that epoch was rolled back; save and stop.
+        match run {
+            Err(Error::Cancelled { .. }) => keep_going = false,
+            other => other?,
+        }
         stopped = !keep_going;
         super::checkpoint::save(&model, Some(&state), checkpoint)?;
     }

@@ -6,13 +6,15 @@ use pyo3::prelude::*;
 use std::path::PathBuf;
 
 /// Runs the `ganpso` command line `argv` (without the program name) with the GIL released;
-/// Ctrl-C (Python's signal check, polled during training) stops it with status 130. Returns
+/// Ctrl-C (Python's signal check, polled by the caller, sets the cancel flag the long loops
+/// read; training saves its checkpoint first) raises KeyboardInterrupt, which
+/// `ganpso_rs.cli.main` turns into status 130. Returns
 /// the exit status, or `(command, args)` for a command implemented in Python (`reproduce`,
 /// `sweep`), which `ganpso_rs.cli.main` then runs. Errors print as `error: ...`, status 2.
 #[pyfunction]
 pub fn cli_main(py: Python<'_>, argv: Vec<String>) -> PyResult<Py<PyAny>> {
-    let hooks = Hooks { stop: Box::new(|| Python::attach(|py| py.check_signals().is_err())) };
-    let res = py.detach(|| run(argv, &hooks));
+    let hooks = Hooks { stop: Box::new(crate::cancel::requested) };
+    let res = super::signals::interruptible(py, false, || run(argv, &hooks))?;
     let value = match res {
         Ok(Outcome::Exit(code)) => code.into_pyobject(py)?.into_any().unbind(),
         Ok(Outcome::Python { command, args }) => (command, args).into_pyobject(py)?.into_any().unbind(),

@@ -3,6 +3,7 @@
 use super::conv::{to_array, Array};
 use super::pickle::{self, Pickle};
 use super::robot::PyRobot;
+use super::signals::interruptible;
 use crate::dataset::Dataset;
 use pyo3::prelude::*;
 use std::path::PathBuf;
@@ -88,6 +89,7 @@ impl PyDataset {
 
 /// `n` samples of `robot`, uniform over its joint box; with `collision_free`, colliding
 /// configurations are rejected and redrawn. Same seed → same dataset on any thread count.
+/// Ctrl-C stops it (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (robot, n, seed=0, collision_free=true))]
 pub fn generate_dataset(
@@ -98,5 +100,6 @@ pub fn generate_dataset(
     collision_free: bool,
 ) -> PyResult<PyDataset> {
     let r = &robot.inner;
-    Ok(PyDataset { inner: py.detach(|| Dataset::generate(r, n, seed, collision_free))? })
+    let ds = interruptible(py, n <= 4096, || Dataset::generate(r, n, seed, collision_free))??;
+    Ok(PyDataset { inner: ds })
 }

@@ -2,6 +2,7 @@
 
 use super::conv::{to_py, Positions};
 use super::gan::PyIkModel;
+use super::signals::interruptible;
 use crate::evaluate::{evaluate_held_out, evaluate_with, AnyEvaluation};
 use crate::solver::SolveConfig;
 use pyo3::prelude::*;
@@ -26,9 +27,9 @@ pub fn evaluate<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = &model.inner;
     let sc = SolveConfig { n_solutions, explore, ..SolveConfig::default() };
-    let ev = py.detach(|| match x {
+    let ev = interruptible(py, false, || match x {
         Some(x) => evaluate_with(m, &x.0.data, &sc).map(AnyEvaluation::Position),
         None => evaluate_held_out(m, n, seed, &sc),
-    })?;
+    })??;
     to_py(py, &ev)
 }

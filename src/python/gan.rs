@@ -4,6 +4,7 @@ use super::config::PyTrainConfig;
 use super::conv::{to_array, Array, Targets};
 use super::dataset::PyDataset;
 use super::robot::PyRobot;
+use super::signals::interruptible;
 use crate::gan::{self, EpochReport, IkModel};
 use crate::solver::{solve, Refine, Solutions, SolveConfig};
 use pyo3::prelude::*;
@@ -69,14 +70,13 @@ fn report_dict<'py>(py: Python<'py>, rep: &EpochReport) -> PyResult<Bound<'py, P
     Ok(dict)
 }
 
-/// One epoch seen from Python: Ctrl-C, the bar, the callback. `Ok(false)` stops training.
+/// One epoch seen from Python: the bar, the callback. `Ok(false)` stops training.
 fn on_epoch(
     py: Python<'_>,
     rep: &EpochReport,
     bar: Option<&mut Progress>,
     cb: Option<&Py<PyAny>>,
 ) -> PyResult<bool> {
-    py.check_signals()?;
     if let Some(bar) = bar {
         bar.update(py, rep)?;
     }
@@ -90,7 +90,8 @@ fn on_epoch(
 
 /// Trains a model on `dataset` for `robot`. The GIL is released while training; `progress`
 /// shows a `tqdm` bar on stderr; `callback(report: dict) -> bool | None` runs after each epoch
-/// (return False to stop). Ctrl-C stops training and raises KeyboardInterrupt. With
+/// (return False to stop). Ctrl-C stops training within a minibatch and raises
+/// KeyboardInterrupt (with `checkpoint`, the last whole epoch is saved first). With
 /// `checkpoint` (a path), training writes that file every `checkpoint_every` epochs (0 = at
 /// the end) and when stopped, atomically; it resumes from it if and only if `resume=True`
 /// (the CLI's rule, `gan::train_resumable`): resuming needs the file, and an existing file
@@ -113,7 +114,7 @@ pub fn train(
     let (r, d) = (&robot.inner, &dataset.inner);
     let mut pending: Option<PyErr> = None;
     let mut bar = progress.then_some(Progress { bar: None });
-    let result = py.detach(|| {
+    let result = interruptible(py, false, || {
         let mut report = |rep: &EpochReport| {
             Python::attach(|py| match on_epoch(py, rep, bar.as_mut(), callback.as_ref()) {
                 Ok(go) => go,
@@ -137,7 +138,7 @@ pub fn train(
     if let Some(e) = pending {
         return Err(e);
     }
-    Ok(PyIkModel { inner: result? })
+    Ok(PyIkModel { inner: result?? })
 }
 
 /// Distinct IK solutions of a batch of targets.
@@ -227,10 +228,11 @@ impl PyIkModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.inner;
         let (n, single) = x.len_single();
-        let out = py.detach(|| match &x {
+        let small = n.saturating_mul(n_samples) <= 4096;
+        let out = interruptible(py, small, || match &x {
             Targets::Positions(b) => m.predict(&b.data, n_samples, seed),
             Targets::Poses { poses, .. } => m.predict_poses(poses, n_samples, seed),
-        })?;
+        })??;
         let mut shape = if single { vec![] } else { vec![n] };
         shape.extend([n_samples, m.dof()]);
         to_array(py, out, &shape)
@@ -275,10 +277,10 @@ impl PyIkModel {
             ..SolveConfig::default()
         };
         let m = &self.inner;
-        let sol = py.detach(|| match &x {
+        let sol = interruptible(py, false, || match &x {
             Targets::Positions(b) => solve(m, &b.data, &cfg),
             Targets::Poses { poses, .. } => crate::solver::solve_poses(m, poses, &cfg),
-        })?;
+        })??;
         Ok(PySolutions { inner: sol, single })
     }
 
@@ -298,7 +300,7 @@ impl PyIkModel {
         let (p, t_n) = path.rows("path", 3)?;
         let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, seed };
         let m = &self.inner;
-        let tr = py.detach(|| crate::trajectory::trajectory(m, &p, &cfg))?;
+        let tr = interruptible(py, false, || crate::trajectory::trajectory(m, &p, &cfg))??;
         let d = m.dof();
         let out = PyDict::new(py);
         out.set_item("q", to_array(py, tr.q, &[t_n, d])?)?;

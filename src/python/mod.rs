@@ -11,6 +11,7 @@ mod metrics;
 mod pickle;
 mod pso;
 mod robot;
+mod signals;
 
 use pyo3::prelude::*;
 

@@ -4,6 +4,7 @@
 use super::config::PyPsoConfig;
 use super::conv::{to_array, Array};
 use super::pickle::{self, Pickle};
+use super::signals::interruptible;
 use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm};
 use crate::tune::TuneConfig;
 use crate::Error;
@@ -51,7 +52,7 @@ pub fn pso_minimize<'py>(
     let init = init_rows(init, d)?;
     let res = if let Ok(name) = f.extract::<String>() {
         let obj = Builtin::from_name(&name)?;
-        py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref()))?
+        interruptible(py, false, || minimize(&obj, &bounds, &cfg, init.as_deref()))??
     } else {
         if !f.is_callable() {
             return Err(PyErr::from(Error::invalid(
@@ -82,7 +83,7 @@ pub fn pso_minimize<'py>(
                 }
             })
         });
-        let r = py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref()));
+        let r = interruptible(py, false, || minimize(&obj, &bounds, &cfg, init.as_deref()))?;
         if let Some(e) = raised.lock().unwrap().take() {
             return Err(e);
         }
@@ -265,7 +266,7 @@ pub fn tune<'py>(
     };
     cfg.pso.validate()?;
     let (r, d) = (&robot.inner, &dataset.inner);
-    let res = py.detach(|| crate::tune::tune(r, d, &base, &cfg))?;
+    let res = interruptible(py, false, || crate::tune::tune(r, d, &base, &cfg))??;
     let trial = |t: &crate::tune::Trial| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("lr", t.lr)?;
@@ -339,14 +340,14 @@ pub fn tune_trial(
     d.check_robot(r)?;
     let run = || crate::tune::score_trial(r, d, &base, epochs, lr, width);
     let t = match threads {
-        None => py.detach(run),
+        None => interruptible(py, false, run)?,
         Some(0) => return Err(PyErr::from(Error::invalid("threads", "must be >= 1, got 0"))),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
                 .map_err(|e| PyErr::from(Error::invalid("threads", e.to_string())))?;
-            py.detach(|| pool.install(run))
+            interruptible(py, false, || pool.install(run))?
         }
     }?;
     Ok(t.val_error)

@@ -190,9 +190,11 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
         .into_par_iter()
         .map_init(
             || Sampler::new(model, cfg.seed),
-            |sampler, i| search.target(&x[3 * i..3 * i + 3], i, sampler),
+            |sampler, i| {
+                crate::cancel::check("solve").map(|()| search.target(&x[3 * i..3 * i + 3], i, sampler))
+            },
         )
-        .collect();
+        .collect::<Result<_>>()?;
     Ok(collect(per_target, model.dof(), cfg))
 }
 

@@ -41,8 +41,11 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     };
     let per_target: Vec<(Vec<Cand>, usize)> = (0..poses.len())
         .into_par_iter()
-        .map_init(|| Sampler::new(model, cfg.seed), |s, i| search.target(&poses[i], i, s))
-        .collect();
+        .map_init(
+            || Sampler::new(model, cfg.seed),
+            |s, i| crate::cancel::check("solve").map(|()| search.target(&poses[i], i, s)),
+        )
+        .collect::<Result<_>>()?;
     Ok(collect(per_target, model.dof(), cfg))
 }
 
