@@ -89,6 +89,43 @@ pub fn collision_rate(robot: &Robot, q: &[f64]) -> f64 {
     }
 }
 
+/// Checks errors handed to the metric helpers from outside (Python): finite and >= 0; a NaN
+/// (an absent solution row) is an error unless `skip_nan`. The first offender is named.
+pub fn check_errors(errors: &[f64], skip_nan: bool) -> Result<()> {
+    let bad = errors.iter().position(|e| if e.is_nan() { !skip_nan } else { !(e.is_finite() && *e >= 0.0) });
+    match bad {
+        None => Ok(()),
+        Some(i) => Err(Error::invalid(
+            "errors",
+            format!("entry {i} is {}: errors are finite distances >= 0 (NaN only with skip_nan=True)", errors[i]),
+        )),
+    }
+}
+
+/// Checks a reach handed to [`grmse_percent`]: finite and > 0.
+pub fn check_reach(reach: f64) -> Result<()> {
+    if reach.is_finite() && reach > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid("reach", format!("must be finite and > 0, got {reach}")))
+    }
+}
+
+/// [`centroid_gap`] of outside input: `x` N×3 finite, `q` N·k×dof rows for the same N (k ≥ 1)
+/// with at least one non-NaN row; otherwise a typed error.
+pub fn checked_centroid_gap(robot: &Robot, x: &[f64], q: &[f64]) -> Result<f64> {
+    crate::error::ensure_finite("x", x)?;
+    let d = robot.dof();
+    let (n, nq) = (x.len() / 3, q.len() / d);
+    if n == 0 || nq == 0 || nq % n != 0 {
+        return Err(Error::shape("q", format!("k >= 1 rows per target of x ({n} targets)"), format!("{nq} rows")));
+    }
+    if q.chunks_exact(d).all(|r| r[0].is_nan()) {
+        return Err(Error::invalid("q", "no configuration (every row is NaN)"));
+    }
+    Ok(centroid_gap(robot, x, q))
+}
+
 /// Paper Fig. 7: distance (m) between the centroid of FK(q) and the centroid of the targets.
 pub fn centroid_gap(robot: &Robot, x: &[f64], q: &[f64]) -> f64 {
     let d = robot.dof();

@@ -30,7 +30,13 @@ class GanpsoIOError(GanpsoError, OSError):
 
 
 class ConfigError(InvalidValueError):
-    """A configuration key is unknown or has a bad value."""
+    """A configuration key is unknown or has a bad value.
+
+    The rule, the same for every config: a bad field of ``TrainConfig`` or ``PsoConfig``
+    (also when given as keywords, e.g. ``pso_minimize(..., inertia=-1)`` or
+    ``TrainConfig(pso={...})``) is a ``ConfigError`` naming the field; a bad argument of a
+    function or method (solve options, counts, seeds) is an ``InvalidValueError``; a size above
+    its stated limit is a ``ResourceLimitError``. All three are ``InvalidValueError``s."""
 
 
 class ConvergenceError(GanpsoError, RuntimeError):

@@ -29,11 +29,41 @@ __all__ = ["sweep", "trial_name"]
 
 
 def trial_name(cfg: dict[str, Any], index: int) -> str:
-    """The trial's directory name: its "name" key, else ``trial{index:03d}``."""
+    """The trial's directory name: its "name" key, else ``trial{index:03d}``. A name that is
+    not one directory name (empty, ".", "..", or containing "/", "\\" or NUL) is a
+    ``ConfigError``; ``sweep`` reports it in that trial's row."""
+    import ganpso_rs as gp
+
     name = str(cfg.get("name") or f"trial{index:03d}")
     if not name or any(c in name for c in "/\\\0") or name in (".", ".."):
-        raise ValueError(f"bad trial name {name!r}")
+        raise gp.ConfigError(f'config "name": bad trial name {name!r} (must be one directory name)')
     return name
+
+
+def _read_json(path: str) -> Any:
+    """The JSON in ``path``, or None when it is missing or not valid JSON (e.g. truncated by a
+    crash of an older version: the trial is then treated as unfinished and re-run)."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+
+
+def _prepare_out_dir(out_dir: str) -> None:
+    """Creates ``out_dir`` (and parents); a path that is a file or not writable is the
+    package's ``GanpsoIOError`` naming it."""
+    import tempfile
+
+    import ganpso_rs as gp
+
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".write-test-")
+        os.close(fd)
+        os.remove(probe)
+    except OSError as e:
+        raise gp.GanpsoIOError(f"out_dir {out_dir!r}: {e.strerror or e}") from e
 
 
 def _remove_dead_temp_files(trial_dir: str) -> None:
@@ -98,16 +128,16 @@ def _run_trial(cfg: dict[str, Any], trial_dir: str, robot_name: str, n_data: int
     stamp = {"config": tc.to_dict(), "robot": robot_name, "n_data": n_data, "data_seed": data_seed,
              "n_test": n_test, "test_seed": test_seed}
     stamp_path = os.path.join(trial_dir, "trial.json")
-    if os.path.exists(stamp_path):
-        with open(stamp_path) as f:
-            diff = analysis.changed_keys(json.load(f), stamp)
+    old = _read_json(stamp_path)
+    if old is not None:
+        diff = analysis.changed_keys(old, stamp)
         if diff:
             return {"status": "failed", "config": tc.to_dict(),
                     "error": f"{trial_dir} holds a different trial ({', '.join(diff)} differ): "
                              "use another name or remove that directory"}
-    if os.path.exists(metrics_path):
-        with open(metrics_path) as f:
-            return json.load(f)
+    done = _read_json(metrics_path)
+    if isinstance(done, dict):
+        return done
     analysis.write_json(stamp_path, stamp)
     robot = gp.Robot.preset(robot_name)
     data = gp.generate_dataset(robot, n_data, seed=data_seed)
@@ -162,23 +192,27 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
     ``progress``, one line per finished trial goes to stderr."""
     import ganpso_rs as gp
 
-    cfgs = []
+    cfgs, bad = [], {}
     for i, c in enumerate(configs):
         d = c.to_dict() if hasattr(c, "to_dict") else dict(c)
-        cfgs.append((trial_name(d, i), d))
+        try:
+            cfgs.append((trial_name(d, i), d))
+        except gp.ConfigError as e:  # reported in its row; the other trials run
+            cfgs.append((str(d.get("name")), d))
+            bad[len(cfgs) - 1] = {"status": "invalid", "error": f"ConfigError: {e}", "config": d}
     names = [n for n, _ in cfgs]
     if len(set(names)) != len(names):
         raise gp.ConfigError(f'config "name": trial names must be unique, got {names}')
     if backend not in ("local", "ray"):
         raise gp.InvalidValueError(f'backend: unknown backend {backend!r}; valid: "local", "ray"')
-    os.makedirs(out_dir, exist_ok=True)
+    _prepare_out_dir(out_dir)
     args = dict(robot_name=robot, n_data=n_data, data_seed=data_seed, n_test=n_test,
                 test_seed=test_seed, checkpoint_every=checkpoint_every)
     report = _Progress(len(cfgs)) if progress else (lambda name, res: None)
     if backend == "local":
         results = []
-        for n, c in cfgs:
-            results.append(_run_trial(c, os.path.join(out_dir, n), **args))
+        for i, (n, c) in enumerate(cfgs):
+            results.append(bad[i] if i in bad else _run_trial(c, os.path.join(out_dir, n), **args))
             report(n, results[-1])
     else:
         ray = require_ray()
@@ -186,8 +220,9 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
         try:
             task = ray.remote(num_cpus=cpus_per_trial, max_retries=max_retries,
                               runtime_env={"env_vars": {"RAYON_NUM_THREADS": str(cpus_per_trial)}})(_run_trial)
-            refs = [task.remote(c, os.path.abspath(os.path.join(out_dir, n)), **args) for n, c in cfgs]
-            names = {r: n for r, (n, _) in zip(refs, cfgs)}
+            good = [(i, n, c) for i, (n, c) in enumerate(cfgs) if i not in bad]
+            refs = [task.remote(c, os.path.abspath(os.path.join(out_dir, n)), **args) for _, n, c in good]
+            names = {r: n for r, (_, n, _) in zip(refs, good)}
             out: dict[Any, dict[str, Any]] = {}
             pending = list(refs)
             try:
@@ -202,7 +237,8 @@ def sweep(configs: Iterable[Union[dict[str, Any], Any]], out_dir: str, backend: 
                 for r in pending:
                     ray.cancel(r, force=True)
                 raise
-            results = [out[r] for r in refs]
+            by_index = {i: out[r] for r, (i, _, _) in zip(refs, good)}
+            results = [bad[i] if i in bad else by_index[i] for i in range(len(cfgs))]
         finally:
             if started:
                 ray.shutdown()

@@ -216,3 +216,20 @@ fn crc32_matches_the_standard_check_value_and_flipped_weights_fail_to_load() {
     let (m, _) = load(&p).unwrap();
     assert_eq!(m.generator.tensors(), trained().generator.tensors());
 }
+
+#[test]
+fn diverging_training_is_a_convergence_error_naming_epoch_and_term() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 400);
+    for (cfg, term) in [
+        (TrainConfig { wta_weight: 1e308, ..quick_cfg(3, Mode::Gan) }, "\"winner_takes_all\""),
+        (TrainConfig { lr: 1e308, ..quick_cfg(3, Mode::Gan) }, "loss term"),
+    ] {
+        match train(&robot, &small, &cfg, &mut |_| true) {
+            Err(Error::Convergence { what }) => {
+                assert!(what.contains("epoch 1") && what.contains(term), "{what}");
+            }
+            other => panic!("expected Convergence, got {:?}", other.map(|m| m.history.val_error)),
+        }
+    }
+}

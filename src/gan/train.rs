@@ -335,7 +335,9 @@ fn batch_step(
     let fake = generate(model, b, w);
     let refined = refine_subset(b, &fake.q)?;
     let d_loss = discriminator_steps(model, state, b, w, &fake, refined.as_deref());
-    finite_after(b, "discriminator", d_loss)?;
+    if !d_loss.is_finite() {
+        return Err(diverged(b, "the discriminator loss", d_loss));
+    }
     let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref())?;
     Ok((d_loss, g_loss, refined))
 }

@@ -49,11 +49,16 @@ impl Default for PsoConfig {
     }
 }
 
+/// A field out of range: [`Error::Config`] naming it, as `TrainConfig::validate` reports.
+fn bad(key: &str, reason: impl Into<String>) -> Error {
+    Error::Config { key: key.into(), reason: reason.into() }
+}
+
 fn finite_non_negative(what: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(Error::invalid(what, format!("must be finite and >= 0, got {v}")))
+        Err(bad(what, format!("must be finite and >= 0, got {v}")))
     }
 }
 
@@ -65,31 +70,32 @@ impl PsoConfig {
         crate::limits::check_count("PsoConfig.iterations", self.iterations, crate::limits::MAX_ITERATIONS)
     }
 
-    /// Checks every field; the error names the offending field.
+    /// Checks every field; a bad value is [`Error::Config`] naming the field, a size above
+    /// its limit [`Error::Resource`].
     pub fn validate(&self) -> Result<()> {
         if self.particles == 0 {
-            return Err(Error::invalid("PsoConfig.particles", "must be >= 1, got 0"));
+            return Err(bad("PsoConfig.particles", "must be >= 1, got 0"));
         }
         if self.iterations == 0 {
-            return Err(Error::invalid("PsoConfig.iterations", "must be >= 1, got 0"));
+            return Err(bad("PsoConfig.iterations", "must be >= 1, got 0"));
         }
         crate::limits::check_count("PsoConfig.particles", self.particles, crate::limits::MAX_PARTICLES)?;
         finite_non_negative("PsoConfig.inertia", self.inertia)?;
         finite_non_negative("PsoConfig.c_p", self.c_p)?;
         finite_non_negative("PsoConfig.c_g", self.c_g)?;
         if !(self.velocity_clamp.is_finite() && self.velocity_clamp > 0.0) {
-            return Err(Error::invalid(
+            return Err(bad(
                 "PsoConfig.velocity_clamp",
                 format!("must be finite and > 0, got {}", self.velocity_clamp),
             ));
         }
         finite_non_negative("PsoConfig.tol", self.tol)?;
         if self.tol > 0.0 && self.patience == 0 {
-            return Err(Error::invalid("PsoConfig.patience", "must be >= 1 when tol > 0, got 0"));
+            return Err(bad("PsoConfig.patience", "must be >= 1 when tol > 0, got 0"));
         }
         if let Some(t) = self.target_cost {
             if t.is_nan() {
-                return Err(Error::invalid("PsoConfig.target_cost", "must not be NaN"));
+                return Err(bad("PsoConfig.target_cost", "must not be NaN"));
             }
         }
         Ok(())

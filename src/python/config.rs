@@ -48,7 +48,41 @@ fn to_json(key: &str, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
             reason: format!("value is not JSON-serialisable: {e}"),
         })?
         .extract()?;
-    Ok(serde_json::from_str(&s).expect("json.dumps output parses"))
+    // json.dumps writes NaN / Infinity, which are not JSON: the value must be finite.
+    let v: Value = serde_json::from_str(&s)
+        .map_err(|_| Error::Config { key: key.into(), reason: format!("must be finite, got {s}") })?;
+    match big_integer(&s) {
+        Some(n) => Err(Error::Config { key: key.into(), reason: format!("{n} is too large (at most 2**64 - 1)") }.into()),
+        None => Ok(v),
+    }
+}
+
+/// An integer literal of the JSON text `s` that does not fit in 64 bits (serde_json would read
+/// it as a float and report "floating point"), if any; string contents are skipped.
+fn big_integer(s: &str) -> Option<&str> {
+    let b = s.as_bytes();
+    let (mut i, mut in_str) = (0, false);
+    while i < b.len() {
+        let c = b[i];
+        if in_str {
+            i += if c == b'\\' { 2 } else { 1 };
+            in_str &= c != b'"';
+            continue;
+        }
+        if c == b'"' {
+            in_str = true;
+        } else if c == b'-' || c.is_ascii_digit() {
+            let end = (i..b.len()).find(|&j| !matches!(b[j], b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E'));
+            let tok = &s[i..end.unwrap_or(b.len())];
+            if tok.bytes().all(|c| c == b'-' || c.is_ascii_digit()) && tok.parse::<i64>().is_err() && tok.parse::<u64>().is_err() {
+                return Some(tok);
+            }
+            i += tok.len();
+            continue;
+        }
+        i += 1;
+    }
+    None
 }
 
 /// `base` with each keyword set, in order; the first key serde rejects is named.

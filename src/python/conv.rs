@@ -193,3 +193,33 @@ pub fn to_py<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<
     let s = serde_json::to_string(v).map_err(|e| Error::invalid("value", e.to_string()))?;
     py.import("json")?.call_method1("loads", (s,))
 }
+
+/// A non-negative integer argument: a negative or too large value is InvalidValueError
+/// (PyO3 alone raises OverflowError); the traceback's note names the argument. Wrong types
+/// stay TypeError.
+fn non_negative<'py, T>(obj: &Bound<'py, PyAny>) -> PyResult<T>
+where
+    T: for<'a> FromPyObject<'a, 'py, Error = PyErr>,
+{
+    if obj.lt(0).unwrap_or(false) {
+        return Err(Error::invalid("integer argument", format!("must be >= 0, got {}", obj.repr()?)).into());
+    }
+    obj.extract::<T>().map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(obj.py()) {
+            let v = obj.repr().map(|r| r.to_string()).unwrap_or_default();
+            Error::invalid("integer argument", format!("{v} is too large (at most 2**64 - 1)")).into()
+        } else {
+            e
+        }
+    })
+}
+
+/// A count argument (`#[pyo3(from_py_with = count)]`): see [`non_negative`].
+pub fn count(obj: &Bound<'_, PyAny>) -> PyResult<usize> {
+    non_negative(obj)
+}
+
+/// A seed argument (`#[pyo3(from_py_with = seed)]`): see [`non_negative`].
+pub fn seed(obj: &Bound<'_, PyAny>) -> PyResult<u64> {
+    non_negative(obj)
+}

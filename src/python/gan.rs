@@ -107,9 +107,17 @@ pub fn train(
     progress: bool,
     callback: Option<Py<PyAny>>,
     checkpoint: Option<PathBuf>,
+    #[pyo3(from_py_with = super::conv::count)]
     checkpoint_every: usize,
     resume: bool,
 ) -> PyResult<PyIkModel> {
+    if let Some(cb) = &callback {
+        if !cb.bind(py).is_callable() {
+            let got = cb.bind(py).get_type().name()?.to_string();
+            let why = format!("must be a callable (report: dict) -> bool | None, got {got}");
+            return Err(crate::Error::invalid("callback", why).into());
+        }
+    }
     let cfg = config.map(|c| c.inner.clone()).unwrap_or_default();
     let (r, d) = (&robot.inner, &dataset.inner);
     let mut pending: Option<PyErr> = None;
@@ -223,7 +231,9 @@ impl PyIkModel {
         &self,
         py: Python<'py>,
         x: Targets,
+        #[pyo3(from_py_with = super::conv::count)]
         n_samples: usize,
+        #[pyo3(from_py_with = super::conv::seed)]
         seed: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.inner;
@@ -251,12 +261,16 @@ impl PyIkModel {
         &self,
         py: Python<'_>,
         x: Targets,
+        #[pyo3(from_py_with = super::conv::count)]
         n_solutions: usize,
         refine: &str,
+        #[pyo3(from_py_with = super::conv::seed)]
         seed: u64,
+        #[pyo3(from_py_with = super::conv::count)]
         candidates: usize,
         tol: f64,
         distinct: f64,
+        #[pyo3(from_py_with = super::conv::count)]
         explore: usize,
         tol_rot: f64,
         seeds: &str,
@@ -295,6 +309,7 @@ impl PyIkModel {
         dt: f64,
         max_step: f64,
         tol: f64,
+        #[pyo3(from_py_with = super::conv::seed)]
         seed: u64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (p, t_n) = path.rows("path", 3)?;

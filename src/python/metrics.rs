@@ -18,8 +18,12 @@ fn q_rows(q: Array, dof: usize) -> crate::Result<Vec<f64>> {
 }
 
 /// Statistics of position errors (metres): dict with count, mean, median, p95, max, rmse.
+/// Errors must be finite and >= 0 (InvalidValueError naming the entry); with `skip_nan`,
+/// NaN entries (absent solution rows) are left out and `count` says how many were kept.
 #[pyfunction]
-pub fn error_stats<'py>(py: Python<'py>, errors: Vec<f64>) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (errors, skip_nan=false))]
+pub fn error_stats<'py>(py: Python<'py>, errors: Vec<f64>, skip_nan: bool) -> PyResult<Bound<'py, PyDict>> {
+    crate::metrics::check_errors(&errors, skip_nan)?;
     let s = crate::metrics::error_stats(&errors);
     let d = PyDict::new(py);
     d.set_item("count", s.count)?;
@@ -31,10 +35,16 @@ pub fn error_stats<'py>(py: Python<'py>, errors: Vec<f64>) -> PyResult<Bound<'py
     Ok(d)
 }
 
-/// GRMSE % = 100 · RMSE(errors) / reach.
+/// GRMSE % = 100 · RMSE(errors) / reach; errors as for `error_stats`, reach finite and > 0.
 #[pyfunction]
-pub fn grmse_percent(errors: Vec<f64>, reach: f64) -> f64 {
-    crate::metrics::grmse_percent(&errors, reach)
+#[pyo3(signature = (errors, reach, skip_nan=false))]
+pub fn grmse_percent(errors: Vec<f64>, reach: f64, skip_nan: bool) -> PyResult<f64> {
+    crate::metrics::check_errors(&errors, skip_nan)?;
+    crate::metrics::check_reach(reach)?;
+    if errors.iter().all(|e| e.is_nan()) {
+        return Err(crate::Error::invalid("errors", "no error to summarise").into());
+    }
+    Ok(crate::metrics::grmse_percent(&errors, reach))
 }
 
 /// Branch coverage of paper-arm solutions q (N, k, 3) for targets x (N, 3).
@@ -46,12 +56,17 @@ pub fn branch_coverage(robot: &PyRobot, x: Array, q: Array, tol_q: f64, tol_x: f
     Ok(crate::metrics::branch_coverage(&robot.inner, &x, &q, tol_q, tol_x)?)
 }
 
-/// Distance (m) between the centroid of FK(q) and the centroid of the targets (paper Fig. 7).
+/// Distance (m) between the centroid of FK(q) and the centroid of the targets (paper Fig. 7):
+/// x (N, 3), q (N, k, dof) or (N, dof) for the same N (NaN rows skipped).
 #[pyfunction]
 pub fn centroid_gap(robot: &PyRobot, x: Array, q: Array) -> PyResult<f64> {
-    let (x, _) = x.rows("x", 3)?;
+    let (x, n) = x.rows("x", 3)?;
+    if q.shape.len() < 2 || q.shape[0] != n {
+        let d = robot.inner.dof();
+        return Err(crate::Error::shape("q", format!("({n}, k, {d}) or ({n}, {d}) like x"), format!("{:?}", q.shape)).into());
+    }
     let q = q_rows(q, robot.inner.dof())?;
-    Ok(crate::metrics::centroid_gap(&robot.inner, &x, &q))
+    Ok(crate::metrics::checked_centroid_gap(&robot.inner, &x, &q)?)
 }
 
 /// Fraction of (non-NaN) configurations in collision.

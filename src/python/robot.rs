@@ -289,11 +289,12 @@ impl PyRobot {
         let d = self.inner.dof();
         let bq = self.joints(q)?;
         let w = if xdot.shape.last() == Some(&6) { 6 } else { 3 };
+        let got = format!("{:?}", xdot.shape);
         let bx = xdot.batch("xdot", w)?;
         if bx.n != bq.n || bx.single != bq.single {
-            return Err(
-                Error::shape("xdot", format!("{} rows to match q", bq.n), format!("{} rows", bx.n)).into()
-            );
+            // Batched q needs batched xdot of as many rows; a single q a single xdot.
+            let want = if bq.single { format!("({w},) like q") } else { format!("({}, {w}) like q", bq.n) };
+            return Err(Error::shape("xdot", want, got).into());
         }
         let r = &self.inner;
         let out = py.detach(|| k::joint_velocities_batch(r, &bq.data, &bx.data))?;
