@@ -97,7 +97,10 @@ pub fn check_errors(errors: &[f64], skip_nan: bool) -> Result<()> {
         None => Ok(()),
         Some(i) => Err(Error::invalid(
             "errors",
-            format!("entry {i} is {}: errors are finite distances >= 0 (NaN only with skip_nan=True)", errors[i]),
+            format!(
+                "entry {i} is {}: errors are finite distances >= 0 (NaN only with skip_nan=True)",
+                errors[i]
+            ),
         )),
     }
 }
@@ -118,7 +121,11 @@ pub fn checked_centroid_gap(robot: &Robot, x: &[f64], q: &[f64]) -> Result<f64> 
     let d = robot.dof();
     let (n, nq) = (x.len() / 3, q.len() / d);
     if n == 0 || nq == 0 || nq % n != 0 {
-        return Err(Error::shape("q", format!("k >= 1 rows per target of x ({n} targets)"), format!("{nq} rows")));
+        return Err(Error::shape(
+            "q",
+            format!("k >= 1 rows per target of x ({n} targets)"),
+            format!("{nq} rows"),
+        ));
     }
     if q.chunks_exact(d).all(|r| r[0].is_nan()) {
         return Err(Error::invalid("q", "no configuration (every row is NaN)"));

@@ -52,7 +52,10 @@ fn to_json(key: &str, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
     let v: Value = serde_json::from_str(&s)
         .map_err(|_| Error::Config { key: key.into(), reason: format!("must be finite, got {s}") })?;
     match big_integer(&s) {
-        Some(n) => Err(Error::Config { key: key.into(), reason: format!("{n} is too large (at most 2**64 - 1)") }.into()),
+        Some(n) => {
+            Err(Error::Config { key: key.into(), reason: format!("{n} is too large (at most 2**64 - 1)") }
+                .into())
+        }
         None => Ok(v),
     }
 }
@@ -74,7 +77,10 @@ fn big_integer(s: &str) -> Option<&str> {
         } else if c == b'-' || c.is_ascii_digit() {
             let end = (i..b.len()).find(|&j| !matches!(b[j], b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E'));
             let tok = &s[i..end.unwrap_or(b.len())];
-            if tok.bytes().all(|c| c == b'-' || c.is_ascii_digit()) && tok.parse::<i64>().is_err() && tok.parse::<u64>().is_err() {
+            if tok.bytes().all(|c| c == b'-' || c.is_ascii_digit())
+                && tok.parse::<i64>().is_err()
+                && tok.parse::<u64>().is_err()
+            {
                 return Some(tok);
             }
             i += tok.len();

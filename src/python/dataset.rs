@@ -95,10 +95,8 @@ impl PyDataset {
 pub fn generate_dataset(
     py: Python<'_>,
     robot: &PyRobot,
-    #[pyo3(from_py_with = super::conv::count)]
-    n: usize,
-    #[pyo3(from_py_with = super::conv::seed)]
-    seed: u64,
+    #[pyo3(from_py_with = super::conv::count)] n: usize,
+    #[pyo3(from_py_with = super::conv::seed)] seed: u64,
     collision_free: bool,
 ) -> PyResult<PyDataset> {
     let r = &robot.inner;

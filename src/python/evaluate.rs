@@ -19,14 +19,10 @@ use pyo3::prelude::*;
 pub fn evaluate<'py>(
     py: Python<'py>,
     model: &PyIkModel,
-    #[pyo3(from_py_with = super::conv::count)]
-    n: usize,
-    #[pyo3(from_py_with = super::conv::seed)]
-    seed: u64,
-    #[pyo3(from_py_with = super::conv::count)]
-    n_solutions: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    explore: usize,
+    #[pyo3(from_py_with = super::conv::count)] n: usize,
+    #[pyo3(from_py_with = super::conv::seed)] seed: u64,
+    #[pyo3(from_py_with = super::conv::count)] n_solutions: usize,
+    #[pyo3(from_py_with = super::conv::count)] explore: usize,
     x: Option<Positions>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = &model.inner;

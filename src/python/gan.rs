@@ -107,8 +107,7 @@ pub fn train(
     progress: bool,
     callback: Option<Py<PyAny>>,
     checkpoint: Option<PathBuf>,
-    #[pyo3(from_py_with = super::conv::count)]
-    checkpoint_every: usize,
+    #[pyo3(from_py_with = super::conv::count)] checkpoint_every: usize,
     resume: bool,
 ) -> PyResult<PyIkModel> {
     if let Some(cb) = &callback {
@@ -231,10 +230,8 @@ impl PyIkModel {
         &self,
         py: Python<'py>,
         x: Targets,
-        #[pyo3(from_py_with = super::conv::count)]
-        n_samples: usize,
-        #[pyo3(from_py_with = super::conv::seed)]
-        seed: u64,
+        #[pyo3(from_py_with = super::conv::count)] n_samples: usize,
+        #[pyo3(from_py_with = super::conv::seed)] seed: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.inner;
         let (n, single) = x.len_single();
@@ -261,17 +258,13 @@ impl PyIkModel {
         &self,
         py: Python<'_>,
         x: Targets,
-        #[pyo3(from_py_with = super::conv::count)]
-        n_solutions: usize,
+        #[pyo3(from_py_with = super::conv::count)] n_solutions: usize,
         refine: &str,
-        #[pyo3(from_py_with = super::conv::seed)]
-        seed: u64,
-        #[pyo3(from_py_with = super::conv::count)]
-        candidates: usize,
+        #[pyo3(from_py_with = super::conv::seed)] seed: u64,
+        #[pyo3(from_py_with = super::conv::count)] candidates: usize,
         tol: f64,
         distinct: f64,
-        #[pyo3(from_py_with = super::conv::count)]
-        explore: usize,
+        #[pyo3(from_py_with = super::conv::count)] explore: usize,
         tol_rot: f64,
         seeds: &str,
     ) -> PyResult<PySolutions> {
@@ -309,8 +302,7 @@ impl PyIkModel {
         dt: f64,
         max_step: f64,
         tol: f64,
-        #[pyo3(from_py_with = super::conv::seed)]
-        seed: u64,
+        #[pyo3(from_py_with = super::conv::seed)] seed: u64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (p, t_n) = path.rows("path", 3)?;
         let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, seed };

@@ -63,7 +63,12 @@ pub fn centroid_gap(robot: &PyRobot, x: Array, q: Array) -> PyResult<f64> {
     let (x, n) = x.rows("x", 3)?;
     if q.shape.len() < 2 || q.shape[0] != n {
         let d = robot.inner.dof();
-        return Err(crate::Error::shape("q", format!("({n}, k, {d}) or ({n}, {d}) like x"), format!("{:?}", q.shape)).into());
+        return Err(crate::Error::shape(
+            "q",
+            format!("({n}, k, {d}) or ({n}, {d}) like x"),
+            format!("{:?}", q.shape),
+        )
+        .into());
     }
     let q = q_rows(q, robot.inner.dof())?;
     Ok(crate::metrics::checked_centroid_gap(&robot.inner, &x, &q)?)

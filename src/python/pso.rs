@@ -163,8 +163,7 @@ impl PySwarm {
         bounds: &Bound<'_, PyAny>,
         config: Option<&PyPsoConfig>,
         init: Option<Array>,
-        #[pyo3(from_py_with = super::conv::seed)]
-        swarm_index: u64,
+        #[pyo3(from_py_with = super::conv::seed)] swarm_index: u64,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let bounds = bounds_of(bounds)?;
@@ -247,20 +246,14 @@ pub fn tune<'py>(
     robot: &super::robot::PyRobot,
     dataset: &super::dataset::PyDataset,
     config: Option<&super::config::PyTrainConfig>,
-    #[pyo3(from_py_with = super::conv::count)]
-    particles: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    iterations: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    epochs: usize,
+    #[pyo3(from_py_with = super::conv::count)] particles: usize,
+    #[pyo3(from_py_with = super::conv::count)] iterations: usize,
+    #[pyo3(from_py_with = super::conv::count)] epochs: usize,
     lr_min: f64,
     lr_max: f64,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_min: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_max: usize,
-    #[pyo3(from_py_with = super::conv::seed)]
-    seed: u64,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
+    #[pyo3(from_py_with = super::conv::seed)] seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
     let cfg = crate::tune::TuneConfig {
@@ -299,10 +292,8 @@ fn tune_space(lr_min: f64, lr_max: f64, width_min: usize, width_max: usize) -> T
 pub fn tune_bounds(
     lr_min: f64,
     lr_max: f64,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_min: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_max: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let b = tune_space(lr_min, lr_max, width_min, width_max).bounds()?;
     Ok((b.lower().to_vec(), b.upper().to_vec()))
@@ -315,10 +306,8 @@ pub fn tune_decode(
     position: Array,
     lr_min: f64,
     lr_max: f64,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_min: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    width_max: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
 ) -> PyResult<(f64, usize)> {
     let p = position.exact("position", &[2])?;
     let space = tune_space(lr_min, lr_max, width_min, width_max);
@@ -339,10 +328,8 @@ pub fn tune_trial(
     dataset: &super::dataset::PyDataset,
     config: Option<&super::config::PyTrainConfig>,
     lr: f64,
-    #[pyo3(from_py_with = super::conv::count)]
-    width: usize,
-    #[pyo3(from_py_with = super::conv::count)]
-    epochs: usize,
+    #[pyo3(from_py_with = super::conv::count)] width: usize,
+    #[pyo3(from_py_with = super::conv::count)] epochs: usize,
     threads: Option<usize>,
 ) -> PyResult<f64> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
