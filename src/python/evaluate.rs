@@ -2,6 +2,7 @@
 
 use super::conv::{to_py, Positions};
 use super::gan::PyIkModel;
+use super::signals::interruptible;
 use crate::evaluate::{evaluate_held_out, evaluate_with, AnyEvaluation};
 use crate::solver::SolveConfig;
 use pyo3::prelude::*;
@@ -18,17 +19,17 @@ use pyo3::prelude::*;
 pub fn evaluate<'py>(
     py: Python<'py>,
     model: &PyIkModel,
-    n: usize,
-    seed: u64,
-    n_solutions: usize,
-    explore: usize,
+    #[pyo3(from_py_with = super::conv::count)] n: usize,
+    #[pyo3(from_py_with = super::conv::seed)] seed: u64,
+    #[pyo3(from_py_with = super::conv::count)] n_solutions: usize,
+    #[pyo3(from_py_with = super::conv::count)] explore: usize,
     x: Option<Positions>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = &model.inner;
     let sc = SolveConfig { n_solutions, explore, ..SolveConfig::default() };
-    let ev = py.detach(|| match x {
+    let ev = interruptible(py, false, || match x {
         Some(x) => evaluate_with(m, &x.0.data, &sc).map(AnyEvaluation::Position),
         None => evaluate_held_out(m, n, seed, &sc),
-    })?;
+    })??;
     to_py(py, &ev)
 }

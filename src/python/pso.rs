@@ -4,6 +4,7 @@
 use super::config::PyPsoConfig;
 use super::conv::{to_array, Array};
 use super::pickle::{self, Pickle};
+use super::signals::interruptible;
 use crate::pso::{minimize, BatchFn, Bounds, Builtin, PsoConfig, PsoResult, Swarm};
 use crate::tune::TuneConfig;
 use crate::Error;
@@ -51,7 +52,7 @@ pub fn pso_minimize<'py>(
     let init = init_rows(init, d)?;
     let res = if let Ok(name) = f.extract::<String>() {
         let obj = Builtin::from_name(&name)?;
-        py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref()))?
+        interruptible(py, false, || minimize(&obj, &bounds, &cfg, init.as_deref()))??
     } else {
         if !f.is_callable() {
             return Err(PyErr::from(Error::invalid(
@@ -82,7 +83,7 @@ pub fn pso_minimize<'py>(
                 }
             })
         });
-        let r = py.detach(|| minimize(&obj, &bounds, &cfg, init.as_deref()));
+        let r = interruptible(py, false, || minimize(&obj, &bounds, &cfg, init.as_deref()))?;
         if let Some(e) = raised.lock().unwrap().take() {
             return Err(e);
         }
@@ -162,7 +163,7 @@ impl PySwarm {
         bounds: &Bound<'_, PyAny>,
         config: Option<&PyPsoConfig>,
         init: Option<Array>,
-        swarm_index: u64,
+        #[pyo3(from_py_with = super::conv::seed)] swarm_index: u64,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let bounds = bounds_of(bounds)?;
@@ -245,14 +246,14 @@ pub fn tune<'py>(
     robot: &super::robot::PyRobot,
     dataset: &super::dataset::PyDataset,
     config: Option<&super::config::PyTrainConfig>,
-    particles: usize,
-    iterations: usize,
-    epochs: usize,
+    #[pyo3(from_py_with = super::conv::count)] particles: usize,
+    #[pyo3(from_py_with = super::conv::count)] iterations: usize,
+    #[pyo3(from_py_with = super::conv::count)] epochs: usize,
     lr_min: f64,
     lr_max: f64,
-    width_min: usize,
-    width_max: usize,
-    seed: u64,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
+    #[pyo3(from_py_with = super::conv::seed)] seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
     let cfg = crate::tune::TuneConfig {
@@ -265,7 +266,7 @@ pub fn tune<'py>(
     };
     cfg.pso.validate()?;
     let (r, d) = (&robot.inner, &dataset.inner);
-    let res = py.detach(|| crate::tune::tune(r, d, &base, &cfg))?;
+    let res = interruptible(py, false, || crate::tune::tune(r, d, &base, &cfg))??;
     let trial = |t: &crate::tune::Trial| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("lr", t.lr)?;
@@ -291,8 +292,8 @@ fn tune_space(lr_min: f64, lr_max: f64, width_min: usize, width_max: usize) -> T
 pub fn tune_bounds(
     lr_min: f64,
     lr_max: f64,
-    width_min: usize,
-    width_max: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let b = tune_space(lr_min, lr_max, width_min, width_max).bounds()?;
     Ok((b.lower().to_vec(), b.upper().to_vec()))
@@ -305,8 +306,8 @@ pub fn tune_decode(
     position: Array,
     lr_min: f64,
     lr_max: f64,
-    width_min: usize,
-    width_max: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_min: usize,
+    #[pyo3(from_py_with = super::conv::count)] width_max: usize,
 ) -> PyResult<(f64, usize)> {
     let p = position.exact("position", &[2])?;
     let space = tune_space(lr_min, lr_max, width_min, width_max);
@@ -327,8 +328,8 @@ pub fn tune_trial(
     dataset: &super::dataset::PyDataset,
     config: Option<&super::config::PyTrainConfig>,
     lr: f64,
-    width: usize,
-    epochs: usize,
+    #[pyo3(from_py_with = super::conv::count)] width: usize,
+    #[pyo3(from_py_with = super::conv::count)] epochs: usize,
     threads: Option<usize>,
 ) -> PyResult<f64> {
     let base = config.map(|c| c.inner.clone()).unwrap_or_default();
@@ -339,14 +340,14 @@ pub fn tune_trial(
     d.check_robot(r)?;
     let run = || crate::tune::score_trial(r, d, &base, epochs, lr, width);
     let t = match threads {
-        None => py.detach(run),
+        None => interruptible(py, false, run)?,
         Some(0) => return Err(PyErr::from(Error::invalid("threads", "must be >= 1, got 0"))),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
                 .map_err(|e| PyErr::from(Error::invalid("threads", e.to_string())))?;
-            py.detach(|| pool.install(run))
+            interruptible(py, false, || pool.install(run))?
         }
     }?;
     Ok(t.val_error)
