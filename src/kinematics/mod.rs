@@ -1,5 +1,5 @@
 //! Kinematics: DH tables (standard and modified), presets, forward kinematics, the
-//! geometric Jacobian, analytic IK of `paper-arm`, numeric IK and differential kinematics.
+//! geometric Jacobian, analytic IK of `paper-arm` and of the UR structure, numeric IK and differential kinematics.
 //!
 //! Units are metres and radians; batches are row-major `(N, dof)` slices.
 
@@ -10,6 +10,7 @@ mod frame;
 mod ik;
 mod pose;
 mod presets;
+mod ur;
 
 pub use batch::{
     analytic_ik_batch, check_batch, check_limits_batch, fk_batch, frames_batch, jacobian_batch,
@@ -24,6 +25,7 @@ pub use pose::{
     rotation_vector, PosePolish, ROTATION_TOL,
 };
 pub use presets::{preset_chain, PRESETS};
+pub use ur::{is_ur_structure, ur_ik};
 
 #[cfg(test)]
 mod tests;

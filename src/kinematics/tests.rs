@@ -569,3 +569,30 @@ fn pose_targets_are_validated() {
     assert!(pose_from_quaternion("q", &[0.0; 7]).unwrap_err().to_string().contains("zero"));
     assert!(pose_from_quaternion("q", &[f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).is_err());
 }
+
+#[test]
+fn ur_closed_form_gives_eight_exact_branches_including_the_original() {
+    use crate::rng::{stream, uniform};
+    let ur5 = preset_chain("ur5").unwrap();
+    assert!(is_ur_structure(&ur5) && !is_ur_structure(&preset_chain("puma560").unwrap()));
+    let mut out = [[0.0; 6]; 8];
+    let mut r = stream(21, 0, 0);
+    let mut eights = 0;
+    for _ in 0..200 {
+        let q: Vec<f64> = (0..6).map(|_| uniform(&mut r, -3.1, 3.1)).collect();
+        let t = ur5.fk(&q);
+        let n = ur_ik(&ur5, &t, &mut out);
+        // Up to 8: an elbow pair is absent when its shoulder/wrist choice leaves the wrist
+        // out of the two links' reach.
+        assert!(n >= 2 && n % 2 == 0, "{n} branches for q = {q:?}");
+        eights += usize::from(n == 8);
+        for s in &out[..n] {
+            let (ep, er) = pose_error(&t, &ur5.fk(s));
+            assert!(ep < 1e-9 && er < 1e-9, "branch {s:?} of {q:?}: {ep} m, {er} rad");
+        }
+        let back = out[..n].iter().any(|s| s.iter().zip(&q).all(|(a, b)| wrap_angle(a - b).abs() < 1e-7));
+        assert!(back, "the original configuration {q:?} is not among the branches");
+    }
+    assert!(eights > 100, "only {eights} of 200 poses have all 8 branches");
+    assert_eq!(ur_ik(&ur5, &Frame::translation(5.0, 0.0, 0.0), &mut out), 0);
+}
