@@ -2,10 +2,12 @@
 //! with the metrics of the design (errors in mm in the report).
 
 use crate::gan::IkModel;
-use crate::kinematics::{pose_error, Frame};
+use crate::kinematics::{dls_pose, pose_error, Frame, PosePolish};
+use crate::metrics::mmd2;
 use crate::metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, position_errors, ErrorStats,
 };
+use crate::rng::{stream, tag, uniform};
 use crate::solver::{solve, solve_poses, Refine, Seeds, SolveConfig};
 use crate::Result;
 use serde::{Deserialize, Serialize};
@@ -138,7 +140,34 @@ pub struct PoseEvaluation {
     pub raw: PoseRaw,
     pub generator: PoseSolve,
     pub uniform: PoseSolve,
+    pub diversity: PoseDiversity,
+    /// UR-structured robots: share of the collision-free closed-form branches (mod 2π) that the
+    /// generator-seeded solver's `n_solutions` solutions cover (mean over the targets).
+    pub branch_coverage: Option<f64>,
 }
+
+/// Diversity against a reference set of IK solutions (PAIK's protocol): on each of the first
+/// `targets` poses, [`DIVERSITY_SAMPLES`] raw generator samples against as many reference
+/// solutions (uniform seeds in the joint box, each
+/// polished by the same Levenberg–Marquardt; kept if exact, in limits and collision-free) —
+/// squared MMD with a Gaussian kernel of σ = [`MMD_SIGMA`] rad on wrapped joint differences,
+/// mean over the targets; `mmd2_floor` is a second independent reference set against the
+/// first (the estimator's noise level: what a perfect sampler of the reference would score).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseDiversity {
+    pub targets: usize,
+    pub samples: usize,
+    pub kernel_sigma: f64,
+    pub mmd2_raw: f64,
+    pub mmd2_floor: f64,
+}
+
+/// Samples per target of the diversity measure.
+pub const DIVERSITY_SAMPLES: usize = 64;
+/// Kernel width (rad) of the MMD.
+pub const MMD_SIGMA: f64 = 0.5;
+/// Targets of the diversity measure (the first ones of the evaluation set).
+const DIVERSITY_TARGETS: usize = 50;
 
 fn quantile(v: &mut [f64], p: f64) -> f64 {
     if v.is_empty() {
@@ -224,7 +253,74 @@ pub fn evaluate_poses(
     let raw = pose_raw(model, poses, sc.seed)?;
     let generator = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
     let uniform = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
-    Ok(PoseEvaluation { targets: poses.len(), n_solutions: sc.n_solutions, raw, generator, uniform })
+    let diversity = pose_diversity(model, &poses[..poses.len().min(DIVERSITY_TARGETS)], sc)?;
+    let branch_coverage = if crate::kinematics::is_ur_structure(&model.robot) {
+        let sol = solve_poses(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() })?;
+        Some(crate::metrics::ur_branch_coverage(&model.robot, poses, &sol.q, 1e-3)?)
+    } else {
+        None
+    };
+    Ok(PoseEvaluation {
+        targets: poses.len(),
+        n_solutions: sc.n_solutions,
+        raw,
+        generator,
+        uniform,
+        diversity,
+        branch_coverage,
+    })
+}
+
+/// `want` reference solutions of `target`: uniform seeds (stream `(seed, pose, draw)`)
+/// polished, the exact, in-limit, collision-free ones kept; at most 8·`want` draws.
+fn reference_solutions(
+    model: &IkModel,
+    target: &Frame,
+    seed: u64,
+    want: usize,
+    sc: &SolveConfig,
+) -> Vec<f64> {
+    let robot = &model.robot;
+    let p =
+        PosePolish { iters: sc.pose_iters, tol_pos: sc.tol, tol_rot: sc.tol_rot, length: sc.length_scale };
+    let mut out = Vec::with_capacity(want * robot.dof());
+    for s in 0..8 * want {
+        if out.len() >= want * robot.dof() {
+            break;
+        }
+        let mut r = stream(seed, s as u64, 0);
+        let mut q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+        let (e, o) = dls_pose(robot, target, &mut q, &p);
+        if e <= sc.tol && o <= sc.tol_rot && !robot.in_collision(&q) {
+            out.extend_from_slice(&q);
+        }
+    }
+    out
+}
+
+fn pose_diversity(model: &IkModel, poses: &[Frame], sc: &SolveConfig) -> Result<PoseDiversity> {
+    let (d, k) = (model.dof(), DIVERSITY_SAMPLES);
+    let raw = model.predict_poses(poses, k, sc.seed ^ 0xD1)?;
+    let (mut m_raw, mut m_floor, mut used) = (0.0, 0.0, 0usize);
+    for (i, t) in poses.iter().enumerate() {
+        let seed = sc.seed ^ tag::EVAL_REFERENCE;
+        let reference = reference_solutions(model, t, seed ^ (2 * i as u64), k, sc);
+        let second = reference_solutions(model, t, seed ^ (2 * i as u64 + 1), k, sc);
+        if reference.len() < 2 * d || second.len() < 2 * d {
+            continue;
+        }
+        m_raw += mmd2(&raw[i * k * d..(i + 1) * k * d], &reference, d, MMD_SIGMA)?;
+        m_floor += mmd2(&second, &reference, d, MMD_SIGMA)?;
+        used += 1;
+    }
+    let u = used.max(1) as f64;
+    Ok(PoseDiversity {
+        targets: used,
+        samples: k,
+        kernel_sigma: MMD_SIGMA,
+        mmd2_raw: m_raw / u,
+        mmd2_floor: m_floor / u,
+    })
 }
 
 /// The evaluation of a position or a pose model (serialised as the inner one).

@@ -155,6 +155,84 @@ pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| wrap_angle(x - y).abs()).fold(0.0, f64::max)
 }
 
+/// Squared maximum mean discrepancy (unbiased estimate) between two sets of joint vectors
+/// (rows of `d`), Gaussian kernel `exp(−|wrap(a − b)|² / 2σ²)` on wrapped joint differences.
+/// 0 in expectation when both sets come from one distribution. Needs ≥ 2 rows in each.
+pub fn mmd2(a: &[f64], b: &[f64], d: usize, sigma: f64) -> Result<f64> {
+    let (m, n) = (a.len() / d.max(1), b.len() / d.max(1));
+    if d == 0 || m < 2 || n < 2 || a.len() % d != 0 || b.len() % d != 0 {
+        return Err(Error::shape(
+            "mmd2",
+            format!("two sets of >= 2 rows of {d} joints"),
+            format!("{m} and {n} rows"),
+        ));
+    }
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(Error::invalid("sigma", format!("must be finite and > 0, got {sigma}")));
+    }
+    crate::error::ensure_finite("a", a)?;
+    crate::error::ensure_finite("b", b)?;
+    let k = |x: &[f64], y: &[f64]| {
+        let s: f64 = x.iter().zip(y).map(|(u, v)| wrap_angle(u - v).powi(2)).sum();
+        (-s / (2.0 * sigma * sigma)).exp()
+    };
+    let within = |x: &[f64], r: usize| -> f64 {
+        let mut s = 0.0;
+        for i in 0..r {
+            for j in i + 1..r {
+                s += k(&x[i * d..(i + 1) * d], &x[j * d..(j + 1) * d]);
+            }
+        }
+        2.0 * s / (r * (r - 1)) as f64
+    };
+    let mut cross = 0.0;
+    for i in 0..m {
+        for j in 0..n {
+            cross += k(&a[i * d..(i + 1) * d], &b[j * d..(j + 1) * d]);
+        }
+    }
+    Ok(within(a, m) + within(b, n) - 2.0 * cross / (m * n) as f64)
+}
+
+/// Branch coverage of a UR-structured robot ([`crate::kinematics::is_ur_structure`]) on pose
+/// targets: for each pose, the share of its collision-free closed-form branches (compared
+/// modulo 2π) that one of the k returned solutions lands on (joint distance < `tol_q` rad);
+/// mean over the poses with at least one collision-free branch. `q` is N·k×6 (NaN rows = no
+/// solution).
+pub fn ur_branch_coverage(
+    robot: &Robot,
+    poses: &[crate::kinematics::Frame],
+    q: &[f64],
+    tol_q: f64,
+) -> Result<f64> {
+    use crate::kinematics::{is_ur_structure, ur_ik};
+    if !is_ur_structure(robot) {
+        return Err(Error::invalid("ur_branch_coverage", "defined only for UR-structured robots"));
+    }
+    let n = poses.len();
+    if n == 0 || q.len() % (6 * n) != 0 || q.is_empty() {
+        return Err(Error::shape("q", format!("N·k rows of 6 for {n} poses"), format!("{} values", q.len())));
+    }
+    let k = q.len() / (6 * n);
+    let mut branches = [[0.0; 6]; 8];
+    let (mut sum, mut counted) = (0.0, 0usize);
+    for (i, t) in poses.iter().enumerate() {
+        let nb = ur_ik(robot, t, &mut branches);
+        let free: Vec<&[f64; 6]> = branches[..nb].iter().filter(|b| !robot.in_collision(&b[..])).collect();
+        if free.is_empty() {
+            continue;
+        }
+        let rows = &q[i * k * 6..(i + 1) * k * 6];
+        let hit = free
+            .iter()
+            .filter(|b| rows.chunks_exact(6).any(|r| !r[0].is_nan() && joint_distance(r, &b[..]) < tol_q))
+            .count();
+        sum += hit as f64 / free.len() as f64;
+        counted += 1;
+    }
+    Ok(if counted == 0 { f64::NAN } else { sum / counted as f64 })
+}
+
 /// Branch coverage of a `paper-arm`-structured robot: for each target, the share of its
 /// collision-free analytic branches that at least one of the k returned solutions lands on
 /// (joint distance < `tol_q` rad and position error < `tol_x` m); mean over the targets that

@@ -28,6 +28,8 @@ pub mod tag {
     pub const SOLVE_EXPLORE: u64 = 0xE4_9103;
     /// Pose solver: initial directions of the self-motion walk.
     pub const SOLVE_WALK: u64 = 0x3A1C_57E9;
+    /// Evaluation: the uniform seeds of the reference IK solutions (diversity).
+    pub const EVAL_REFERENCE: u64 = 0xEF_4EF0;
     /// Refinement: the seed particles drawn around a sample.
     pub const REFINE_SEEDS: u64 = 0x005E_ED0F_5EED;
 
@@ -35,7 +37,7 @@ pub mod tag {
     pub const NEVER_COLLIDING: u64 = 0xAC_3000;
 
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 16] = [
+    pub const ALL: [u64; 17] = [
         NEVER_COLLIDING,
         DATASET,
         INIT_GENERATOR,
@@ -50,6 +52,7 @@ pub mod tag {
         SOLVE_FALLBACK,
         SOLVE_EXPLORE,
         SOLVE_WALK,
+        EVAL_REFERENCE,
         REFINE_SEEDS,
         0, // the swarm's own streams `(seed, swarm, particle)` use the seed unmixed
     ];

@@ -80,3 +80,31 @@ pub fn collision_rate(robot: &PyRobot, q: Array) -> PyResult<f64> {
     let q = q_rows(q, robot.inner.dof())?;
     Ok(crate::metrics::collision_rate(&robot.inner, &q))
 }
+
+/// Squared MMD (unbiased) between joint sets a (M, dof) and b (N, dof), Gaussian kernel of
+/// width `sigma` rad on wrapped joint differences.
+#[pyfunction]
+#[pyo3(signature = (a, b, sigma=0.5))]
+pub fn mmd2(a: Array, b: Array, sigma: f64) -> PyResult<f64> {
+    let d = a.shape.last().copied().unwrap_or(0);
+    let (a, _) = a.rows("a", d)?;
+    let (b, _) = b.rows("b", d)?;
+    Ok(crate::metrics::mmd2(&a, &b, d, sigma)?)
+}
+
+/// Branch coverage of a UR-structured robot: share of each pose's collision-free closed-form
+/// branches (mod 2π) that the solutions q (N, k, 6) land on; poses (N, 4, 4) or (N, 7).
+#[pyfunction]
+#[pyo3(signature = (robot, poses, q, tol_q=1e-3))]
+pub fn ur_branch_coverage(
+    robot: &PyRobot,
+    poses: super::conv::Targets,
+    q: Array,
+    tol_q: f64,
+) -> PyResult<f64> {
+    let super::conv::Targets::Poses { poses, .. } = poses else {
+        return Err(crate::Error::shape("poses", "(N, 4, 4) or (N, 7)", "(N, 3) positions").into());
+    };
+    let q = q_rows(q, robot.inner.dof())?;
+    Ok(crate::metrics::ur_branch_coverage(&robot.inner, &poses, &q, tol_q)?)
+}

@@ -59,6 +59,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::error_stats, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::grmse_percent, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::branch_coverage, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::mmd2, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::ur_branch_coverage, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::centroid_gap, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::collision_rate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;

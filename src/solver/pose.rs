@@ -16,6 +16,9 @@ use rayon::prelude::*;
 /// Uniform restarts tried (after the seeds) when no seed polished to a valid solution.
 const FALLBACK_TRIES: usize = 64;
 
+/// Uniform seeds per unit of `explore` once the local exploration is done.
+const GLOBAL_PER_EXPLORE: usize = 4;
+
 /// Self-motion step (largest joint change) in units of the `distinct` threshold.
 const WALK_STEP: f64 = 1.5;
 /// Polish iterations of a self-motion step (it starts next to the pose: a step that needs
@@ -131,6 +134,7 @@ impl PoseSearch<'_> {
         if self.cfg.explore > 0 && cands.len() < k {
             let before = cands.len();
             self.explore(target, i, &mut cands, seeded);
+            self.explore_globally(target, i, &mut cands, &mut q);
             self.walk(target, i, &mut cands, before);
         }
         let mut cands = cands.into_vec();
@@ -157,6 +161,21 @@ impl PoseSearch<'_> {
                     if cands.push_new(c) && cands.len() >= cfg.n_solutions {
                         return;
                     }
+                }
+            }
+        }
+    }
+
+    /// Uniform seeds in the joint box ([`GLOBAL_PER_EXPLORE`] · `explore` of them, streams
+    /// after the fallback's), polished: the branches no seed or local draw led to (an
+    /// elbow or wrist flip is far from every solution found).
+    fn explore_globally(&self, target: &Frame, i: usize, cands: &mut Distinct, q: &mut [f64]) {
+        let first = self.samples + FALLBACK_TRIES;
+        for s in 0..GLOBAL_PER_EXPLORE * self.cfg.explore {
+            uniform_seed(self.robot, self.cfg.seed, i, first + s, q);
+            if let Some(c) = self.polish(target, q) {
+                if cands.push_new(c) && cands.len() >= self.cfg.n_solutions {
+                    return;
                 }
             }
         }
