@@ -7,7 +7,8 @@ checks) on the same random reachable poses, in one run on this machine.
 
 Reports: success at 1e-6 m / 1e-6 rad (ours: also in limits and collision-free), time to the
 first solution of one target (median / p99), batch throughput (targets/s, all cores), time for
-1 000 distinct solutions of one target, and whether the peer's results collide (checked with
+1 000 solutions asked of one target (how many distinct ones exist and are found, how long),
+and pyswarms (global-best PSO on the same pose cost), and whether the peer's results collide (checked with
 this project's capsules). Published anchors (cited, not measured): IKFlow raw 5.4 mm / 2.0°,
 1 000 solutions 34 ms (GPU), +LM ≈ 0.19 s; PAIK 2.9 mm / 1.5°; TRAC-IK Panda 99.88 % in
 0.37 ms mean (1e-5, 5 ms timeout, no collisions); cuRobo v2 ≈ 37 000 collision-free IK/s (GPU).
@@ -25,6 +26,42 @@ def pct(v, p):
     return float(np.percentile(np.asarray(v), p)) if len(v) else float("nan")
 
 
+# 1 000 solutions asked of each of the first MANY_POSES poses, distinct by these thresholds
+# (largest wrapped joint difference, rad).
+MANY_DISTINCT = (0.1, 0.005)
+MANY_POSES = 20
+
+
+def pyswarms_peer(robot, poses, length=0.2, particles=50, iters=300):
+    """pyswarms' global-best PSO on this solver's pose cost |dp|^2 + (L w)^2 (the cost of
+    the polish), FK by this package; success as for ours (1e-6 m / 1e-6 rad, collision-free)."""
+    try:
+        import pyswarms as ps
+    except ImportError:
+        return None
+    lim = np.asarray(robot.joint_limits)
+    ok, times = 0, []
+    for T in poses:
+        def cost(x):
+            F = robot.fk(x)
+            dp = F[:, :3, 3] - T[:3, 3]
+            R = np.einsum("ij,njk->nik", T[:3, :3].T, F[:, :3, :3])
+            ang = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1))
+            return (dp ** 2).sum(1) + (length * ang) ** 2
+        opt = ps.single.GlobalBestPSO(n_particles=particles, dimensions=lim.shape[0],
+                                      options={"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=(lim[:, 0], lim[:, 1]))
+        t = time.perf_counter()
+        _, q = opt.optimize(cost, iters=iters, verbose=False)
+        times.append((time.perf_counter() - t) * 1e6)
+        F = robot.fk(q)
+        ang = np.arccos(np.clip((np.trace(T[:3, :3].T @ F[:3, :3]) - 1) / 2, -1, 1))
+        if np.linalg.norm(F[:3, 3] - T[:3, 3]) <= 1e-6 and ang <= 1e-6 and not robot.in_collision(q):
+            ok += 1
+    return {"peer": f"pyswarms {ps.__version__} GlobalBestPSO {particles}x{iters} on the pose cost",
+            "success": ok / len(poses), "first_median_us": pct(times, 50), "first_p99_us": pct(times, 99),
+            "poses": len(poses)}
+
+
 def ours(model, poses, n_timed):
     out = {}
     for seeds in ["generator", "uniform"]:
@@ -37,17 +74,23 @@ def ours(model, poses, n_timed):
             t = time.perf_counter()
             model.solve(T, n_solutions=1, explore=0, **kw)
             times.append((time.perf_counter() - t) * 1e6)
-        T0 = poses[0]
-        t = time.perf_counter()
-        many = model.solve(T0, n_solutions=1000, candidates=4000, explore=8, **kw)
-        t_many = time.perf_counter() - t
+        many = {}
+        for delta in MANY_DISTINCT:
+            counts, secs = [], []
+            for T in poses[:MANY_POSES]:
+                t = time.perf_counter()
+                m = model.solve(T, n_solutions=1000, distinct=delta, **kw)
+                secs.append(time.perf_counter() - t)
+                counts.append(int(m.valid.sum()))
+            many[str(delta)] = {"median_count": float(np.median(counts)), "max_count": int(max(counts)),
+                                "median_ms": 1e3 * float(np.median(secs)),
+                                "ms_per_solution": 1e3 * sum(secs) / max(1, sum(counts))}
         out[seeds] = {
             "success": float(sol.reachable.mean()),
             "first_median_us": pct(times, 50),
             "first_p99_us": pct(times, 99),
             "batch_per_s": batch,
-            "solutions_of_one_target": int(many.valid.sum()),
-            "seconds_for_them": t_many,
+            "many": many,
         }
     return out
 
@@ -88,6 +131,7 @@ def main():
     ap.add_argument("--n", type=int, default=10000)
     ap.add_argument("--timed", type=int, default=500)
     ap.add_argument("--seed", type=int, default=12345)
+    ap.add_argument("--pyswarms", type=int, default=50, help="poses given to the pyswarms peer (slow)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     model = gp.IkModel.load(a.model) if a.model else gp.IkModel.pretrained(a.robot)
@@ -102,23 +146,35 @@ def main():
         sols = peer.pop("solutions")
         peer["colliding_share"] = float(robot.in_collision(sols).mean()) if len(sols) else float("nan")
         res["peer"] = peer
+    swarm = pyswarms_peer(robot, poses[: a.pyswarms]) if a.pyswarms > 0 else None
+    if swarm is not None:
+        res["pyswarms"] = swarm
     if a.json:
         print(json.dumps(res, indent=2))
         return
     print(f"{a.robot}: {a.n} random reachable poses (seed {a.seed}), {res['threads']} threads")
     r = res["raw_generator"]
     print(f"raw generator: median {r['median_mm']:.1f} mm / {r['median_deg']:.2f} deg, colliding {100 * r['colliding']:.1f} %")
-    print("| solver | success | first median µs | first p99 µs | batch /s | 1000 sols of one pose |")
-    print("|---|---|---|---|---|---|")
+    print("| solver | success | first median µs | first p99 µs | batch /s |")
+    print("|---|---|---|---|---|")
     for k, v in res["ours"].items():
         print(f"| ours, {k} seeds | {100 * v['success']:.2f} % | {v['first_median_us']:.1f} | {v['first_p99_us']:.0f} | "
-              f"{v['batch_per_s']:.0f} | {v['solutions_of_one_target']} in {1e3 * v['seconds_for_them']:.1f} ms |")
+              f"{v['batch_per_s']:.0f} |")
     if "peer" in res:
         p = res["peer"]
         print(f"| {p['peer']} | {100 * p['success']:.2f} % | {p['first_median_us']:.1f} | {p['first_p99_us']:.0f} | — | — |"
               f"  (colliding: {100 * p['colliding_share']:.1f} % of its solutions)")
         o = res["ours"]["generator"]["first_median_us"]
         print(f"ratio, first-solution median: peer / ours = {p['first_median_us'] / o:.1f}x")
+    if "pyswarms" in res:
+        p = res["pyswarms"]
+        print(f"| {p['peer']} ({p['poses']} poses) | {100 * p['success']:.2f} % | {p['first_median_us']:.0f} | "
+              f"{p['first_p99_us']:.0f} | — |")
+    print(f"1 000 solutions asked of each of {MANY_POSES} poses (distinct = largest wrapped joint difference):")
+    for k, v in res["ours"].items():
+        for delta, m in v["many"].items():
+            print(f"  {k} seeds, distinct >= {delta} rad: median {m['median_count']:.0f} (max {m['max_count']}) "
+                  f"solutions in {m['median_ms']:.1f} ms median, {m['ms_per_solution']:.3f} ms per solution")
 
 
 if __name__ == "__main__":

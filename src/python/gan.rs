@@ -5,6 +5,9 @@ use super::conv::{to_array, Array, Targets};
 use super::dataset::PyDataset;
 use super::robot::PyRobot;
 use super::signals::interruptible;
+
+/// `targets × max(n_solutions, 8)` up to which `solve` runs inline (see there).
+const SMALL_SOLVE: usize = 1024;
 use crate::gan::{self, EpochReport, IkModel};
 use crate::solver::{solve, Refine, Solutions, SolveConfig};
 use pyo3::prelude::*;
@@ -270,7 +273,7 @@ impl PyIkModel {
     ) -> PyResult<PySolutions> {
         let refine: Refine = refine.parse()?;
         let seeds: crate::solver::Seeds = seeds.parse()?;
-        let (_, single) = x.len_single();
+        let (n, single) = x.len_single();
         let cfg = SolveConfig {
             n_solutions,
             refine,
@@ -284,7 +287,11 @@ impl PyIkModel {
             ..SolveConfig::default()
         };
         let m = &self.inner;
-        let sol = interruptible(py, false, || match &x {
+        // A few targets run on this thread: a worker thread and its wake-up would cost more
+        // than the work (tens of µs per target), whose bounded search ends well within the
+        // Ctrl-C latency.
+        let small = n.saturating_mul(n_solutions.max(8).saturating_add(candidates)) <= SMALL_SOLVE;
+        let sol = interruptible(py, small, || match &x {
             Targets::Positions(b) => solve(m, &b.data, &cfg),
             Targets::Poses { poses, .. } => crate::solver::solve_poses(m, poses, &cfg),
         })??;

@@ -185,6 +185,12 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
     let per_target = cfg.n_solutions * (8 * model.dof() + 8 + 2) + cfg.samples() * 8 * model.dof();
     crate::limits::check_bytes("solve", crate::limits::bytes_of(&[n], per_target))?;
     let search = Search::new(model, cfg)?;
+    if n == 1 {
+        // One target: on this thread (a pool hand-off costs more than a fast solve).
+        crate::cancel::check("solve")?;
+        let one = search.target(&x[..3], 0, &mut Sampler::new(model, cfg.seed));
+        return Ok(collect(vec![one], model.dof(), cfg));
+    }
     let per_target: Vec<(Vec<Cand>, usize)> = (0..n)
         .into_par_iter()
         .map_init(

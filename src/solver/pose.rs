@@ -55,6 +55,12 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
         },
         samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
     };
+    if let [pose] = poses {
+        // One target: on this thread (a pool hand-off costs more than a fast solve).
+        crate::cancel::check("solve")?;
+        let one = search.target(pose, 0, &mut Sampler::new(model, cfg.seed));
+        return Ok(collect(vec![one], model.dof(), cfg));
+    }
     let per_target: Vec<(Vec<Cand>, usize)> = (0..poses.len())
         .into_par_iter()
         .map_init(
