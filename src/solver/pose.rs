@@ -16,6 +16,9 @@ use rayon::prelude::*;
 /// Uniform restarts tried (after the seeds) when no seed polished to a valid solution.
 const FALLBACK_TRIES: usize = 64;
 
+/// Iterations every seed gets before the unfinished ones are continued (see `polish_seeds`).
+const QUICK_ITERS: usize = 12;
+
 /// Uniform seeds per unit of `explore` once the local exploration is done.
 const GLOBAL_PER_EXPLORE: usize = 4;
 
@@ -117,15 +120,7 @@ impl PoseSearch<'_> {
         let cond = pose_cond(target);
         let mut cands = Distinct::new(self.cfg.distinct);
         let mut q = vec![0.0; self.robot.dof()];
-        for s in 0..self.samples {
-            self.seed(sampler, &cond, i, s, &mut q);
-            if let Some(c) = self.polish(target, &mut q) {
-                cands.keep(c);
-                if cands.len() >= k {
-                    break;
-                }
-            }
-        }
+        self.polish_seeds(target, &cond, i, sampler, &mut cands, &mut q);
         if cands.is_empty() {
             for s in 0..FALLBACK_TRIES {
                 uniform_seed(self.robot, self.cfg.seed, i, self.samples + s, &mut q);
@@ -147,6 +142,47 @@ impl PoseSearch<'_> {
         cands.sort_by(|a, b| a.error.total_cmp(&b.error));
         cands.truncate(k);
         (cands, 0)
+    }
+
+    /// The seeds, polished in two stages: every seed gets [`QUICK_ITERS`] iterations (most
+    /// good seeds converge within them), then the unfinished ones — most promising (lowest
+    /// weighted pose error) first — get the rest of `pose_iters`. Stops at `n_solutions`.
+    fn polish_seeds(
+        &self,
+        target: &Frame,
+        cond: &[f64; 9],
+        i: usize,
+        sampler: &mut Sampler,
+        cands: &mut Distinct,
+        q: &mut [f64],
+    ) {
+        let k = self.cfg.n_solutions;
+        let quick = PosePolish { iters: self.polish.iters.min(QUICK_ITERS), ..self.polish };
+        let rest = PosePolish { iters: self.polish.iters - quick.iters, ..self.polish };
+        let mut pending: Vec<(f64, Vec<f64>)> = Vec::new();
+        for s in 0..self.samples {
+            self.seed(sampler, cond, i, s, q);
+            let (e, r) = dls_pose(self.robot, target, q, &quick);
+            if e <= self.cfg.tol && r <= self.cfg.tol_rot {
+                if !self.robot.in_collision(q) {
+                    cands.keep(Cand { q: q.to_vec(), error: e, rot: r, collision: false });
+                    if cands.len() >= k {
+                        return;
+                    }
+                }
+            } else if rest.iters > 0 {
+                pending.push((e * e + (self.polish.length * r).powi(2), q.to_vec()));
+            }
+        }
+        pending.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (_, mut p) in pending {
+            if let Some(c) = self.polish_with(target, &mut p, &rest) {
+                cands.keep(c);
+                if cands.len() >= k {
+                    return;
+                }
+            }
+        }
     }
 
     /// Polished seeds around the first `sources` solutions (drawn with `explore_spread`);
