@@ -23,6 +23,8 @@ import numpy as np
 __all__ = [
     "PAPER_TABLE3",
     "PAPER_PREDICTION_MS",
+    "POSE_ANCHORS",
+    "pose_table",
     "measure_latency",
     "latency",
     "history_at",
@@ -41,6 +43,21 @@ PAPER_TABLE3: dict[str, dict[str, float]] = {
 PAPER_PREDICTION_MS: tuple[float, float] = (0.0270, 0.0284)
 #: Training times the paper quotes for 20 000 epochs (minutes), section "Training".
 PAPER_20K_EPOCHS_MIN: dict[str, float] = {"GANs": 15.26, "GANs-PSO 50": 63.17, "GANs-PSO 100": 149.78}
+
+
+#: Published anchors of full-pose IK, cited (never measured here): each entry's ``text`` is
+#: what the report prints beside the measured value; ``source`` says whose number it is.
+POSE_ANCHORS: dict[str, dict[str, Any]] = {
+    "ikflow_raw": {"position_mm": 5.4, "rotation_deg": 2.0, "hardware": "GPU", "source": "IKFlow (published)"},
+    "paik_raw": {"position_mm": 2.9, "rotation_deg": 1.5, "source": "PAIK (published)"},
+    "ikflow_raw_colliding": {"percent": [3.0, 6.0], "source": "IKFlow (published, as cited in issue 13)"},
+    "tracik_panda": {"success_percent": 99.88, "mean_ms": 0.37, "poses": 10000, "tol": 1e-5,
+                     "collision_checking": False, "source": "TRAC-IK (published)"},
+    "tracik_ur5": {"success_percent": 99.17, "poses": 10000, "tol": 1e-5, "collision_checking": False,
+                   "source": "TRAC-IK (published)"},
+    "curobo_v2": {"collision_free_ik_per_s": 37000, "hardware": "GPU", "source": "cuRobo v2 (published)"},
+    "ikflow_lm_1000": {"seconds": 0.19, "solutions": 1000, "hardware": "GPU", "source": "IKFlow + LM (published)"},
+}
 
 
 def measure_latency(model, x: np.ndarray, n_predict: int = 200, n_solve: int = 50, seed: int = 0) -> dict[str, np.ndarray]:
@@ -231,6 +248,71 @@ def epochs_table(runs: Mapping[str, Mapping[str, Sequence[float]]], epochs: Sequ
                 + " |"
             )
     return "\n".join(lines)
+
+
+def _us(v: Any) -> str:
+    if v is None or not math.isfinite(float(v)):
+        return "—"
+    v = float(v)
+    return f"{v / 1e3:.2f} ms" if v >= 1e3 else f"{v:.0f} µs"
+
+
+def _pct(v: Any, nd: int = 2) -> str:
+    return "—" if v is None or not math.isfinite(float(v)) else f"{100 * float(v):.{nd}f} %"
+
+
+def pose_table(report: Mapping[str, Any]) -> str:
+    """The Markdown table of a pose report (:func:`ganpso_rs.reproduce.pose_report`): each
+    measure of ``report["evaluate"]`` (a pose model's ``ganpso_rs.evaluate`` dict) and of the
+    report's own per-pose measurements, beside the published anchors (:data:`POSE_ANCHORS`),
+    which are cited, never measured here."""
+    ev = report["evaluate"]
+    raw, g, u, div = ev["raw"], ev["generator"], ev["uniform"], ev["diversity"]
+    name = str(report.get("robot", "")).lower()
+    panda, ur5 = "panda" in name, "ur5" in name
+    A = POSE_ANCHORS
+    n, k = ev["targets"], ev["n_solutions"]
+    tr = A["tracik_panda"] if panda else A["tracik_ur5"] if ur5 else None
+    ft = report.get("first_solution", {})
+    th = report.get("thousand")
+    rows: list[tuple[str, str, str]] = [
+        ("raw generator position error, median / mean", f"{raw['median_mm']:.1f} / {raw['mean_mm']:.1f} mm",
+         f"IKFlow {A['ikflow_raw']['position_mm']} mm (GPU-trained); PAIK {A['paik_raw']['position_mm']} mm"),
+        ("raw generator rotation error, median / mean", f"{raw['median_deg']:.1f} / {raw['mean_deg']:.1f}°",
+         f"IKFlow {A['ikflow_raw']['rotation_deg']}°; PAIK {A['paik_raw']['rotation_deg']}°"),
+        ("raw samples outside the joint limits", _pct(raw["outside_limits"]), "—"),
+        ("raw samples colliding (self, ground, obstacles)", _pct(raw["colliding"]), "IKFlow 3–6 % self-colliding"),
+        (f"success, generator seeds ({n} poses; 1e-6 m, 1e-6 rad, in limits, collision-free)", _pct(g["success"]),
+         (f"TRAC-IK {'Panda' if panda else 'UR5'} {tr['success_percent']} % (10 000 poses, 1e-5, no collision checking)" if tr else "—")),
+        ("success, uniform seeds (ablation, same polish)", _pct(u["success"]), "—"),
+        (f"first solution, generator seeds, median / p99 (Rust-timed, first {ft.get('rust_timed', '?')} poses)",
+         f"{_us(g['first_median_us'])} / {_us(g['first_p99_us'])}",
+         f"TRAC-IK Panda {A['tracik_panda']['mean_ms']} ms mean (no collision checking)" if panda else "—"),
+        ("first solution, uniform seeds, median / p99 (Rust-timed)", f"{_us(u['first_median_us'])} / {_us(u['first_p99_us'])}", "—"),
+    ]
+    if ft.get("generator") and ft.get("uniform"):
+        fg, fu = ft["generator"], ft["uniform"]
+        rows.append((f"first solution via Python `solve(seeds=...)`, median, generator / uniform ({ft['poses']} poses; "
+                     "includes the binding's per-call overhead)",
+                     f"{_us(fg['median_us'])} / {_us(fu['median_us'])}", "—"))
+    rows += [
+        ("batch, one exact collision-free solution per pose, all cores, generator / uniform",
+         f"{_fmt(round(g['batch_per_s']))} / {_fmt(round(u['batch_per_s']))} poses/s",
+         f"cuRobo v2 ≈ {_fmt(A['curobo_v2']['collision_free_ik_per_s'])} collision-free IK/s (GPU)"),
+        (f"distinct valid solutions per pose (of {k}), generator / uniform", f"{g['mean_solutions']:.2f} / {u['mean_solutions']:.2f}", "—"),
+    ]
+    if th:
+        rows.append(("1 000 distinct solutions asked of one pose: found, time",
+                     f"{th['found']} in {th['seconds'] * 1e3:.1f} ms",
+                     f"IKFlow + LM ≈ {A['ikflow_lm_1000']['seconds']} s for 1 000 exact solutions (GPU)"))
+    rows.append((f"diversity: MMD² raw vs reference solutions (σ = {div['kernel_sigma']} rad, {div['targets']} poses × {div['samples']})",
+                 f"{div['mmd2_raw']:.4f} (floor {div['mmd2_floor']:.4f})", "—"))
+    if ev.get("branch_coverage") is not None:
+        rows.append((f"UR branch coverage vs the closed-form branches ({k} solutions)", f"{ev['branch_coverage']:.3f}", "—"))
+    rows.append(("returned rows flagged valid that are not (generator / uniform; must be 0)",
+                 f"{g['unflagged_invalid']} / {u['unflagged_invalid']}", "—"))
+    head = "| measure | ours (measured here, CPU) | published anchor (cited, not measured here) |"
+    return "\n".join([head, "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows])
 
 
 # ----------------------------------------------------------------------------------------

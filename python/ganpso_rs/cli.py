@@ -2,8 +2,9 @@
 
 It runs the Rust command line (``ganpso_rs.cli`` of the crate, the same code as the standalone
 binary) through ``_core.cli_main``; ``reproduce`` and ``sweep`` are implemented in Python
-(``ganpso_rs.reproduce.main`` / ``ganpso_rs.sweep.main``), and ``demo`` (a kinematics table,
-Python only) is handled here.
+(``ganpso_rs.reproduce.main`` / ``ganpso_rs.sweep.main``), ``pose-report`` (the pose
+evaluation report with figures, ``ganpso_rs.reproduce.pose_main``), and ``demo`` (a kinematics
+table, Python only) and ``panda`` are handled here.
 """
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ def main(argv: Optional[list[str]] = None) -> int:
         return demo_main(argv[1:])
     if argv[:1] == ["panda"]:
         return panda_demo(argv[1:])
+    if argv[:1] == ["pose-report"]:
+        from .reproduce import pose_main
+
+        try:
+            return pose_main(argv[1:])
+        except KeyboardInterrupt:
+            return 130
     sys.stdout.flush()
     try:
         out = _core.cli_main(argv)

@@ -1,4 +1,5 @@
-"""Figures of the paper's results section (Figs. 5–13), drawn with matplotlib (Agg).
+"""Figures of the paper's results section (Figs. 5–13) and of the pose report
+(``ganpso pose-report``), drawn with matplotlib (Agg).
 
 matplotlib is an optional dependency (``pip install matplotlib`` or the ``plots`` extra);
 it is imported only when a plot function is called. Every function writes one PNG and
@@ -20,6 +21,9 @@ __all__ = [
     "plot_joint_path",
     "plot_latency",
     "plot_error_vs_epochs",
+    "plot_pose_errors",
+    "plot_first_solution",
+    "plot_solution_counts",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -487,5 +491,114 @@ def plot_error_vs_epochs(
     if reach:
         sec = ax.secondary_yaxis("right", functions=(lambda mm: mm / (reach * 1e3) * 100, lambda p: p * reach * 1e3 / 100))
         sec.set_ylabel("% of reach")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------------------------
+# the pose report (``ganpso pose-report``)
+
+def _log_bins(v: np.ndarray, n: int = 40) -> np.ndarray:
+    v = v[np.isfinite(v) & (v > 0)]
+    lo, hi = (float(v.min()), float(v.max())) if len(v) else (1e-3, 1.0)
+    if hi <= lo:
+        hi = lo * 10
+    return np.geomspace(lo, hi, n + 1)
+
+
+def plot_pose_errors(
+    path: PathLike,
+    position_mm,
+    rotation_deg,
+    anchors: Optional[Mapping[str, tuple[float, float]]] = None,
+    title: str = "Raw generator error over the evaluated poses",
+) -> str:
+    """Histograms (log x) of the raw generator's per-pose position error (mm) and rotation
+    error (deg), medians marked; ``anchors``: label -> (mm, deg) published values, drawn as
+    dashed lines (cited, not measured)."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(13, 4.6))
+    for ax, v, unit, k in ((axs[0], position_mm, "mm", 0), (axs[1], rotation_deg, "deg", 1)):
+        v = np.asarray(v, dtype=float).ravel()
+        fin = v[np.isfinite(v)]
+        pts = np.concatenate([fin, [a[k] for a in (anchors or {}).values()]])
+        ax.hist(np.clip(fin, 1e-9, None), bins=_log_bins(pts), color=_COLORS[k], alpha=0.8, label=f"ours, raw ({len(fin)} poses)")
+        if len(fin):
+            med = float(np.median(fin))
+            ax.axvline(med, color="k", lw=1.4, label=f"ours, median {med:.2f} {unit}")
+        for i, (label, a) in enumerate((anchors or {}).items()):
+            ax.axvline(a[k], color=_COLORS[(i + 2) % len(_COLORS)], lw=1.4, ls="--", label=f"{label}: {a[k]:g} {unit} (published)")
+        ax.set_xscale("log")
+        ax.set(xlabel=f"{'position' if k == 0 else 'rotation'} error ({unit})", ylabel="poses",
+               title="position error" if k == 0 else "rotation error")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_first_solution(
+    path: PathLike,
+    samples_us: Mapping[str, Sequence[float]],
+    anchor: Optional[tuple[str, float]] = None,
+    title: str = "Time to the first solution of one pose",
+) -> str:
+    """Per-pose times to the first valid solution (µs; dict label -> samples, NaN = not
+    solved) as box plots and empirical CDFs (log x). ``anchor``: (label, µs) of a published
+    value, drawn dashed (cited, not measured)."""
+    plt = _plt()
+    labels = list(samples_us)
+    data = [np.asarray(samples_us[k], dtype=float) for k in labels]
+    fin = [d[np.isfinite(d)] for d in data]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.6))
+    try:  # matplotlib >= 3.10
+        a1.boxplot(fin, orientation="horizontal", showfliers=True, flierprops=dict(markersize=2))
+    except TypeError:
+        a1.boxplot(fin, vert=False, showfliers=True, flierprops=dict(markersize=2))
+    a1.set_yticks(np.arange(1, len(labels) + 1))
+    a1.set_yticklabels(labels, fontsize=8)
+    a1.set(xlabel="time to the first solution (µs)", title="distribution")
+    for i, (label, d) in enumerate(zip(labels, fin)):
+        if len(d):
+            x = np.sort(d)
+            y = np.arange(1, len(x) + 1) / len(data[i])  # unsolved poses keep the CDF below 1
+            a2.step(x, y, where="post", color=_COLORS[i % len(_COLORS)],
+                    label=f"{label}: median {np.median(d):.0f} µs, p99 {np.percentile(d, 99):.0f} µs")
+    a2.set(xlabel="time to the first solution (µs)", ylabel="share of poses solved", title="CDF", ylim=(0, 1.02))
+    for ax in (a1, a2):
+        ax.set_xscale("log")
+        ax.grid(alpha=0.3, which="both", axis="x")
+        if anchor is not None:
+            ax.axvline(anchor[1], color="red", ls="--", lw=1.2, label=f"{anchor[0]} (published)")
+    a2.grid(alpha=0.3, axis="y")
+    a2.legend(fontsize=7, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_solution_counts(
+    path: PathLike,
+    counts: Mapping[str, Sequence[int]],
+    asked: int,
+    title: str = "Distinct valid solutions per pose",
+) -> str:
+    """Histogram of the distinct valid solutions per pose (0..``asked``), one bar group per
+    seeding (dict label -> per-pose counts)."""
+    plt = _plt()
+    labels = list(counts)
+    fig, ax = plt.subplots(figsize=(9, 4.6))
+    k = np.arange(asked + 1)
+    w = 0.8 / max(1, len(labels))
+    for i, label in enumerate(labels):
+        c = np.asarray(counts[label], dtype=int).ravel()
+        h = np.bincount(np.clip(c, 0, asked), minlength=asked + 1)
+        ax.bar(k + (i - (len(labels) - 1) / 2) * w, h, width=w, color=_COLORS[i % len(_COLORS)],
+               label=f"{label}: mean {c.mean() if len(c) else float('nan'):.2f} of {asked}")
+    ax.set_xticks(k)
+    ax.set(xlabel=f"distinct valid solutions (of {asked} asked)", ylabel="poses", title=title)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, path)

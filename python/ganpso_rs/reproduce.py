@@ -4,6 +4,10 @@
 ``python -m ganpso_rs reproduce --out DIR [--quick] [--seed S]`` writes ``DIR/results.md``,
 ``DIR/results.json`` and the figures (``DIR/fig*.png``), and prints the results table.
 
+``ganpso pose-report [--model panda|ur5|PATH] [--n N] [--out DIR]`` (:func:`pose_report`)
+evaluates a pose model (``ganpso_rs.evaluate``) and writes ``DIR/pose_report.{md,json}`` and
+its figures (``DIR/pose_*.png``), the metrics beside the published anchors of the field.
+
 Epoch schedules (the paper trains 1 000–20 000 epochs; its Table 3 compares at 5 000):
 each run has a target number of epochs and a wall-clock cap; a run that reaches its cap
 stops early and the epochs actually trained are reported. Errors at intermediate epochs
@@ -24,7 +28,7 @@ import numpy as np
 
 from . import analysis
 
-__all__ = ["Run", "Schedule", "schedule", "run", "run_config", "sweep_configs", "motion", "MOTIONS"]
+__all__ = ["Run", "Schedule", "schedule", "run", "run_config", "sweep_configs", "motion", "MOTIONS", "pose_report", "pose_main"]
 
 
 @dataclass
@@ -462,4 +466,277 @@ def main(argv: Optional[list[str]] = None) -> int:
     res = run(a.out, kind=kind, seed=a.seed, progress=not a.no_progress)
     print(res["table"])
     print(f"\n{res['schedule']} run: {res['wall_time_s']:.1f} s; results in {a.out}/results.md")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------
+# the pose report (issue 13 §6)
+
+#: File names of the pose report's figures.
+POSE_FIGURES = {
+    "raw_errors": "pose_raw_errors.png",
+    "first_solution": "pose_first_solution.png",
+    "solutions_per_pose": "pose_solutions_per_pose.png",
+}
+
+
+def _pose_model(model):
+    """``model``: an IkModel, a shipped name ("panda", "ur5") or a model file path."""
+    import ganpso_rs as gp
+
+    if isinstance(model, gp.IkModel):
+        m, label = model, "IkModel"
+    elif isinstance(model, (str, os.PathLike)):
+        s = os.fspath(model)
+        looks_like_path = os.sep in s or s.endswith(".safetensors") or os.path.exists(s)
+        m = gp.IkModel.load(s) if looks_like_path else gp.IkModel.pretrained(s)
+        label = s
+    else:
+        raise gp.InvalidValueError(f"pose_report: model must be an IkModel, a shipped name or a path, got {type(model).__name__}")
+    if m.target != "pose":
+        raise gp.InvalidValueError(f"pose_report: {label} is a {m.target} model; the pose report needs a pose model (TrainConfig(target=\"pose\"))")
+    return m, label
+
+
+def _rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Angle (deg) of Raᵀ·Rb for stacks (N, 3, 3): atan2 of the skew part's norm against the
+    symmetric part, accurate near 0 and π (the angle of the rotation vector)."""
+    M = np.einsum("nji,njk->nik", Ra, Rb)
+    w = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    c = (np.trace(M, axis1=1, axis2=2) - 1.0) / 2.0
+    return np.degrees(np.arctan2(np.linalg.norm(w, axis=1) / 2.0, c))
+
+
+def _stats(v: np.ndarray) -> dict[str, Any]:
+    f = v[np.isfinite(v)]
+    if not len(f):
+        return {"n": 0, "median": None, "mean": None, "p95": None, "p99": None, "max": None}
+    return {"n": int(len(f)), "median": float(np.median(f)), "mean": float(f.mean()), "p95": float(np.percentile(f, 95)),
+            "p99": float(np.percentile(f, 99)), "max": float(f.max())}
+
+
+def pose_report(
+    model="panda",
+    n: int = 1000,
+    n_solutions: Optional[int] = None,
+    out_dir: Optional[str] = None,
+    seed: int = 999,
+    explore: int = 8,
+    timed: int = 200,
+    thousand: bool = True,
+    progress: bool = True,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """The pose evaluation report of a pose model (``model``: an IkModel, "panda", "ur5" or a
+    model file): ``ganpso_rs.evaluate(model, n, seed, n_solutions, explore)`` (n random
+    reachable poses: FK of collision-free in-limit samples drawn with ``seed``), plus, on the
+    same poses, the raw generator's per-pose position / rotation errors (``model.predict``
+    and ``robot.fk``, the sample ``evaluate`` scores), the time to the first solution of
+    ``timed`` poses one by one through ``model.solve(pose, n_solutions=1, explore=0,
+    seeds=...)`` (generator vs uniform seeds, wall clock from Python), the distinct valid
+    solutions per pose (``solve(poses, n_solutions)``) and, with ``thousand``, the time for
+    1 000 solutions of the first pose. ``n_solutions`` defaults to 16 on UR-type robots, else 8.
+
+    With ``out_dir`` writes ``pose_report.md``, ``pose_report.json`` (atomically) and, with
+    ``figures``, the PNGs of :data:`POSE_FIGURES`. Returns the report dict; its ``table`` is
+    the Markdown table of the measures beside the published anchors (cited, not measured)."""
+    import ganpso_rs as gp
+    from tqdm.auto import tqdm
+
+    for name, v, lo in (("n", n, 1), ("explore", explore, 0), ("timed", timed, 0)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise gp.InvalidValueError(f"pose_report: {name} must be an integer >= {lo}, got {v!r}")
+    if n_solutions is not None and (isinstance(n_solutions, bool) or not isinstance(n_solutions, (int, np.integer)) or n_solutions < 1):
+        raise gp.InvalidValueError(f"pose_report: n_solutions must be an integer >= 1, got {n_solutions!r}")
+    if figures and out_dir is not None:
+        require_matplotlib()
+    t_start = time.perf_counter()
+    m, label = _pose_model(model)
+    robot = m.robot
+    if n_solutions is None:
+        n_solutions = 16 if robot.name.lower().startswith("ur") else 8
+    n, n_solutions, seed, timed = int(n), int(n_solutions), int(seed), min(int(timed), int(n))
+    machine = _machine()
+    steps = 5 + (1 if thousand else 0) + (1 if figures and out_dir is not None else 0)
+    bar = tqdm(total=steps, desc="pose report", disable=not progress, file=sys.stderr, leave=False)
+
+    def step(desc: str) -> None:
+        bar.set_postfix_str(desc)
+
+    try:
+        step(f"evaluate {n} poses")
+        ev = gp.evaluate(m, n=n, seed=seed, n_solutions=n_solutions, explore=explore)
+        bar.update()
+
+        # the same poses as evaluate (FK of its held-out samples)
+        step("raw errors")
+        poses = robot.fk(gp.generate_dataset(robot, n, seed=seed).q)
+        q_raw = m.predict(poses, 1, seed=0)[:, 0]  # evaluate's raw sample (solver seed 0)
+        got = robot.fk(np.ascontiguousarray(q_raw))
+        pos_mm = np.linalg.norm(got[:, :3, 3] - poses[:, :3, 3], axis=1) * 1e3
+        rot_deg = _rotation_deg(poses[:, :3, :3], got[:, :3, :3])
+        bar.update()
+
+        step(f"first solution, {timed} poses x 2 seedings")
+        first: dict[str, Any] = {"poses": timed, "rust_timed": min(200, n), "method": "model.solve(pose, n_solutions=1, explore=0, seeds=...), wall clock in Python"}
+        for kind in ("generator", "uniform"):
+            for i in range(min(3, timed)):  # warm-up
+                m.solve(poses[i], n_solutions=1, explore=0, seeds=kind)
+            ts = np.full(timed, np.nan)
+            for i in tqdm(range(timed), desc=f"first solution ({kind} seeds)", disable=not progress, file=sys.stderr, leave=False):
+                t0 = time.perf_counter_ns()
+                sol = m.solve(poses[i], n_solutions=1, explore=0, seeds=kind)
+                dt = (time.perf_counter_ns() - t0) / 1e3
+                if bool(np.asarray(sol.reachable).ravel()[0]):
+                    ts[i] = dt  # unsolved poses stay NaN
+            st = _stats(ts)
+            first[kind] = {"median_us": st["median"], "mean_us": st["mean"], "p99_us": st["p99"],
+                           "solved": st["n"], "samples_us": ts}
+        bar.update()
+
+        step(f"distinct solutions ({n_solutions} asked)")
+        counts: dict[str, np.ndarray] = {}
+        for kind in ("generator", "uniform"):
+            sol = m.solve(poses, n_solutions=n_solutions, explore=explore, seeds=kind)
+            counts[kind] = np.asarray(sol.count, dtype=int).reshape(-1)
+        bar.update()
+
+        th = None
+        if thousand:
+            step("1 000 solutions of one pose")
+            m.solve(poses[0], n_solutions=1000, explore=explore)  # warm-up
+            t0 = time.perf_counter()
+            sol = m.solve(poses[0], n_solutions=1000, explore=explore)
+            th = {"asked": 1000, "found": int(np.asarray(sol.count).ravel()[0]), "seconds": time.perf_counter() - t0,
+                  "explore": explore}
+            bar.update()
+
+        report: dict[str, Any] = {
+            "model": label,
+            "robot": robot.name,
+            "dof": robot.dof,
+            "n": n,
+            "seed": seed,
+            "n_solutions": n_solutions,
+            "explore": explore,
+            "evaluate": ev,
+            "raw_per_pose": {
+                "method": "model.predict(poses, 1, seed=0) against robot.fk (the sample evaluate scores)",
+                "position_mm": _stats(pos_mm),
+                "rotation_deg": _stats(rot_deg),
+                "samples": {"position_mm": pos_mm, "rotation_deg": rot_deg},
+            },
+            "first_solution": first,
+            "solutions_per_pose": {
+                "asked": n_solutions,
+                **{k: {"mean": float(c.mean()), "histogram": np.bincount(np.clip(c, 0, n_solutions), minlength=n_solutions + 1)}
+                   for k, c in counts.items()},
+                "samples": counts,
+            },
+            "thousand": th,
+            "anchors": analysis.POSE_ANCHORS,
+            "machine": machine,
+        }
+        report["table"] = analysis.pose_table(report)
+
+        figs: dict[str, str] = {}
+        if out_dir is not None:
+            os.makedirs(out_dir, exist_ok=True)
+            if figures:
+                step("figures")
+                figs = _pose_figures(out_dir, report, pos_mm, rot_deg, first, counts, n_solutions)
+                bar.update()
+            report["figures"] = figs
+            report["wall_time_s"] = time.perf_counter() - t_start
+            analysis.write_json(os.path.join(out_dir, "pose_report.json"), report)
+            analysis.write_text(os.path.join(out_dir, "pose_report.md"), _pose_markdown(report))
+        else:
+            report["figures"] = figs
+    finally:
+        bar.close()
+    report["wall_time_s"] = time.perf_counter() - t_start
+    return report
+
+
+def _pose_figures(out, report, pos_mm, rot_deg, first, counts, k) -> dict[str, str]:
+    from . import plots
+
+    A = analysis.POSE_ANCHORS
+    robot = report["robot"]
+    figs = {}
+    figs["raw_errors"] = plots.plot_pose_errors(
+        os.path.join(out, POSE_FIGURES["raw_errors"]), pos_mm, rot_deg,
+        anchors={"IKFlow": (A["ikflow_raw"]["position_mm"], A["ikflow_raw"]["rotation_deg"]),
+                 "PAIK": (A["paik_raw"]["position_mm"], A["paik_raw"]["rotation_deg"])},
+        title=f"Raw generator error, {robot}, {report['n']} random reachable poses (seed {report['seed']})",
+    )
+    anchor = ("TRAC-IK Panda 0.37 ms mean", A["tracik_panda"]["mean_ms"] * 1e3) if "panda" in robot.lower() else None
+    figs["first_solution"] = plots.plot_first_solution(
+        os.path.join(out, POSE_FIGURES["first_solution"]),
+        {"generator seeds": first["generator"]["samples_us"], "uniform seeds (ablation)": first["uniform"]["samples_us"]},
+        anchor=anchor, title=f"Time to the first exact collision-free solution, {robot}, {first['poses']} poses (this CPU, from Python)",
+    )
+    figs["solutions_per_pose"] = plots.plot_solution_counts(
+        os.path.join(out, POSE_FIGURES["solutions_per_pose"]),
+        {"generator seeds": counts["generator"], "uniform seeds": counts["uniform"]}, k,
+        title=f"Distinct valid solutions per pose, {robot}, {report['n']} poses",
+    )
+    return {key: os.path.basename(v) for key, v in figs.items()}
+
+
+def _pose_markdown(report) -> str:
+    m = report["machine"]
+    la = ", ".join(f"{v:.2f}" for v in m.get("loadavg_1_5_15", [])) or "?"
+    lines = [
+        f"# Pose evaluation of {report['model']} ({report['robot']}, {report['dof']} DoF)",
+        "",
+        f"{report['n']} random reachable poses (FK of collision-free in-limit samples, seed {report['seed']}); "
+        f"{report['n_solutions']} solutions asked per pose, explore {report['explore']}. Machine: {m['cpus']} CPUs, "
+        f"load average {la} at start.",
+        "",
+        report["table"],
+        "",
+        "Ours are measured on this machine's CPU by `ganpso_rs.evaluate` (Rust) and, for the per-pose "
+        "figures, by this report from Python. The anchors are the published numbers of other systems, "
+        "cited as reported (their hardware, tolerances and protocols differ: TRAC-IK at 1e-5 without "
+        "collision checking, IKFlow/cuRobo on a GPU); none of them was run here.",
+        "",
+    ]
+    if report.get("figures"):
+        lines += ["## Figures", ""] + [f"- `{v}`" for v in report["figures"].values()] + [""]
+    lines += [f"Wall time: {report['wall_time_s']:.1f} s.", ""]
+    return "\n".join(lines)
+
+
+def pose_main(argv: Optional[list[str]] = None) -> int:
+    """``ganpso pose-report [--model panda|ur5|PATH] [--n N] [--n-solutions K] [--out DIR]
+    [--seed S] [--explore E] [--timed T] [--no-progress]``."""
+    import argparse
+
+    import ganpso_rs as gp
+
+    p = argparse.ArgumentParser(prog="ganpso pose-report", description=pose_report.__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--model", default="panda", help='"panda", "ur5" (shipped) or a model file (default: panda)')
+    p.add_argument("--n", type=int, default=1000, help="random reachable poses (default: 1000)")
+    p.add_argument("--n-solutions", type=int, default=None, help="solutions asked per pose (default: 8; 16 on UR robots)")
+    p.add_argument("--out", default=None, help="output directory for pose_report.{md,json} and the figures")
+    p.add_argument("--seed", type=int, default=999, help="seed of the poses (default: 999)")
+    p.add_argument("--explore", type=int, default=8, help="exploration rounds of the solver (default: 8)")
+    p.add_argument("--timed", type=int, default=200, help="poses timed one by one from Python (default: 200)")
+    p.add_argument("--no-thousand", action="store_true", help="skip the 1 000-solutions-of-one-pose timing")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    a = p.parse_args(argv)
+    try:
+        rep = pose_report(a.model, n=a.n, n_solutions=a.n_solutions, out_dir=a.out, seed=a.seed, explore=a.explore,
+                          timed=a.timed, thousand=not a.no_thousand, progress=not a.no_progress, figures=a.out is not None)
+    except ImportError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except gp.GanpsoError as e:
+        print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    print(rep["table"])
+    where = f"; report in {os.path.join(a.out, 'pose_report.md')}" if a.out else ""
+    print(f"\n{rep['robot']}: {rep['n']} poses in {rep['wall_time_s']:.1f} s{where}")
     return 0
