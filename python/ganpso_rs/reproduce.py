@@ -557,7 +557,7 @@ def pose_report(
         n_solutions = 16 if robot.name.lower().startswith("ur") else 8
     n, n_solutions, seed, timed = int(n), int(n_solutions), int(seed), min(int(timed), int(n))
     machine = _machine()
-    steps = 5 + (1 if thousand else 0) + (1 if figures and out_dir is not None else 0)
+    steps = 4 + (1 if thousand else 0) + (1 if figures and out_dir is not None else 0)
     bar = tqdm(total=steps, desc="pose report", disable=not progress, file=sys.stderr, leave=False)
 
     def step(desc: str) -> None:
@@ -674,7 +674,7 @@ def _pose_figures(out, report, pos_mm, rot_deg, first, counts, k) -> dict[str, s
     figs["first_solution"] = plots.plot_first_solution(
         os.path.join(out, POSE_FIGURES["first_solution"]),
         {"generator seeds": first["generator"]["samples_us"], "uniform seeds (ablation)": first["uniform"]["samples_us"]},
-        anchor=anchor, title=f"Time to the first exact collision-free solution, {robot}, {first['poses']} poses (this CPU, from Python)",
+        anchor=anchor, title=f"Time to the first exact collision-free solution, {robot}, {first['poses']} poses (this CPU, timed from Python: includes the binding's per-call overhead)",
     )
     figs["solutions_per_pose"] = plots.plot_solution_counts(
         os.path.join(out, POSE_FIGURES["solutions_per_pose"]),
