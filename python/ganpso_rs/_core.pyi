@@ -191,7 +191,13 @@ class IkModel:
         seeds: str = "generator",
     ) -> Solutions: ...
     def trajectory(
-        self, path: ArrayLike, dt: float = 0.01, max_step: float = 0.2, tol: float = 1e-6, seed: int = 0
+        self,
+        path: ArrayLike,
+        dt: float = 0.01,
+        max_step: float = 0.2,
+        tol: float = 1e-6,
+        seed: int = 0,
+        tol_rot: float = 1e-6,
     ) -> dict[str, Any]: ...
     @property
     def history(self) -> dict[str, FloatArray]: ...

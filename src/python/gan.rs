@@ -298,28 +298,39 @@ impl PyIkModel {
         Ok(PySolutions { inner: sol, single })
     }
 
-    /// A continuous, collision-free joint trajectory along a Cartesian path (T, 3): dict with
-    /// q (T, dof), qdot (T, dof) from eq. 24, position_error (T,), collision (T,), switches
-    /// (waypoint indices where the branch had to change) and max_step (rad).
-    #[pyo3(signature = (path, dt=0.01, max_step=0.2, tol=1e-6, seed=0))]
+    /// A continuous, collision-free joint trajectory along a Cartesian path: positions (T, 3),
+    /// or for a pose model poses (T, 4, 4) / position + quaternion (T, 7). Dict with q (T, dof),
+    /// qdot (T, dof) from eq. 24 (of the path's linear velocity, or of its twist along poses),
+    /// position_error (T,), orientation_error (T,; NaN along positions), collision (T,),
+    /// switches (waypoint indices where the branch had to change) and max_step (rad).
+    #[pyo3(signature = (path, dt=0.01, max_step=0.2, tol=1e-6, seed=0, tol_rot=1e-6))]
+    #[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
     fn trajectory<'py>(
         &self,
         py: Python<'py>,
-        path: Array,
+        path: Targets,
         dt: f64,
         max_step: f64,
         tol: f64,
         #[pyo3(from_py_with = super::conv::seed)] seed: u64,
+        tol_rot: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (p, t_n) = path.rows("path", 3)?;
-        let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, seed };
+        let (t_n, _) = path.len_single();
+        let cfg = crate::trajectory::TrajectoryConfig { dt, max_step, tol, tol_rot, seed };
         let m = &self.inner;
-        let tr = interruptible(py, false, || crate::trajectory::trajectory(m, &p, &cfg))??;
+        let tr = interruptible(py, false, || match &path {
+            Targets::Positions(b) => crate::trajectory::trajectory(m, &b.data, &cfg),
+            Targets::Poses { poses, .. } => {
+                m.expect_target(crate::gan::Target::Pose)?;
+                crate::trajectory::trajectory_poses(m, poses, &cfg)
+            }
+        })??;
         let d = m.dof();
         let out = PyDict::new(py);
         out.set_item("q", to_array(py, tr.q, &[t_n, d])?)?;
         out.set_item("qdot", to_array(py, tr.qdot, &[t_n, d])?)?;
         out.set_item("position_error", to_array(py, tr.error, &[t_n])?)?;
+        out.set_item("orientation_error", to_array(py, tr.rot_error, &[t_n])?)?;
         out.set_item("collision", to_array(py, tr.collision, &[t_n])?)?;
         out.set_item("switches", tr.switches)?;
         out.set_item("max_step", tr.max_step)?;
