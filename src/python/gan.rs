@@ -1,7 +1,7 @@
 //! `train`, `IkModel` and `Solutions` (mirrors `gan/` and `solver.rs`).
 
 use super::config::PyTrainConfig;
-use super::conv::{to_array, Array, Targets};
+use super::conv::{to_array, Targets};
 use super::dataset::PyDataset;
 use super::robot::PyRobot;
 use super::signals::interruptible;

@@ -1,15 +1,22 @@
 //! One representative per distinct solution, with a constant-time neighbour query: the
 //! candidates are hashed on a grid over their first (up to) three wrapped joint values whose
 //! cells are at least `distinct` wide, so two solutions closer than `distinct` (largest
-//! wrapped joint difference, [`joint_distance`]) lie in the same or neighbouring cells. The
-//! answers are those of a linear scan (the lowest index wins), so results do not change —
-//! only the cost, which stays flat when a target asks for a thousand solutions.
+//! wrapped joint difference, [`joint_distance`]) lie in the same or neighbouring cells, and
+//! a query costs the same whether a target has eight solutions or a thousand. The kept set
+//! is pairwise distinct.
 
 use super::Cand;
 use crate::kinematics::wrap_angle;
 use crate::metrics::joint_distance;
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
+
+/// What is near a configuration.
+enum Near {
+    None,
+    One(usize),
+    Several,
+}
 
 /// Joints used for the grid key.
 const AXES: usize = 3;
@@ -67,16 +74,16 @@ impl Distinct {
         }
     }
 
-    /// The lowest index of a candidate closer than `distinct` to `q`.
-    fn find(&self, q: &[f64]) -> Option<usize> {
+    /// The candidates closer than `distinct` to `q`: none, the one (its index), or several.
+    fn find(&self, q: &[f64]) -> Near {
         if self.distinct <= 0.0 {
-            return None;
+            return Near::None;
         }
         let k = self.key(q);
         let axes = q.len().min(AXES);
         let near: Vec<([u32; 3], usize)> = (0..axes).map(|a| self.around(k[a])).collect();
         let combos: usize = near.iter().map(|n| n.1).product();
-        let mut best: Option<usize> = None;
+        let mut found = Near::None;
         let mut key = [0; AXES];
         for mut a in 0..combos {
             for (ax, (cells, len)) in near.iter().enumerate() {
@@ -84,12 +91,15 @@ impl Distinct {
                 a /= len;
             }
             for &j in self.grid.get(&key).into_iter().flatten() {
-                if best.is_none_or(|b| j < b) && joint_distance(&self.cands[j].q, q) < self.distinct {
-                    best = Some(j);
+                if joint_distance(&self.cands[j].q, q) < self.distinct {
+                    found = match found {
+                        Near::None => Near::One(j),
+                        _ => return Near::Several,
+                    };
                 }
             }
         }
-        best
+        found
     }
 
     fn insert(&mut self, c: Cand) {
@@ -98,11 +108,12 @@ impl Distinct {
         self.cands.push(c);
     }
 
-    /// Adds `c` unless a known candidate is within `distinct`; that one is replaced by `c`
-    /// when `c` is more exact.
+    /// Adds `c` unless a known candidate is within `distinct`; if exactly one is, `c` replaces
+    /// it when more exact (near several, `c` is dropped: replacing one would leave `c` next to
+    /// the others).
     pub(crate) fn keep(&mut self, c: Cand) {
         match self.find(&c.q) {
-            Some(j) if c.error < self.cands[j].error => {
+            Near::One(j) if c.error < self.cands[j].error => {
                 let (old, new) = (self.key(&self.cands[j].q), self.key(&c.q));
                 if old != new {
                     if let Some(v) = self.grid.get_mut(&old) {
@@ -112,14 +123,14 @@ impl Distinct {
                 }
                 self.cands[j] = c;
             }
-            Some(_) => {}
-            None => self.insert(c),
+            Near::One(_) | Near::Several => {}
+            Near::None => self.insert(c),
         }
     }
 
     /// Adds `c` if no known candidate is within `distinct`; whether it was added.
     pub(crate) fn push_new(&mut self, c: Cand) -> bool {
-        if self.find(&c.q).is_some() {
+        if !matches!(self.find(&c.q), Near::None) {
             return false;
         }
         self.insert(c);

@@ -153,17 +153,20 @@ fn distinct_set_answers_as_a_linear_scan() {
                 .collect();
             let error = uniform(&mut r, 0.0, 1.0);
             let c = || Cand { q: q.clone(), error, rot: f64::NAN, collision: false };
-            match scan.iter().position(|o| joint_distance(&o.q, &q) < delta) {
-                Some(j) if error < scan[j].error => scan[j] = c(),
-                Some(_) => {}
-                None => scan.push(c()),
+            let near: Vec<usize> =
+                (0..scan.len()).filter(|&j| joint_distance(&scan[j].q, &q) < delta).collect();
+            match near[..] {
+                [j] if error < scan[j].error => scan[j] = c(),
+                [] => scan.push(c()),
+                _ => {}
             }
             set.keep(c());
         }
         let got = set.into_vec();
         assert_eq!(got.len(), scan.len(), "dof {dof}, distinct {delta}");
-        for (a, b) in got.iter().zip(&scan) {
+        for (i, (a, b)) in got.iter().zip(&scan).enumerate() {
             assert_eq!(a.q, b.q);
+            assert!(got[..i].iter().all(|o| joint_distance(&o.q, &a.q) >= delta), "not pairwise distinct");
         }
     }
 }

@@ -105,3 +105,28 @@ def test_shipped_pose_models_load_and_solve():
         assert (sol.position_error[ok] <= 1e-6).all() and not m.robot.in_collision(sol.q[ok]).any()
     with pytest.raises(gp.InvalidValueError, match="shipped"):
         gp.IkModel.pretrained("kuka")
+
+
+def test_pose_path_trajectory_and_many_solutions_with_the_shipped_panda():
+    m = gp.IkModel.pretrained("panda")
+    r = m.robot
+    start = r.fk(np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.4]))
+    path = np.repeat(start[None], 40, axis=0)
+    path[:, 1, 3] += np.linspace(0.0, 0.12, 40)  # the hand slides 12 cm sideways, orientation kept
+    tr = m.trajectory(path, dt=0.02)
+    assert tr["switches"] == [] and tr["max_step"] <= 0.2
+    assert (tr["position_error"] <= 1e-6).all() and (tr["orientation_error"] <= 1e-6).all()
+    assert not tr["collision"].any() and np.isfinite(tr["qdot"]).all()
+    # A position path is refused by the pose model only if it cannot be followed: a pose
+    # model given (T, 3) positions is the wrong target kind.
+    with pytest.raises(gp.InvalidValueError):
+        m.trajectory(path[:, :3, 3])
+    # Hundreds of distinct exact solutions of one pose (the self-motion walk).
+    sol = m.solve(start, n_solutions=300, distinct=0.01)
+    q = sol.q[sol.valid]
+    assert len(q) >= 150
+    assert (sol.position_error[sol.valid] <= 1e-6).all() and (sol.orientation_error[sol.valid] <= 1e-6).all()
+    assert not r.in_collision(q).any()
+    diff = np.abs((q[:, None, :] - q[None, :, :] + np.pi) % (2 * np.pi) - np.pi).max(axis=2)
+    np.fill_diagonal(diff, np.inf)
+    assert diff.min() >= 0.01
