@@ -144,6 +144,9 @@ pub struct PoseEvaluation {
     /// UR-structured robots: share of the collision-free closed-form branches (mod 2π) that the
     /// generator-seeded solver's `n_solutions` solutions cover (mean over the targets).
     pub branch_coverage: Option<f64>,
+    /// The same with branches closer than the solver's `distinct` to each other counted as one
+    /// (the solver returns one solution for them, by design).
+    pub branch_coverage_at_distinct: Option<f64>,
 }
 
 /// Diversity against a reference set of IK solutions (PAIK's protocol): on each of the first
@@ -254,11 +257,12 @@ pub fn evaluate_poses(
     let generator = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
     let uniform = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
     let diversity = pose_diversity(model, &poses[..poses.len().min(DIVERSITY_TARGETS)], sc)?;
-    let branch_coverage = if crate::kinematics::is_ur_structure(&model.robot) {
+    let (branch_coverage, branch_coverage_at_distinct) = if crate::kinematics::is_ur_structure(&model.robot) {
         let sol = solve_poses(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() })?;
-        Some(crate::metrics::ur_branch_coverage(&model.robot, poses, &sol.q, 1e-3)?)
+        let cover = |merge| crate::metrics::ur_branch_coverage(&model.robot, poses, &sol.q, 1e-3, merge);
+        (Some(cover(0.0)?), Some(cover(sc.distinct)?))
     } else {
-        None
+        (None, None)
     };
     Ok(PoseEvaluation {
         targets: poses.len(),
@@ -268,6 +272,7 @@ pub fn evaluate_poses(
         uniform,
         diversity,
         branch_coverage,
+        branch_coverage_at_distinct,
     })
 }
 

@@ -197,13 +197,16 @@ pub fn mmd2(a: &[f64], b: &[f64], d: usize, sigma: f64) -> Result<f64> {
 /// Branch coverage of a UR-structured robot ([`crate::kinematics::is_ur_structure`]) on pose
 /// targets: for each pose, the share of its collision-free closed-form branches (compared
 /// modulo 2π) that one of the k returned solutions lands on (joint distance < `tol_q` rad);
-/// mean over the poses with at least one collision-free branch. `q` is N·k×6 (NaN rows = no
-/// solution).
+/// mean over the poses with at least one collision-free branch. With `merge` > 0, branches
+/// closer than `merge` to an earlier one count as that one (the solver's `distinct`: at that
+/// resolution they are one solution), and a branch is covered by a solution within
+/// max(`tol_q`, `merge`). `q` is N·k×6 (NaN rows = no solution).
 pub fn ur_branch_coverage(
     robot: &Robot,
     poses: &[crate::kinematics::Frame],
     q: &[f64],
     tol_q: f64,
+    merge: f64,
 ) -> Result<f64> {
     use crate::kinematics::{is_ur_structure, ur_ik};
     if !is_ur_structure(robot) {
@@ -218,14 +221,20 @@ pub fn ur_branch_coverage(
     let (mut sum, mut counted) = (0.0, 0usize);
     for (i, t) in poses.iter().enumerate() {
         let nb = ur_ik(robot, t, &mut branches);
-        let free: Vec<&[f64; 6]> = branches[..nb].iter().filter(|b| !robot.in_collision(&b[..])).collect();
+        let mut free: Vec<&[f64; 6]> = Vec::new();
+        for b in branches[..nb].iter().filter(|b| !robot.in_collision(&b[..])) {
+            if free.iter().all(|o| joint_distance(&o[..], &b[..]) >= merge) {
+                free.push(b);
+            }
+        }
         if free.is_empty() {
             continue;
         }
         let rows = &q[i * k * 6..(i + 1) * k * 6];
+        let tol = tol_q.max(merge);
         let hit = free
             .iter()
-            .filter(|b| rows.chunks_exact(6).any(|r| !r[0].is_nan() && joint_distance(r, &b[..]) < tol_q))
+            .filter(|b| rows.chunks_exact(6).any(|r| !r[0].is_nan() && joint_distance(r, &b[..]) < tol))
             .count();
         sum += hit as f64 / free.len() as f64;
         counted += 1;
@@ -306,5 +315,43 @@ mod tests {
         assert!(centroid_gap(&robot, &ds.x, &ds.q) < 1e-12);
         let e = position_errors(&robot, &ds.x, &ds.q).unwrap();
         assert!(e.iter().all(|v| *v < 1e-12));
+    }
+
+    #[test]
+    fn ur_coverage_is_one_for_the_closed_form_itself_and_less_without_half_of_it() {
+        let ur5 = crate::robot::preset("ur5").unwrap();
+        let qs = crate::dataset::Dataset::generate(&ur5, 30, 8, true).unwrap().q;
+        let poses: Vec<_> = qs.chunks_exact(6).map(|q| ur5.fk(q)).collect();
+        let (mut all, mut half) = (vec![f64::NAN; 30 * 8 * 6], vec![f64::NAN; 30 * 8 * 6]);
+        let mut b = [[0.0; 6]; 8];
+        for (i, t) in poses.iter().enumerate() {
+            let n = crate::kinematics::ur_ik(&ur5, t, &mut b);
+            for (s, br) in b[..n].iter().enumerate() {
+                // Shifted by 2π: coverage compares modulo 2π.
+                let shifted: Vec<f64> = br.iter().map(|v| v + std::f64::consts::TAU).collect();
+                all[(i * 8 + s) * 6..(i * 8 + s + 1) * 6].copy_from_slice(&shifted);
+                if s % 2 == 0 {
+                    half[(i * 8 + s) * 6..(i * 8 + s + 1) * 6].copy_from_slice(br);
+                }
+            }
+        }
+        assert_eq!(ur_branch_coverage(&ur5, &poses, &all, 1e-6, 0.0).unwrap(), 1.0);
+        let h = ur_branch_coverage(&ur5, &poses, &half, 1e-6, 0.0).unwrap();
+        assert!(h < 0.9 && h > 0.3, "{h}");
+        assert!(ur_branch_coverage(&ur5, &poses, &half, 1e-6, 0.1).unwrap() >= h);
+        assert!(ur_branch_coverage(&crate::robot::preset("panda").unwrap(), &poses, &all, 1e-6, 0.0).is_err());
+    }
+
+    #[test]
+    fn mmd_is_near_zero_for_one_distribution_and_large_for_two() {
+        use crate::rng::{normal, stream};
+        let mut r = stream(5, 0, 0);
+        let mut draw =
+            |mean: f64| -> Vec<f64> { (0..200 * 3).map(|_| mean + 0.3 * normal(&mut r)).collect() };
+        let (a, b, c) = (draw(0.0), draw(0.0), draw(1.0));
+        let same = mmd2(&a, &b, 3, 0.5).unwrap();
+        let apart = mmd2(&a, &c, 3, 0.5).unwrap();
+        assert!(same.abs() < 0.02 && apart > 0.3, "same {same}, apart {apart}");
+        assert!(mmd2(&a[..3], &b, 3, 0.5).is_err() && mmd2(&a, &b, 3, f64::NAN).is_err());
     }
 }

@@ -309,6 +309,8 @@ def pose_table(report: Mapping[str, Any]) -> str:
                  f"{div['mmd2_raw']:.4f} (floor {div['mmd2_floor']:.4f})", "—"))
     if ev.get("branch_coverage") is not None:
         rows.append((f"UR branch coverage vs the closed-form branches ({k} solutions)", f"{ev['branch_coverage']:.3f}", "—"))
+    if ev.get("branch_coverage_at_distinct") is not None:
+        rows.append(("… counting branches closer than `distinct` (0.1 rad) as one", f"{ev['branch_coverage_at_distinct']:.3f}", "—"))
     rows.append(("returned rows flagged valid that are not (generator / uniform; must be 0)",
                  f"{g['unflagged_invalid']} / {u['unflagged_invalid']}", "—"))
     head = "| measure | ours (measured here, CPU) | published anchor (cited, not measured here) |"

@@ -93,18 +93,25 @@ pub fn mmd2(a: Array, b: Array, sigma: f64) -> PyResult<f64> {
 }
 
 /// Branch coverage of a UR-structured robot: share of each pose's collision-free closed-form
-/// branches (mod 2π) that the solutions q (N, k, 6) land on; poses (N, 4, 4) or (N, 7).
+/// branches (mod 2π) that the solutions q (N, k, 6) land on; poses (N, 4, 4) or (N, 7). With
+/// `merge` > 0, branches closer than `merge` count as one (use the solve's `distinct`).
 #[pyfunction]
-#[pyo3(signature = (robot, poses, q, tol_q=1e-3))]
+#[pyo3(signature = (robot, poses, q, tol_q=1e-3, merge=0.0))]
 pub fn ur_branch_coverage(
     robot: &PyRobot,
     poses: super::conv::Targets,
     q: Array,
     tol_q: f64,
+    merge: f64,
 ) -> PyResult<f64> {
     let super::conv::Targets::Poses { poses, .. } = poses else {
         return Err(crate::Error::shape("poses", "(N, 4, 4) or (N, 7)", "(N, 3) positions").into());
     };
     let q = q_rows(q, robot.inner.dof())?;
-    Ok(crate::metrics::ur_branch_coverage(&robot.inner, &poses, &q, tol_q)?)
+    if !(tol_q.is_finite() && tol_q > 0.0 && merge.is_finite() && merge >= 0.0) {
+        return Err(
+            crate::Error::invalid("tol_q/merge", "tol_q must be finite > 0 and merge finite >= 0").into()
+        );
+    }
+    Ok(crate::metrics::ur_branch_coverage(&robot.inner, &poses, &q, tol_q, merge)?)
 }

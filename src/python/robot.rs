@@ -283,6 +283,21 @@ impl PyRobot {
         to_array(py, out, &out_shape(&b, &[4, 3]))
     }
 
+    /// Closed-form IK of the UR structure (e.g. the `ur5` preset): one pose (4, 4) or (7,)
+    /// → (n, 6), its n ≤ 8 branches (angles in (−π, π], limits and collisions not applied);
+    /// (0, 6) when the pose is out of reach. InvalidValueError for other robots.
+    fn ur_ik<'py>(&self, py: Python<'py>, pose: super::conv::Targets) -> PyResult<Bound<'py, PyAny>> {
+        if !k::is_ur_structure(&self.inner) {
+            return Err(crate::Error::invalid("ur_ik", "defined only for UR-structured robots").into());
+        }
+        let super::conv::Targets::Poses { poses, single: true } = pose else {
+            return Err(crate::Error::shape("pose", "(4, 4) or (7,)", "positions or a batch").into());
+        };
+        let mut out = [[0.0; 6]; 8];
+        let n = k::ur_ik(&self.inner, &poses[0], &mut out);
+        to_array(py, out[..n].iter().flatten().copied().collect(), &[n, 6])
+    }
+
     /// Joint velocities from end-effector velocities (paper eq. 24) by a damped
     /// pseudo-inverse: q (N, dof), xdot (N, 3) linear or (N, 6) linear+angular → (N, dof).
     fn joint_velocities<'py>(&self, py: Python<'py>, q: Array, xdot: Array) -> PyResult<Bound<'py, PyAny>> {
