@@ -100,7 +100,10 @@ impl TuneConfig {
     /// A particle's position (log10 lr, log2 width) as (lr, width); the width is rounded to
     /// the nearest power of two inside the range.
     pub fn decode(&self, p: &[f64]) -> (f64, usize) {
-        (10f64.powf(p[0]), width_of(p[1], self.width_min, self.width_max))
+        // Clamped into the range like the width (a position outside the box, e.g. from a
+        // caller, must not decode to a learning rate the search never allowed).
+        let e = p[0].clamp(self.lr_min.log10(), self.lr_max.log10());
+        (10f64.powf(e), width_of(p[1], self.width_min, self.width_max))
     }
 }
 
@@ -189,5 +192,17 @@ mod tests {
         assert!(a.best.val_error < worst);
         let bad = TuneConfig { lr_min: 1.0, lr_max: 0.1, ..cfg.clone() };
         assert!(tune(&robot, &data, &base, &bad).is_err());
+    }
+
+    #[test]
+    fn decode_clamps_positions_outside_the_box_into_the_ranges() {
+        // Fuzz find: (4.035, -9.3) decoded to lr 10843 (the width was already clamped).
+        let c = TuneConfig::default();
+        assert_eq!(c.decode(&[4.035, -9.3]), (10f64.powf(c.lr_max.log10()), c.width_min));
+        let (lr, w) = c.decode(&[1e308, 1e308]);
+        assert!(lr.is_finite() && (lr - c.lr_max).abs() <= 1e-15 && w == c.width_max);
+        assert!((c.decode(&[-1e308, 5.0]).0 - c.lr_min).abs() <= 1e-18);
+        // inside the box nothing changes
+        assert_eq!(c.decode(&[-3.0, 5.0]), (10f64.powf(-3.0), 32));
     }
 }

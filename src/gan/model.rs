@@ -158,8 +158,11 @@ impl IkModel {
     /// Raw generator samples: `n_samples` per target of `x` (N×3) → N×n_samples×dof, sample
     /// s of target i uses code `s % codes` and the noise stream (seed, i, s), so
     /// `n_samples >= codes` visits every code. Thread-count independent.
+    /// Targets must lie in the geometry range (|coordinate| ≤ [`crate::limits::MAX_LENGTH`]):
+    /// beyond it the f32 network input overflows and the samples would be NaN.
     pub fn predict(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
         self.expect_target(Target::Position)?;
+        crate::limits::check_coords("x", x)?;
         self.predict_cond(x, n_samples, seed)
     }
 
@@ -167,6 +170,7 @@ impl IkModel {
     pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
         self.expect_target(Target::Pose)?;
         let cond: Vec<f64> = poses.iter().flat_map(pose_cond).collect();
+        crate::limits::check_coords("targets", &cond)?;
         self.predict_cond(&cond, n_samples, seed)
     }
 

@@ -48,7 +48,10 @@ fn to_json(key: &str, obj: &Bound<'_, PyAny>) -> PyResult<Value> {
             reason: format!("value is not JSON-serialisable: {e}"),
         })?
         .extract()?;
-    Ok(serde_json::from_str(&s).expect("json.dumps output parses"))
+    // json.dumps writes NaN/Infinity for non-finite floats, which JSON (and serde) refuses.
+    serde_json::from_str(&s).map_err(|e| {
+        Error::Config { key: key.into(), reason: format!("value is not finite JSON ({s}): {e}") }.into()
+    })
 }
 
 /// `base` with each keyword set, in order; the first key serde rejects is named.

@@ -25,6 +25,15 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Array {
     type Error = PyErr;
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
         let np = obj.py().import("numpy")?;
+        // numpy casts datetime64/timedelta64 to float64 (seconds, days, ...): not a length or
+        // an angle, so refused rather than silently read as one.
+        if let Ok(kind) = obj.getattr("dtype").and_then(|d| d.getattr("kind")) {
+            if let Ok(k) = kind.extract::<String>() {
+                if k == "M" || k == "m" {
+                    return Err(Error::invalid("array", "datetime64/timedelta64 values are not numbers").into());
+                }
+            }
+        }
         // Complex input: only a zero imaginary part may be dropped (issue 14: never silently).
         let real;
         let obj = if np.call_method1("iscomplexobj", (obj,))?.is_truthy()? {
