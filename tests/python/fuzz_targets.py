@@ -221,7 +221,7 @@ def strategies():
         return v
 
     @st.composite
-    def arrays(draw, width, scale=1.0, rows_max=5):
+    def arrays(draw, width, scale=1.0, rows_max=5, huge=(2000, 20000)):
         """An array argument for an entry point expecting (N, width) or (width,)."""
         seed = draw(st.integers(0, 2**32 - 1))
         rng = np.random.default_rng(seed)
@@ -231,7 +231,7 @@ def strategies():
              (n, width + 1), (n, max(width - 1, 0)), (n, width, 1), (1, n, width), (n,), (width, n),
              ("huge",)]))
         if shape == ("huge",):
-            shape = (draw(st.sampled_from([2000, 20000])), width)
+            shape = (draw(st.sampled_from(huge)), width)
         cls = draw(value_classes)
         v = fill(rng, shape, cls, scale)
         dtype = draw(st.sampled_from(
@@ -482,9 +482,9 @@ def target_model_arrays(ctx):
                                       "pose.solve", "pose.solve7", "pos.solve_pose", "pose.solve_pos"]))
         kind = which.split(".")[1]
         if kind == "trajectory":
-            a = draw(S["arrays"](3, scale=0.12, rows_max=6))
+            a = draw(S["arrays"](3, scale=0.12, rows_max=6, huge=(200,)))
         elif kind in ("solve7",):
-            a = draw(S["arrays"](7, scale=0.5, rows_max=3))
+            a = draw(S["arrays"](7, scale=0.5, rows_max=3, huge=(100,)))
         elif which.startswith("pose") and kind in ("predict", "solve"):
             mode = draw(st.sampled_from(["valid", "valid", "random", "array7", "array16"]))
             if mode == "valid":
@@ -500,15 +500,19 @@ def target_model_arrays(ctx):
                 elif layout == "T":  # the same values through a transposed copy's view
                     a = np.ascontiguousarray(np.swapaxes(a, -1, -2)).swapaxes(-1, -2)
             elif mode == "array16":
-                a = draw(S["arrays"](16, scale=1.0, rows_max=3))
+                a = draw(S["arrays"](16, scale=1.0, rows_max=3, huge=(100,)))
                 if isinstance(a, np.ndarray) and a.ndim == 2 and a.shape[1] == 16:
                     a = a.reshape(-1, 4, 4)
             elif mode == "array7":
-                a = draw(S["arrays"](7, scale=1.0, rows_max=3))
+                a = draw(S["arrays"](7, scale=1.0, rows_max=3, huge=(100,)))
             else:
-                a = draw(S["arrays"](3, scale=0.5, rows_max=3))
-        else:
+                a = draw(S["arrays"](3, scale=0.5, rows_max=3, huge=(100,)))
+        elif which == "pos.solve_pose":  # poses into a position model: a typed error
+            a = np.repeat(T0[None], draw(st.integers(1, 3)), 0)
+        elif kind == "predict":
             a = draw(S["arrays"](3, scale=0.15, rows_max=4))
+        else:  # solving costs ~1 ms a target, an unreachable one more (the wide search)
+            a = draw(S["arrays"](3, scale=0.15, rows_max=4, huge=(200,)))
         n = draw(st.sampled_from([1, 1, 2, 3]))
         seed = draw(st.integers(0, 2**64 - 1))
         return which, a, n, seed
@@ -575,7 +579,7 @@ def target_functions(ctx):
             d = draw(st.integers(1, 4))
             lo = draw(S["arrays"](d, scale=2.0, rows_max=2))
             width = draw(st.floats(0, 3, allow_nan=False))
-            bounds = draw(st.sampled_from(["pair", "table", "array"]))
+            bounds = draw(st.sampled_from(["pair", "table", "rows"]))
             init = draw(st.one_of(st.none(), S["arrays"](d, scale=1.0, rows_max=3)))
             kw = dict(iterations=draw(st.integers(1, 20)), particles=draw(st.integers(1, 20)))
             return which, dict(d=d, lo=lo, width=width, bounds=bounds, init=init, kw=kw,
@@ -605,7 +609,7 @@ def target_functions(ctx):
             rl = ref_of(lo)
             hi = rl + k["width"] if rl is not None else lo
             bounds = {"pair": (lo, hi), "table": np.stack([rl, hi], -1) if rl is not None else lo,
-                      "array": np.array([rl, hi]) if rl is not None else lo}[k["bounds"]]
+                      "rows": np.stack([rl, hi], -1).tolist() if rl is not None else lo}[k["bounds"]]
             f = k["f"] if which == "pso_minimize" else (lambda x: (np.asarray(x) ** 2).sum(1))
 
             if which == "swarm":
@@ -626,7 +630,9 @@ def target_functions(ctx):
                 check(rl is not None, f"bounds of dtype {getattr(lo, 'dtype', type(lo))} accepted")
                 check(x.shape == (rl.size,) and np.isfinite(x).all(), f"x shape {x.shape}")
                 check(((x >= rl.ravel() - 1e-12) & (x <= np.ravel(hi) + 1e-12)).all(), "best x outside the bounds")
-                check(np.isfinite(out["cost"]), "non-finite cost")
+                if which != "pso_minimize" or k["f"] == "sphere":  # the objective is sum(x**2)
+                    with np.errstate(over="ignore"):
+                        check(out["cost"] == (x ** 2).sum(), f"cost {out['cost']} != f(x)")
                 ini = k["init"]
                 if ini is not None:
                     ri = ref_of(ini)
