@@ -65,8 +65,8 @@ def short(v, n=160):
     """A compact description of a case value (arrays by dtype, shape, layout and a few values)."""
     if isinstance(v, np.ndarray):
         flags = "C" if v.flags.c_contiguous else ("F" if v.flags.f_contiguous else "strided")
-        try:
-            vals = np.array2string(v.ravel()[:6], precision=3, threshold=6)
+        try:  # small arrays in full (exact reproducers), large ones by their first values
+            vals = repr(v.tolist()) if v.size <= 24 else np.array2string(v.ravel()[:6], precision=3, threshold=6)
         except Exception:
             vals = "?"
         return f"ndarray({v.dtype}, {v.shape}, {flags}, strides={v.strides}, {vals})"
@@ -402,8 +402,9 @@ def target_robot_arrays(ctx):
                 check(np.shape(out) == want, f"shape {np.shape(out)} != {want}")
             q2 = ra.reshape(-1, ra.shape[-1]) if ra.ndim else ra
             if method in ("fk", "position") and r.convention and q2.size:
-                T = dh_fk_ref(r, q2)
-                got = np.asarray(out).reshape(len(q2), *((4, 4) if method == "fk" else (3,)))
+                T = dh_fk_ref(r, q2[:50])  # the numpy reference loops in Python: 50 rows
+                got = np.asarray(out).reshape(len(q2), *((4, 4) if method == "fk" else (3,)))[:50]
+                q2 = q2[:50]
                 want_v = T if method == "fk" else T[:, :3, 3]
                 check(np.allclose(got, want_v, atol=1e-9 * (1 + np.abs(q2).max())),
                       "fk differs from the numpy DH reference")
@@ -543,7 +544,13 @@ def target_model_arrays(ctx):
                 check(((q >= lim[:, 0] - 1e-9) & (q <= lim[:, 1] + 1e-9)).all(), "prediction off limits")
             elif kind == "trajectory":
                 check(out["q"].shape == (len(ra), m.dof), "trajectory shape")
-                check(np.isfinite(out["q"]).all() and np.isfinite(out["qdot"]).all(), "non-finite path")
+                # documented: NaN rows (q, qdot, error) where a waypoint has no valid solution
+                gap = np.isnan(out["q"]).any(1)
+                check(np.isnan(out["q"][gap]).all() and np.isnan(out["position_error"][gap]).all(),
+                      "a partly NaN waypoint")
+                check(np.isfinite(out["q"][~gap]).all() and np.isfinite(out["qdot"][~gap]).all(),
+                      "non-finite solved waypoint")
+                check(not gap.all() or len(ra) == 0, "no waypoint solved but no error")
                 ok = out["position_error"] <= 1e-6
                 if ok.any():
                     x = m.robot.position(out["q"][ok])
@@ -688,7 +695,7 @@ def target_constructors(ctx):
     coord = st.one_of(st.floats(-0.5, 0.5), st.sampled_from(
         [0.0, -0.0, 1e6, -1e6, 1.0000001e6, 1e7, 1e300, 5e-324, np.nan, np.inf, -np.inf]))
     size = st.one_of(st.floats(1e-4, 0.3), st.sampled_from(
-        [0.0, -0.01, 1e5, 1.0000001e5, 1e100, 1e300, 5e-324, np.nan, np.inf]))
+        [0.0, -0.01, 1e5, 3e4, 1e4, 1.0000001e5, 1e100, 1e300, 5e-324, np.nan, np.inf]))
 
     @st.composite
     def case(draw):
@@ -1226,6 +1233,131 @@ def target_urdf(ctx):
     ctx.run(case(), body)
 
 
+def target_objects(ctx):
+    """Pickled state (the `_from_state` JSON of Robot, Dataset, Swarm, configs, IkModel) with
+    random edits; Swarm.tell with arrays of every kind; Dataset construction and split."""
+    import ganpso_rs as gp
+
+    S = strategies()
+    st = S["st"]
+    r = gp.Robot.preset("paper-arm")
+    r.add_sphere([0.1, 0.0, 0.1], 0.02)
+    r.add_box([-0.1, 0.0, 0.1], [0.02, 0.03, 0.04])
+    r.add_capsule([0.0, 0.1, 0.0], [0.0, 0.1, 0.2], 0.01)
+    ds = gp.generate_dataset(r, 30, seed=0)
+    sw = gp.Swarm(([-1.0, -1.0], [1.0, 1.0]), particles=5, iterations=6)
+    sw.tell((sw.ask() ** 2).sum(1))
+    objs = {"robot": r, "dataset": ds, "swarm": sw, "pso": gp.PsoConfig(particles=7),
+            "train": gp.TrainConfig(epochs=3, hidden=[8]), "model": _position_model()}
+    states = {k: o.__reduce__() for k, o in objs.items()}
+
+    @st.composite
+    def case(draw):
+        which = draw(st.sampled_from(["state"] * 4 + ["tell", "dataset", "split"]))
+        if which == "state":
+            return which, dict(obj=draw(st.sampled_from(sorted(objs))), seed=draw(st.integers(0, 2**32)),
+                               op=draw(st.sampled_from(["json", "json", "bytes", "truncate"])))
+        if which == "tell":
+            return which, dict(costs=draw(S["arrays"](5, scale=10.0, rows_max=2)))
+        if which == "dataset":
+            return which, dict(q=draw(S["arrays"](3, scale=3.0)), x=draw(S["arrays"](3, scale=0.2)))
+        return which, dict(train=draw(st.floats(allow_nan=True)), val=draw(st.floats(allow_nan=True)))
+
+    def body(c):
+        which, k = c
+        if which == "state":
+            fn, (state,) = states[k["obj"]]
+            rng = np.random.default_rng(k["seed"])
+            if isinstance(state, bytes):  # IkModel: its model-file bytes
+                b = bytearray(state)
+                if k["op"] == "truncate":
+                    b = b[: int(rng.integers(len(b)))]
+                else:
+                    for _ in range(int(rng.integers(1, 4))):
+                        b[int(rng.integers(len(b)))] ^= 1 << int(rng.integers(8))
+                new = bytes(b)
+            elif k["op"] == "json":
+                new = json.dumps(_edit_json(json.loads(state), rng))
+            elif k["op"] == "bytes":
+                b = bytearray(state.encode("latin1", "replace"))
+                for _ in range(int(rng.integers(1, 4))):
+                    b[int(rng.integers(len(b)))] = int(rng.integers(32, 127))
+                new = b.decode("latin1")
+            else:
+                new = state[: int(rng.integers(len(state)))]
+
+            def call():
+                return fn(new)
+
+            def oracle(o):
+                kind = k["obj"]
+                if kind == "robot":
+                    L = o.joint_limits
+                    check(np.isfinite(L).all() and (np.abs(L) <= 1e6).all(), f"limits {L.tolist()}")
+                    qm = L.mean(1)
+                    check(np.isfinite(o.fk(qm)).all(), "non-finite fk")
+                    cl = o.clearance(qm)
+                    check(np.isfinite(cl) or (cl == np.inf and o.closest_pair(qm)[1] == ""), f"clearance {cl}")
+                    check(np.isfinite(o.reach) and o.reach > 0, f"reach {o.reach}")
+                elif kind == "dataset":
+                    check(len(o) >= 1 and o.q.shape == (len(o), o.q.shape[1]) and o.x.shape == (len(o), 3),
+                          "dataset shapes")
+                    check(np.isfinite(o.q).all() and np.isfinite(o.x).all(), "non-finite dataset")
+                elif kind == "swarm":
+                    x = o.ask()
+                    if x is not None:
+                        check(x.shape == (o.particles, o.dim) and np.isfinite(x).all(), f"ask {x.shape}")
+                        o.tell((x ** 2).sum(1))
+                elif kind in ("pso", "train"):
+                    d = o.to_dict()
+                    check(type(o)(**d).to_dict() == d, "state does not round-trip")
+                else:
+                    p = o.predict(np.array([0.08, 0.03, 0.06]), n_samples=2)
+                    check(np.isfinite(p).all(), "non-finite prediction")
+        elif which == "tell":
+            s2 = gp.Swarm._from_state(states["swarm"][1][0])
+
+            def call():
+                x = s2.ask()
+                s2.tell(k["costs"])
+                return s2, x
+
+            def oracle(out):
+                s2, x = out
+                if must_reject(k["costs"]):  # NaN costs may be allowed (a failed evaluation)
+                    check(ref_of(k["costs"]) is not None, "non-numeric costs accepted")
+                ra = ref_of(k["costs"])
+                check(ra is not None and ra.shape == (5,), f"costs of shape {np.shape(k['costs'])} accepted")
+                res = s2.result()
+                if res is not None:
+                    check(np.isfinite(res["x"]).all(), "non-finite best x")
+        elif which == "dataset":
+            def call():
+                return gp.Dataset(r, k["q"], k["x"])
+
+            def oracle(d):
+                for a in (k["q"], k["x"]):
+                    if must_reject(a):
+                        raise Wrong(must_reject(a))
+                rq, rx = ref_of(k["q"]), ref_of(k["x"])
+                check(rq is not None and rx is not None, "non-numeric arrays accepted")
+                check(np.array_equal(d.q, rq) and np.array_equal(d.x, rx), "arrays changed")
+        else:
+            def call():
+                return ds.split(k["train"], k["val"])
+
+            def oracle(parts):
+                a, b, c3 = parts
+                check(len(a) + len(b) + len(c3) == len(ds), "split loses rows")
+                check(all(math.isfinite(v) and 0 <= v <= 1 for v in (k["train"], k["val"]))
+                      and k["train"] + k["val"] <= 1 + 1e-12, f"fractions {k} accepted")
+                check(np.array_equal(np.concatenate([a.q, b.q, c3.q]), ds.q), "split reorders rows")
+
+        run_case(describe(which, **k), call, oracle)
+
+    ctx.run(case(), body)
+
+
 TARGETS = {
     "robot_arrays": target_robot_arrays,
     "model_arrays": target_model_arrays,
@@ -1234,6 +1366,7 @@ TARGETS = {
     "configs": target_configs,
     "files": target_files,
     "urdf": target_urdf,
+    "objects": target_objects,
 }
 
 # Self-tests of the driver (tests/python/test_fuzz.py): a worker that aborts, one that hangs.

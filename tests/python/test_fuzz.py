@@ -30,6 +30,7 @@ BUDGET = {
     "configs": 400,
     "files": 400,
     "urdf": 300,
+    "objects": 400,
 }
 
 
