@@ -14,8 +14,8 @@ use ganpso_rs::urdf::UrdfOptions;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
-use std::path::PathBuf;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock};
 
 /// `base` cases, scaled by `FUZZ_SCALE`, from the fixed seed `FUZZ_SEED` (default 14), so CI
@@ -409,7 +409,7 @@ proptest! {
             }
         }
         let mut hs = h.to_string().into_bytes();
-        while hs.len() % 8 != 0 {
+        while !hs.len().is_multiple_of(8) {
             hs.push(b' ');
         }
         let mut b = (hs.len() as u64).to_le_bytes().to_vec();
@@ -575,7 +575,7 @@ fn crafted_npz(which: usize, e: usize) -> Vec<u8> {
     ];
     let npy = |header: &str, data: &[f64]| {
         let mut h = header.to_string();
-        while (10 + h.len() + 1) % 64 != 0 {
+        while !(10 + h.len() + 1).is_multiple_of(64) {
             h.push(' ');
         }
         h.push('\n');
@@ -619,14 +619,20 @@ const URDF: &str = r#"<robot name="r">
 #[test]
 fn rotated_elongated_box_clearance_regression() {
     let c = Vector3::new(0.1145624728178091, -0.35408675676141554, -0.3825125646380914);
-    let axis = nalgebra::Unit::new_normalize(Vector3::new(0.8604092131800491, 0.45762836435732085, 0.6537727814483912));
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(
+        0.8604092131800491,
+        0.45762836435732085,
+        0.6537727814483912,
+    ));
     let rot = *Rotation3::from_axis_angle(&axis, 2.679641783853221).matrix();
     let q = [0.0, 2.453115837220357, -2.195786191425822];
     for long in [1e5, 3e4, 1e4, 1e3, 10.0] {
         let h = [long, 0.1454396716188351, 0.1373020643865471];
         let mut robot = arm().clone();
         let base = robot.clearance(&q);
-        robot.collision_mut().add_obstacle(Obstacle::new("b", ObstacleShape::Box { half_extents: h }, rot, c).unwrap());
+        robot
+            .collision_mut()
+            .add_obstacle(Obstacle::new("b", ObstacleShape::Box { half_extents: h }, rot, c).unwrap());
         let want = capsules(&robot, &q)
             .into_iter()
             .map(|(a, b, r)| convex_min(|t| point_box_sd(a + (b - a) * t, c, &rot, h)) - r)
