@@ -22,7 +22,7 @@ if [ "${FUZZ_RUST:-1}" != 0 ] && [ $# -eq 0 ]; then
   SCALE="${FUZZ_SCALE:-$(python -c "print(max(1, round(float('$MIN') * 20)))")}"
   echo "== Rust targets (proptest, tests/fuzz.rs, ${SCALE}x the CI cases)"
   start=$(date +%s)
-  if FUZZ_SCALE="$SCALE" cargo test --release --quiet --test fuzz -- --test-threads 2 2>&1 | tee /tmp/ganpso_fuzz_rust.$$ | grep -E "^test |test result|panicked|minimal failing"; then :; fi
+  if FUZZ_SCALE="$SCALE" cargo test --release --quiet --features cli --test fuzz -- --test-threads 2 --nocapture 2>&1 | tee /tmp/ganpso_fuzz_rust.$$ | grep -E "^fuzz-count|FAILED|test result|panicked|minimal failing"; then :; fi
   grep -q "test result: ok" /tmp/ganpso_fuzz_rust.$$ || status=1
   echo "   rust: $(grep -c '^test .* ok$' /tmp/ganpso_fuzz_rust.$$) targets passed, $(grep -c '^test .* FAILED$' /tmp/ganpso_fuzz_rust.$$) failed, $(( $(date +%s) - start )) s"
   rm -f /tmp/ganpso_fuzz_rust.$$

@@ -284,8 +284,11 @@ def strategies():
 
 def ref_of(a):
     """The float64 C-contiguous cast of a real-valued array argument, or None if there is none."""
-    if isinstance(a, list):
-        return np.ascontiguousarray(np.array(a, dtype=float))
+    if not isinstance(a, np.ndarray):  # nested lists, or the float of a 0-d array's tolist()
+        try:
+            return np.ascontiguousarray(np.array(a, dtype=float))
+        except (TypeError, ValueError):
+            return None
     if a.dtype.kind in "fiub":
         with np.errstate(all="ignore"):
             return np.ascontiguousarray(a, dtype=np.float64)
@@ -480,7 +483,8 @@ def target_model_arrays(ctx):
     @st.composite
     def case(draw):
         which = draw(st.sampled_from(["pos.predict", "pos.solve", "pos.trajectory", "pose.predict",
-                                      "pose.solve", "pose.solve7", "pos.solve_pose", "pose.solve_pos"]))
+                                      "pose.solve", "pose.solve7", "pos.solve_pose", "pose.solve_pos",
+                                      "pos.evaluate"]))
         kind = which.split(".")[1]
         if kind == "trajectory":
             a = draw(S["arrays"](3, scale=0.12, rows_max=6, huge=(200,)))
@@ -524,6 +528,8 @@ def target_model_arrays(ctx):
         kind = which.split(".")[1]
         if kind == "predict":
             call = lambda: m.predict(a, n_samples=n, seed=seed)  # noqa: E731
+        elif kind == "evaluate":
+            call = lambda: gp.evaluate(m, x=a, n_solutions=n, explore=1, seed=seed % 2**63)  # noqa: E731
         elif kind == "trajectory":
             call = lambda: m.trajectory(a, seed=seed)  # noqa: E731
         else:
@@ -542,6 +548,15 @@ def target_model_arrays(ctx):
                 lim = m.robot.joint_limits
                 q = out.reshape(-1, m.dof)
                 check(((q >= lim[:, 0] - 1e-9) & (q <= lim[:, 1] + 1e-9)).all(), "prediction off limits")
+            elif kind == "evaluate":
+                rows = 1 if ra.ndim == 1 else len(ra)
+                check(out["targets"] == rows, f"targets {out['targets']} != {rows}")
+                check(0 <= out["reachable_fraction"] <= 1, "reachable fraction")
+                check(out["unflagged_collisions"] == 0, "unflagged collisions")
+                for key in ("raw", "refined"):
+                    v = out[key]
+                    vals = [x for x in (v.values() if isinstance(v, dict) else [v]) if isinstance(x, float)]
+                    check(all(math.isfinite(x) or math.isnan(x) for x in vals), f"{key} {v}")
             elif kind == "trajectory":
                 check(out["q"].shape == (len(ra), m.dof), "trajectory shape")
                 # documented: NaN rows (q, qdot, error) where a waypoint has no valid solution
@@ -639,7 +654,9 @@ def target_functions(ctx):
                 check(((x >= rl.ravel() - 1e-12) & (x <= np.ravel(hi) + 1e-12)).all(), "best x outside the bounds")
                 if which != "pso_minimize" or k["f"] == "sphere":  # the objective is sum(x**2)
                     with np.errstate(over="ignore"):
-                        check(out["cost"] == (x ** 2).sum(), f"cost {out['cost']} != f(x)")
+                        want = (x ** 2).sum()  # summation order differs: a few ulps
+                        check(math.isclose(out["cost"], want, rel_tol=1e-12, abs_tol=1e-300) or
+                              out["cost"] == want, f"cost {out['cost']} != f(x) = {want}")
                 ini = k["init"]
                 if ini is not None:
                     ri = ref_of(ini)
@@ -699,7 +716,10 @@ def target_constructors(ctx):
 
     @st.composite
     def case(draw):
-        which = draw(st.sampled_from(["from_dh", "sphere", "box", "capsule", "ground", "radius"]))
+        which = draw(st.sampled_from(["from_dh", "sphere", "box", "capsule", "ground", "radius", "pair"]))
+        if which == "pair":
+            ref = st.sampled_from([0, 1, 2, 3, -1, 2**40, "base", "forearm", "nope", None, 1.5])
+            return which, dict(a=draw(ref), b=draw(ref), allow=draw(st.booleans()))
         if which == "from_dh":
             n = draw(st.integers(1, 4))
             dh = draw(S["arrays"](4, scale=0.3, rows_max=4))
@@ -786,6 +806,24 @@ def target_constructors(ctx):
                 z = k["z"]
                 check(z is None or in_range(np.array([z]), 1e6), f"ground {z} accepted")
                 check(g == z or (z is not None and g == z), "ground not stored")
+        elif which == "pair":
+            def call():
+                before = r.checked_pairs()
+                (r.allow_collision if k["allow"] else r.forbid_collision)(k["a"], k["b"])
+                return before, r.checked_pairs()
+
+            def oracle(out):
+                before, after = out
+                names = r.bodies
+                idx = [x if isinstance(x, int) else names.index(x) if x in names else None
+                       for x in (k["a"], k["b"])]
+                check(all(i is not None and 0 <= i < len(names) for i in idx), f"pair {k} accepted")
+                pair = tuple(sorted(names[i] for i in idx))
+                has = lambda ps: any(tuple(sorted(p)) == pair for p in ps)  # noqa: E731
+                if k["allow"]:
+                    check(not has(after), "allowed pair still checked")
+                elif idx[0] != idx[1]:  # (a body with itself is a no-op)
+                    check(has(after), "forbidden pair not checked")
         elif which == "radius":
             def call():
                 r.set_radius(k["body"], k["r"])
@@ -1512,13 +1550,14 @@ def main(argv):
         a = ap.parse_args(argv[1:])
         total_bad = 0
         print(f"seed {a.seed}, {a.minutes} min per target")
-        header = ("target", "cases", "ok", "typed", "known", "untyped", "panics", "aborts", "hangs", "wrong")
+        header = ("target", "cases", "ok", "typed", "known", "untyped", "panics", "aborts", "hangs", "wrong",
+                  "harness")
         rows = []
         for t in a.targets:
             c, fails, known = run_target(t, examples=a.examples, seed=a.seed, seconds=a.minutes * 60,
                                          restart=True)
             row = (t, c["cases"], c["ok"], c["typed"], c["known"], c["untyped"], c["panic"], c["abort"],
-                   c["hang"], c["wrong"])
+                   c["hang"], c["wrong"], c["harness"])
             rows.append(row)
             print(" ".join(f"{v:>10}" if i else f"{v:<14}" for i, v in enumerate(row)), flush=True)
             for f in fails[:20]:
