@@ -46,20 +46,19 @@ fn obstacle_clearance(model: &CollisionModel, k: usize, a: &Vector3<f64>, b: &Ve
             query::contact(&Pose::IDENTITY, &cap, &pose, &Ball::new(*radius), 1e9)
         }
         ObstacleShape::Box { half_extents } => {
-            // Queried in the box's own frame (capsule moved there, box axis-aligned at the
-            // origin): with the box rotated instead, parry's GJK/EPA failed for elongated
-            // boxes (half extents 3e4 x 0.15 x 0.14 m, found by tests/fuzz.rs) and reported
-            // touching (0) for a capsule 2 cm away.
-            let rt = nalgebra::Matrix3::from_row_slice(&m).transpose();
-            let t = Vector3::from(o.translation);
-            let local = Capsule::new(to_p(&(rt * (a - t))), to_p(&(rt * (b - t))), r);
-            query::contact(
-                &Pose::IDENTITY,
-                &local,
-                &Pose::IDENTITY,
-                &Cuboid::new(PVec::new(half_extents[0], half_extents[1], half_extents[2])),
-                1e9,
-            )
+            let cuboid = Cuboid::new(PVec::new(half_extents[0], half_extents[1], half_extents[2]));
+            if m == [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] {
+                query::contact(&Pose::IDENTITY, &cap, &pose, &cuboid, 1e9)
+            } else {
+                // A rotated box is queried in its own frame (the capsule moved there): with the
+                // rotation in parry's pose, GJK/EPA failed for elongated boxes (half extents
+                // 3e4 x 0.15 x 0.14 m, found by tests/fuzz.rs) and reported touching (0) for a
+                // capsule 2 cm away.
+                let rt = nalgebra::Matrix3::from_row_slice(&m).transpose();
+                let t = Vector3::from(o.translation);
+                let local = Capsule::new(to_p(&(rt * (a - t))), to_p(&(rt * (b - t))), r);
+                query::contact(&Pose::IDENTITY, &local, &Pose::IDENTITY, &cuboid, 1e9)
+            }
         }
         ObstacleShape::Capsule { a: oa, b: ob, radius } => {
             let oa = pose * PVec::new(oa[0], oa[1], oa[2]);
