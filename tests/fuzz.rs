@@ -641,3 +641,17 @@ fn rotated_elongated_box_clearance_regression() {
         assert!((got - want).abs() < 1e-9, "half extent {long}: clearance {got}, brute force {want}");
     }
 }
+
+/// Regression (found by `model_metadata_edits_are_ok_or_typed`, FUZZ_SCALE=40): a reach of
+/// 5e-324 in a model file's robot metadata passed "finite and > 0" and made every prediction
+/// NaN (targets are divided by the reach); reaches below 1 µm are refused on every path.
+#[test]
+fn subnormal_reach_is_refused() {
+    for bad in [5e-324, 1e-300, 1e-7] {
+        assert!(arm().clone().with_reach(bad).is_err(), "{bad}");
+        let mut spec = arm().spec();
+        spec.reach = bad;
+        assert!(Robot::from_spec(&spec).is_err(), "{bad}");
+    }
+    assert!(arm().clone().with_reach(1e-6).is_ok());
+}

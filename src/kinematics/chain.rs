@@ -146,13 +146,19 @@ fn check_limits_table(limits: &[[f64; 2]], n: usize) -> Result<()> {
 }
 
 /// Base and tool offsets within the accepted range, and a positive finite reach.
+/// Smallest reach (m): targets are divided by it, and a subnormal reach (fuzz find: 5e-324 in
+/// a model file's robot metadata) overflowed the generator's input to NaN predictions.
+pub const MIN_REACH: f64 = 1e-6;
+
 fn check_extent(base: &Frame, tool: &Frame, reach: f64) -> Result<()> {
     crate::limits::check_coords("base translation", base.pos.as_slice())?;
     crate::limits::check_coords("tool translation", tool.pos.as_slice())?;
-    if !(reach.is_finite() && reach > 0.0) {
+    if !(reach.is_finite() && reach >= MIN_REACH) {
         return Err(Error::invalid(
             "reach",
-            format!("the chain's reach must be finite and > 0, got {reach} (all links of zero length?)"),
+            format!(
+                "the chain's reach must be finite and >= {MIN_REACH:e} m, got {reach} (all links of zero length?)"
+            ),
         ));
     }
     Ok(())
@@ -333,10 +339,13 @@ impl Chain {
     pub fn reach(&self) -> f64 {
         self.reach
     }
-    /// Overrides the reach (must be finite and > 0).
+    /// Overrides the reach (must be finite and ≥ [`MIN_REACH`]).
     pub fn with_reach(mut self, reach: f64) -> Result<Self> {
-        if !(reach.is_finite() && reach > 0.0) {
-            return Err(Error::invalid("reach", format!("must be finite and > 0, got {reach}")));
+        if !(reach.is_finite() && reach >= MIN_REACH) {
+            return Err(Error::invalid(
+                "reach",
+                format!("must be finite and >= {MIN_REACH:e} m, got {reach}"),
+            ));
         }
         self.reach = reach;
         Ok(self)

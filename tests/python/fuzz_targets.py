@@ -726,7 +726,8 @@ def target_constructors(ctx):
             limits = draw(st.one_of(st.none(), st.just("ok"), S["arrays"](2, scale=4.0, rows_max=4)))
             base = draw(st.sampled_from([None, "eye", "shift", "bad", "scaled", "nan"]))
             conv = draw(st.sampled_from(["standard", "modified", "craig", ""]))
-            reach = draw(st.one_of(st.none(), st.sampled_from([0.5, 0.0, -1.0, np.nan, np.inf, 1e300])))
+            reach = draw(st.one_of(st.none(), st.sampled_from([0.5, 0.0, -1.0, np.nan, np.inf, 1e300, 5e-324,
+                                                                 1e-7])))
             radii = draw(st.one_of(st.none(), st.lists(size, min_size=0, max_size=5)))
             return which, dict(n=n, dh=dh, limits=limits, base=base, conv=conv, reach=reach, radii=radii)
         if which == "ground":
@@ -783,7 +784,7 @@ def target_constructors(ctx):
                     raise Wrong(must_reject(dh))
                 check(rd is not None and rd.ndim == 2 and rd.shape[1] == 4, "bad DH shape accepted")
                 check(in_range(rd[:, 1:3], 1e6), "DH d/a outside the documented range accepted")
-                check(np.isfinite(rob.reach) and rob.reach > 0, f"reach {rob.reach}")
+                check(np.isfinite(rob.reach) and rob.reach >= 1e-6, f"reach {rob.reach}")
                 L = rob.joint_limits
                 check(in_range(L, 1e6) and (L[:, 0] <= L[:, 1]).all(), f"limits {L.tolist()}")
                 if k["radii"] is not None:
