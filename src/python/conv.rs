@@ -30,7 +30,9 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Array {
         if let Ok(kind) = obj.getattr("dtype").and_then(|d| d.getattr("kind")) {
             if let Ok(k) = kind.extract::<String>() {
                 if k == "M" || k == "m" {
-                    return Err(Error::invalid("array", "datetime64/timedelta64 values are not numbers").into());
+                    return Err(
+                        Error::invalid("array", "datetime64/timedelta64 values are not numbers").into()
+                    );
                 }
             }
         }
