@@ -127,6 +127,9 @@ pub struct Chain {
     base: Frame,
     tool: Frame,
     reach: f64,
+    /// Σ link offsets + tool offset (+ prismatic travel): no configuration puts the tool
+    /// further than this from the base origin (unlike `reach`, never overridden).
+    bound: f64,
 }
 
 fn check_limits_table(limits: &[[f64; 2]], n: usize) -> Result<()> {
@@ -221,6 +224,7 @@ impl Chain {
             base,
             tool,
             reach,
+            bound: reach,
         })
     }
 
@@ -283,6 +287,7 @@ impl Chain {
             base,
             tool,
             reach,
+            bound: reach,
         })
     }
 
@@ -339,6 +344,17 @@ impl Chain {
     pub fn reach(&self) -> f64 {
         self.reach
     }
+    /// An upper bound on the tool's distance from the base origin over all configurations.
+    pub fn reach_bound(&self) -> f64 {
+        self.bound
+    }
+
+    /// Whether `x` (world frame) is certainly out of reach: further from the base origin than
+    /// [`Self::reach_bound`] (with a margin for rounding).
+    pub fn beyond_reach(&self, x: &Vector3<f64>) -> bool {
+        (x - self.base.pos).norm() > self.bound * (1.0 + 1e-9) + 1e-12
+    }
+
     /// Overrides the reach (must be finite and ≥ [`MIN_REACH`]).
     pub fn with_reach(mut self, reach: f64) -> Result<Self> {
         if !(reach.is_finite() && reach >= MIN_REACH) {

@@ -596,3 +596,16 @@ fn ur_closed_form_gives_eight_exact_branches_including_the_original() {
     assert!(eights > 100, "only {eights} of 200 poses have all 8 branches");
     assert_eq!(ur_ik(&ur5, &Frame::translation(5.0, 0.0, 0.0), &mut out), 0);
 }
+
+#[test]
+fn reach_bound_holds_for_every_configuration_of_every_preset() {
+    for name in PRESETS {
+        let c = preset_chain(name).unwrap();
+        for i in 0..2000 {
+            let q = random_q(&c, 33, i);
+            let p = c.position(&q);
+            assert!(!c.beyond_reach(&p), "{name}: {:?} beyond the bound {}", q, c.reach_bound());
+        }
+        assert!(c.beyond_reach(&Vector3::new(c.reach_bound() * 1.01, 0.0, 0.0) + c.base().pos));
+    }
+}

@@ -290,6 +290,9 @@ impl<'a> Search<'a> {
     /// evaluations spent.
     fn target(&self, x: &[f64], i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
         let target = Vector3::new(x[0], x[1], x[2]);
+        if self.model.robot.beyond_reach(&target) {
+            return (Vec::new(), 0); // unreachable, answered without search
+        }
         let xa = [x[0], x[1], x[2]];
         let (mut cands, mut evals) = self.refine_samples(&target, &xa, i, sampler);
         if self.cfg.refine == Refine::Pso && cands.is_empty() {

@@ -116,6 +116,9 @@ impl PoseSearch<'_> {
     }
 
     fn target(&self, target: &Frame, i: usize, sampler: &mut Sampler) -> (Vec<Cand>, usize) {
+        if self.robot.beyond_reach(&target.pos) {
+            return (Vec::new(), 0); // unreachable, answered without search
+        }
         let k = self.cfg.n_solutions;
         let cond = pose_cond(target);
         let mut cands = Distinct::new(self.cfg.distinct);
