@@ -606,6 +606,6 @@ fn reach_bound_holds_for_every_configuration_of_every_preset() {
             let p = c.position(&q);
             assert!(!c.beyond_reach(&p), "{name}: {:?} beyond the bound {}", q, c.reach_bound());
         }
-        assert!(c.beyond_reach(&Vector3::new(c.reach_bound() * 1.01, 0.0, 0.0) + c.base().pos));
+        assert!(c.beyond_reach(&(Vector3::new(c.reach_bound() * 1.01, 0.0, 0.0) + c.base().pos)));
     }
 }
