@@ -259,7 +259,8 @@ fn config_validation_names_the_field() {
     assert!(PsoConfig::default().validate().is_ok());
     let bad = |c: PsoConfig, field: &str| {
         let e = c.validate().unwrap_err();
-        assert!(matches!(&e, Error::InvalidValue { what, .. } if what == field), "{e}");
+        // A bad config field is a ConfigError naming it (the one rule for TrainConfig and PsoConfig).
+        assert!(matches!(&e, Error::Config { key, .. } if key == field), "{e}");
         // minimize rejects it too
         let b = Bounds::uniform(1, 0.0, 1.0).unwrap();
         assert!(minimize(&Builtin::Sphere, &b, &c, None).is_err());
