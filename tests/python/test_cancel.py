@@ -43,15 +43,15 @@ print(f"FINISHED {{time.perf_counter() - t0:.3f}}")
 sys.exit(3)
 """
 
-UNREACHABLE = "np.tile([[5.0, 5.0, 5.0]], ({n}, 1))"
 # Waypoints alternating between two far-apart reachable points: every step needs a solve.
 ZIGZAG = "np.tile([[0.1, 0.0, 0.06], [-0.1, 0.0, 0.06]], (20000, 1))"
 
 CASES = {
     # 0.56 s for 200 000 panda samples
     "generate_dataset": ("", "gp.generate_dataset(gp.Robot.preset('panda'), 5_000_000, seed=1)"),
-    # 7.4 s for 300 unreachable targets
-    "solve": ("", f"m.solve({UNREACHABLE.format(n=2000)})"),
+    # 1.9 s for 800 reachable targets with this weak generator (unreachable targets beyond
+    # the reach bound are answered at once, so they cannot make a long call)
+    "solve": ("", "m.solve(np.tile(ds.x, (20, 1)))"),
     # 47 s for 10 000 x 100 samples of a 3x512 generator
     "predict": (
         "big = gp.train(r, ds, gp.TrainConfig(epochs=1, hidden=[512] * 3, seed=0), progress=False)",
