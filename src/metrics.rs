@@ -160,7 +160,7 @@ pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
 /// 0 in expectation when both sets come from one distribution. Needs ≥ 2 rows in each.
 pub fn mmd2(a: &[f64], b: &[f64], d: usize, sigma: f64) -> Result<f64> {
     let (m, n) = (a.len() / d.max(1), b.len() / d.max(1));
-    if d == 0 || m < 2 || n < 2 || a.len() % d != 0 || b.len() % d != 0 {
+    if d == 0 || m < 2 || n < 2 || !a.len().is_multiple_of(d) || !b.len().is_multiple_of(d) {
         return Err(Error::shape(
             "mmd2",
             format!("two sets of >= 2 rows of {d} joints"),
@@ -213,7 +213,7 @@ pub fn ur_branch_coverage(
         return Err(Error::invalid("ur_branch_coverage", "defined only for UR-structured robots"));
     }
     let n = poses.len();
-    if n == 0 || q.len() % (6 * n) != 0 || q.is_empty() {
+    if n == 0 || !q.len().is_multiple_of(6 * n) || q.is_empty() {
         return Err(Error::shape("q", format!("N·k rows of 6 for {n} poses"), format!("{} values", q.len())));
     }
     let k = q.len() / (6 * n);

@@ -365,9 +365,9 @@ mod tests {
         let tr = trajectory_poses(&m, &path, &TrajectoryConfig { dt, ..Default::default() }).unwrap();
         assert!(tr.switches.is_empty(), "switches at {:?}", tr.switches);
         assert!(tr.max_step <= 0.2);
-        for t in 0..t_n {
+        for (t, target) in path.iter().enumerate() {
             let q = &tr.q[7 * t..7 * t + 7];
-            let (e, r) = pose_error(&path[t], &robot.fk(q));
+            let (e, r) = pose_error(target, &robot.fk(q));
             assert!(
                 e <= 1e-6
                     && r <= 1e-6

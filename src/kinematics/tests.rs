@@ -584,7 +584,7 @@ fn ur_closed_form_gives_eight_exact_branches_including_the_original() {
         let n = ur_ik(&ur5, &t, &mut out);
         // Up to 8: an elbow pair is absent when its shoulder/wrist choice leaves the wrist
         // out of the two links' reach.
-        assert!(n >= 2 && n % 2 == 0, "{n} branches for q = {q:?}");
+        assert!(n >= 2 && n.is_multiple_of(2), "{n} branches for q = {q:?}");
         eights += usize::from(n == 8);
         for s in &out[..n] {
             let (ep, er) = pose_error(&t, &ur5.fk(s));
