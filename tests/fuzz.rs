@@ -419,11 +419,8 @@ proptest! {
         tally("model_metadata", N, &res);
         if let Ok(loaded) = res {
             let p = loaded.predict(&X, 2, 3).unwrap();
-            // Known, for the config validation of issue 14 (hardening branch): a leaky slope
-            // far above 1 (e.g. 1e100) passes TrainConfig::validate and overflows f32 → NaN.
-            if loaded.config.leaky_slope <= 1e3 {
-                prop_assert!(p.iter().all(|v| v.is_finite()), "NaN prediction from edited metadata");
-            }
+            // A loaded model's config passed TrainConfig::validate (leaky slope in [0, 1]).
+            prop_assert!(p.iter().all(|v| v.is_finite()), "NaN prediction from edited metadata");
         }
     }
 

@@ -218,6 +218,10 @@ impl TrainConfig {
             pos("lr_d", l)?;
         }
         nonneg("leaky_slope", self.leaky_slope)?;
+        if self.leaky_slope > 1.0 {
+            // A slope > 1 grows activations layer by layer (1e100 gave NaN predictions).
+            return bad("leaky_slope", format!("must be in [0, 1], got {}", self.leaky_slope));
+        }
         if !(0.0..1.0).contains(&self.beta1) {
             return bad("beta1", format!("must be in [0, 1), got {}", self.beta1));
         }

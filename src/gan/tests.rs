@@ -108,11 +108,12 @@ fn model_files_round_trip_bit_exactly_and_reject_garbage() {
 #[test]
 fn bad_configs_and_foreign_data_are_typed_errors() {
     let robot = preset("paper-arm").unwrap();
-    let checks: [(TrainConfig, &str); 6] = [
+    let checks: [(TrainConfig, &str); 7] = [
         (TrainConfig { epochs: 0, ..Default::default() }, "epochs"),
         (TrainConfig { batch_size: 0, ..Default::default() }, "batch_size"),
         (TrainConfig { hidden: vec![64, 0], ..Default::default() }, "hidden"),
         (TrainConfig { lr: f64::NAN, ..Default::default() }, "lr"),
+        (TrainConfig { leaky_slope: 1e100, ..Default::default() }, "leaky_slope"),
         (TrainConfig { noise_dim: 0, ..Default::default() }, "noise_dim"),
         (TrainConfig { refine_fraction: 2.0, ..Default::default() }, "refine_fraction"),
     ];
