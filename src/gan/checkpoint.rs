@@ -19,6 +19,12 @@ pub const FORMAT_NAME: &str = "ganpso_rs-model";
 /// Bumped whenever the layout changes incompatibly.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// The fingerprint a checkpoint keeps of its training data: CRC-32 of `q` then `x`.
+pub(crate) fn dataset_crc(data: &crate::dataset::Dataset) -> u32 {
+    let bytes: Vec<u8> = data.q.iter().chain(&data.x).flat_map(|v| v.to_le_bytes()).collect();
+    crc32(&bytes)
+}
+
 /// CRC-32 (IEEE 802.3, reflected, as zlib and zip) of `bytes`, table-driven.
 fn crc32(bytes: &[u8]) -> u32 {
     static TABLE: std::sync::OnceLock<[u32; 256]> = std::sync::OnceLock::new();
@@ -104,6 +110,9 @@ fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> R
     meta.insert("history".to_string(), js(serde_json::to_string(&model.history))?);
     if let Some(s) = state {
         meta.insert("epoch".to_string(), s.epoch.to_string());
+        if let Some(c) = s.data {
+            meta.insert("dataset_crc32".to_string(), c.to_string());
+        }
         for (tag, opt) in [("opt_g", &s.opt_g), ("opt_d", &s.opt_d)] {
             let (steps, m, v) = opt.state();
             meta.insert(format!("{tag}.steps"), steps.to_string());
@@ -205,7 +214,11 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
             let lr = model.config.lr;
             let opt_g = opt("opt_g", lr)?;
             let opt_d = opt("opt_d", model.config.lr_d.unwrap_or(lr))?;
-            Some(TrainState { epoch, opt_g, opt_d })
+            let data = match meta.get("dataset_crc32") {
+                None => None,
+                Some(c) => Some(c.parse().map_err(|_| Error::file(path, "bad dataset_crc32"))?),
+            };
+            Some(TrainState { epoch, opt_g, opt_d, data })
         }
     };
     Ok((model, state))

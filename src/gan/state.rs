@@ -9,6 +9,9 @@ pub struct TrainState {
     pub epoch: usize,
     pub opt_g: Adam<Float>,
     pub opt_d: Adam<Float>,
+    /// CRC-32 of the training data (`q` then `x`, f64 little-endian) of a checkpointed run;
+    /// resuming with other data is refused. None outside checkpointing and in older files.
+    pub data: Option<u32>,
 }
 
 impl TrainState {
@@ -18,6 +21,7 @@ impl TrainState {
             epoch: 0,
             opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
             opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
+            data: None,
         }
     }
 

@@ -270,3 +270,22 @@ fn diverging_training_is_a_convergence_error_naming_epoch_and_term() {
         }
     }
 }
+
+#[test]
+fn resuming_with_another_dataset_is_refused() {
+    let robot = preset("paper-arm").unwrap();
+    let cfg = TrainConfig { epochs: 2, hidden: vec![8], mode: Mode::Gan, ..TrainConfig::default() };
+    let path = tmp("other-data.ckpt");
+    let _ = std::fs::remove_file(&path);
+    let a = data().slice(0, 300);
+    train_checkpointed(&robot, &a, &TrainConfig { epochs: 1, ..cfg.clone() }, &path, 1, &mut |_| true)
+        .unwrap();
+    let b = data().slice(300, 600);
+    match train_checkpointed(&robot, &b, &cfg, &path, 1, &mut |_| true) {
+        Err(Error::File { reason, .. }) => assert!(reason.contains("different dataset"), "{reason}"),
+        other => panic!("expected a file error, got {:?}", other.map(|(_, s)| s.epoch)),
+    }
+    // The same data resumes.
+    let (_, s) = train_checkpointed(&robot, &a, &cfg, &path, 1, &mut |_| true).unwrap();
+    assert_eq!(s.epoch, 2);
+}

@@ -483,10 +483,14 @@ pub fn train_checkpointed(
         if m.config != *cfg || m.robot.spec().description_hash() != robot.spec().description_hash() {
             return Err(Error::file(checkpoint, "checkpoint was written for a different robot or config"));
         }
+        if s.data.is_some_and(|c| c != super::checkpoint::dataset_crc(data)) {
+            return Err(Error::file(checkpoint, "checkpoint was written for a different dataset"));
+        }
         (m, s)
     } else {
         (IkModel::new(robot, cfg)?, TrainState::new(cfg))
     };
+    state.data = Some(super::checkpoint::dataset_crc(data));
     let total = cfg.epochs;
     let mut stopped = false;
     while state.epoch < total && !stopped {
