@@ -12,7 +12,6 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use ganpso_rs::dataset::Dataset;
 use ganpso_rs::gan::{train_from, IkModel, Mode, TrainConfig, TrainState};
-use ganpso_rs::nn::Adam;
 use ganpso_rs::preset;
 use std::hint::black_box;
 
@@ -20,11 +19,7 @@ fn prepared(data: &Dataset, base: TrainConfig, warm_epochs: usize) -> (IkModel, 
     let arm = preset("paper-arm").unwrap();
     let cfg = TrainConfig { val_fraction: 0.0, ..base };
     let mut model = IkModel::new(&arm, &cfg).unwrap();
-    let mut state = TrainState {
-        epoch: 0,
-        opt_g: Adam::with_params(cfg.lr, cfg.beta1, 0.999, 1e-8),
-        opt_d: Adam::with_params(cfg.lr_d.unwrap_or(cfg.lr), cfg.beta1, 0.999, 1e-8),
-    };
+    let mut state = TrainState::new(&cfg);
     if warm_epochs > 0 {
         train_from(&mut model, &mut state, data, warm_epochs, &mut |_| true).unwrap();
     }
