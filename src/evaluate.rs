@@ -2,7 +2,7 @@
 //! with the metrics of the design (errors in mm in the report).
 
 use crate::gan::IkModel;
-use crate::kinematics::{dls_pose, pose_error, Frame, PosePolish};
+use crate::kinematics::{dls_pose, pose_error, Frame};
 use crate::metrics::mmd2;
 use crate::metrics::{
     branch_coverage, centroid_gap, collision_rate, error_stats, position_errors, ErrorStats,
@@ -205,7 +205,13 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     })
 }
 
-fn pose_solve(model: &IkModel, poses: &[Frame], sc: &SolveConfig, timed: usize) -> Result<PoseSolve> {
+/// The solver's figures with `sc`, and its solutions (of `n_solutions` per pose).
+fn pose_solve(
+    model: &IkModel,
+    poses: &[Frame],
+    sc: &SolveConfig,
+    timed: usize,
+) -> Result<(PoseSolve, crate::solver::Solutions)> {
     let sol = solve_poses(model, poses, sc)?;
     let d = model.dof();
     let unflagged = (0..sol.q.len() / d)
@@ -232,14 +238,15 @@ fn pose_solve(model: &IkModel, poses: &[Frame], sc: &SolveConfig, timed: usize) 
     solve_poses(model, poses, &one)?;
     let batch = poses.len() as f64 / start.elapsed().as_secs_f64();
     let n = poses.len() as f64;
-    Ok(PoseSolve {
+    let figures = PoseSolve {
         success: sol.reachable.iter().filter(|r| **r).count() as f64 / n,
         mean_solutions: sol.valid.iter().filter(|v| **v).count() as f64 / n,
         first_median_us: quantile(&mut first.clone(), 0.5),
         first_p99_us: quantile(&mut first, 0.99),
         batch_per_s: batch,
         unflagged_invalid: unflagged,
-    })
+    };
+    Ok((figures, sol))
 }
 
 /// Evaluates a pose model on `poses` with `sc` (its `seeds` is overridden: generator, then
@@ -254,11 +261,11 @@ pub fn evaluate_poses(
         return Err(crate::Error::invalid("poses", "no targets to evaluate"));
     }
     let raw = pose_raw(model, poses, sc.seed)?;
-    let generator = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
-    let uniform = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
+    let (generator, sol) =
+        pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
+    let (uniform, _) = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
     let diversity = pose_diversity(model, &poses[..poses.len().min(DIVERSITY_TARGETS)], sc)?;
     let (branch_coverage, branch_coverage_at_distinct) = if crate::kinematics::is_ur_structure(&model.robot) {
-        let sol = solve_poses(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() })?;
         let cover = |merge| crate::metrics::ur_branch_coverage(&model.robot, poses, &sol.q, 1e-3, merge);
         (Some(cover(0.0)?), Some(cover(sc.distinct)?))
     } else {
@@ -286,8 +293,7 @@ fn reference_solutions(
     sc: &SolveConfig,
 ) -> Vec<f64> {
     let robot = &model.robot;
-    let p =
-        PosePolish { iters: sc.pose_iters, tol_pos: sc.tol, tol_rot: sc.tol_rot, length: sc.length_scale };
+    let p = sc.pose_polish();
     let mut out = Vec::with_capacity(want * robot.dof());
     for s in 0..8 * want {
         if out.len() >= want * robot.dof() {

@@ -59,7 +59,7 @@ pub(super) fn adversarial(model: &mut IkModel, b: &Batch, w: &mut Work, fake: &F
 }
 
 /// ‖FK(G(x, z)) − x‖² / reach²; its gradient is 2·Jᵥᵀ·(FK(q) − x) / reach². Pose targets
-/// add the orientation ([`fk_orientation`]).
+/// add the orientation ([`fk_pose`]).
 pub(super) fn fk_consistency(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
     let weight = b.cfg.fk_weight;
     if weight <= 0.0 {

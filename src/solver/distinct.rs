@@ -81,7 +81,12 @@ impl Distinct {
         }
         let k = self.key(q);
         let axes = q.len().min(AXES);
-        let near: Vec<([u32; 3], usize)> = (0..axes).map(|a| self.around(k[a])).collect();
+        // No allocation per query: this runs once per candidate of a thousand-solution walk.
+        let mut near = [([0; 3], 1); AXES];
+        for (a, slot) in near.iter_mut().enumerate().take(axes) {
+            *slot = self.around(k[a]);
+        }
+        let near = &near[..axes];
         let combos: usize = near.iter().map(|n| n.1).product();
         let mut found = Near::None;
         let mut key = [0; AXES];

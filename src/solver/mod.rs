@@ -164,6 +164,16 @@ impl SolveConfig {
     }
 
     /// Generator samples tried per target.
+    /// The pose polish these options ask for (`pose_iters`, `tol`, `tol_rot`, `length_scale`).
+    pub fn pose_polish(&self) -> crate::kinematics::PosePolish {
+        crate::kinematics::PosePolish {
+            iters: self.pose_iters,
+            tol_pos: self.tol,
+            tol_rot: self.tol_rot,
+            length: self.length_scale,
+        }
+    }
+
     pub(crate) fn samples(&self) -> usize {
         if self.candidates == 0 {
             (4 * self.n_solutions).max(4)

@@ -50,12 +50,7 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     let search = PoseSearch {
         robot: &model.robot,
         cfg,
-        polish: PosePolish {
-            iters: cfg.pose_iters,
-            tol_pos: cfg.tol,
-            tol_rot: cfg.tol_rot,
-            length: cfg.length_scale,
-        },
+        polish: cfg.pose_polish(),
         samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
     };
     if let [pose] = poses {
