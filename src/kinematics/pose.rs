@@ -90,14 +90,18 @@ pub struct PosePolish {
 }
 
 /// Levenberg–Marquardt on the weighted 6-D pose residual from `q` (updated in place, kept in
-/// the limits by [`into_limits`]): `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, λ adapted per step. Returns the
-/// final (position error m, orientation error rad).
+/// the limits by [`into_limits`]): `Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e`, λ adapted per step. A joint that
+/// sits at a limit and whose step points out of its range is held there for that step (its
+/// Jacobian column dropped, the step re-solved for the other joints) — the active set of the
+/// bounds, so the other joints take up the motion instead of the step being clipped away.
+/// Returns the final (position error m, orientation error rad).
 pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) -> (f64, f64) {
     let n = robot.dof();
-    let mut jbuf = [0.0; 6 * MAX_DOF];
-    let j = &mut jbuf[..6 * n];
+    // The Jacobian at q and at the trial step: an accepted step keeps the trial's (most
+    // steps are accepted, so the FK is not computed twice).
+    let (mut jbuf, mut jtrial) = ([0.0; 6 * MAX_DOF], [0.0; 6 * MAX_DOF]);
     let mut lambda2 = 1e-6 * robot.reach() * robot.reach();
-    let mut pose = robot.jacobian(q, j);
+    let mut pose = robot.jacobian(q, &mut jbuf[..6 * n]);
     let mut err = pose_error(target, &pose);
     let cost = |e: (f64, f64)| e.0 * e.0 + p.length * p.length * e.1 * e.1;
     for _ in 0..p.iters {
@@ -107,30 +111,17 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
         let w = rotation_vector(&(target.rot * pose.rot.transpose()));
         let dp = target.pos - pose.pos;
         let e = Vector6::new(dp[0], dp[1], dp[2], p.length * w[0], p.length * w[1], p.length * w[2]);
-        let row = |r: usize, k: usize| if r < 3 { j[r * n + k] } else { p.length * j[r * n + k] };
-        let mut a = Matrix6::<f64>::zeros();
-        for r in 0..6 {
-            for c in r..6 {
-                let v = (0..n).map(|k| row(r, k) * row(c, k)).sum::<f64>();
-                a[(r, c)] = v;
-                a[(c, r)] = v;
-            }
-            a[(r, r)] += lambda2;
-        }
-        let Some(y) = a.cholesky().map(|ch| ch.solve(&e)) else {
+        let Some(trial) = bounded_step(robot, &jbuf[..6 * n], &e, q, p.length, lambda2) else {
             lambda2 *= 10.0;
             continue;
         };
-        let mut trial = [0.0; MAX_DOF];
-        for k in 0..n {
-            let dq = (0..6).map(|r| row(r, k) * y[r]).sum::<f64>();
-            trial[k] = into_limits(q[k] + dq, robot.limits()[k]);
-        }
-        let et = pose_error(target, &robot.fk(&trial[..n]));
+        let pt = robot.jacobian(&trial[..n], &mut jtrial[..6 * n]);
+        let et = pose_error(target, &pt);
         if cost(et) < cost(err) {
             q.copy_from_slice(&trial[..n]);
             lambda2 = (lambda2 * 0.1).max(1e-18);
-            pose = robot.jacobian(q, j);
+            std::mem::swap(&mut jbuf, &mut jtrial);
+            pose = pt;
             err = et;
         } else {
             lambda2 *= 10.0;
@@ -140,6 +131,57 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
         }
     }
     err
+}
+
+/// One damped least-squares step of [`dls_pose`] from `q` with the weighted residual `e`:
+/// the joints put into their limits; a joint at a bound whose step leaves the range is held
+/// (see there) and the step re-solved once for the rest. `None` if the system is singular.
+fn bounded_step(
+    robot: &Chain,
+    j: &[f64],
+    e: &Vector6<f64>,
+    q: &[f64],
+    length: f64,
+    lambda2: f64,
+) -> Option<[f64; MAX_DOF]> {
+    let n = robot.dof();
+    let limits = robot.limits();
+    // The weighted Jacobian, column-major (one joint's 6 rows together); a held joint's
+    // column is zero.
+    let mut jw = [[0.0; 6]; MAX_DOF];
+    for (k, col) in jw.iter_mut().enumerate().take(n) {
+        for (r, v) in col.iter_mut().enumerate() {
+            *v = if r < 3 { j[r * n + k] } else { length * j[r * n + k] };
+        }
+    }
+    let mut trial = [0.0; MAX_DOF];
+    for pass in 0..2 {
+        let mut a = Matrix6::<f64>::from_diagonal_element(lambda2);
+        for col in &jw[..n] {
+            for r in 0..6 {
+                for c in r..6 {
+                    a[(r, c)] += col[r] * col[c];
+                }
+            }
+        }
+        a.fill_lower_triangle_with_upper_triangle();
+        let y = a.cholesky()?.solve(e);
+        let mut again = false;
+        for k in 0..n {
+            let l = limits[k];
+            let v = q[k] + (0..6).map(|r| jw[k][r] * y[r]).sum::<f64>();
+            let wraps = l[1] - l[0] >= std::f64::consts::TAU - 1e-9;
+            if pass == 0 && !wraps && ((q[k] <= l[0] && v < l[0]) || (q[k] >= l[1] && v > l[1])) {
+                jw[k] = [0.0; 6];
+                again = true;
+            }
+            trial[k] = into_limits(v, l);
+        }
+        if !again {
+            break;
+        }
+    }
+    Some(trial)
 }
 
 /// Projects `v` onto the null space of the 6×dof geometric Jacobian at `q` — the directions in

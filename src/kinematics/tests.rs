@@ -556,6 +556,33 @@ fn pose_polish_converges_from_nearby_starts_on_6_and_7_dof_arms() {
     }
 }
 
+/// Targets whose solution has a joint at its limit, polished from starts with that joint at
+/// the same limit and the others off: the held joint (active set) lets the others converge.
+#[test]
+fn pose_polish_converges_with_a_joint_held_at_its_limit() {
+    let p = PosePolish { iters: 30, tol_pos: 1e-9, tol_rot: 1e-9, length: 0.2 };
+    let robot = preset_chain("panda").unwrap();
+    let mut solved = 0;
+    for i in 0..100 {
+        let mut q = random_q(&robot, 33, i);
+        let (jl, side) = ([1, 3, 5][i as usize % 3], (i as usize / 3) % 2);
+        q[jl] = robot.limits()[jl][side];
+        let target = robot.fk(&q);
+        let mut g = stream(34, i, 0);
+        let mut q0: Vec<f64> = q.iter().map(|v| v + uniform(&mut g, -0.15, 0.15)).collect();
+        q0[jl] = q[jl];
+        for (v, l) in q0.iter_mut().zip(robot.limits()) {
+            *v = v.clamp(l[0], l[1]);
+        }
+        let (ep, er) = dls_pose(&robot, &target, &mut q0, &p);
+        assert!(robot.check_limits(&q0).is_ok());
+        if ep < 1e-9 && er < 1e-9 {
+            solved += 1;
+        }
+    }
+    assert!(solved >= 95, "{solved}/100");
+}
+
 #[test]
 fn pose_targets_are_validated() {
     let mut m = [0.0; 16];

@@ -13,8 +13,10 @@ use crate::robot::Robot;
 use crate::{Error, Result};
 use rayon::prelude::*;
 
-/// Uniform restarts tried (after the seeds) when no seed polished to a valid solution.
+/// Restarts tried (after the seeds) when no seed polished to a valid solution…
 const FALLBACK_TRIES: usize = 64;
+/// …in rounds of this many (see `PoseSearch::target`).
+const FALLBACK_ROUND: usize = 8;
 
 /// Iterations every seed gets before the unfinished ones are continued (see `polish_seeds`).
 const QUICK_ITERS: usize = 12;
@@ -27,6 +29,10 @@ const WALK_STEP: f64 = 1.5;
 /// Polish iterations of a self-motion step (it starts next to the pose: a step that needs
 /// more is one off the manifold, and ends its walker).
 const WALK_ITERS: usize = 12;
+/// Null-space steps (per direction) and their size (rad, largest joint change) that move a
+/// colliding exact solution of a redundant arm out of collision (`PoseSearch::escape`).
+const ESCAPE_STEPS: usize = 4;
+const ESCAPE_STEP: f64 = 0.15;
 /// Smallest self-motion step (rad), for `distinct = 0`.
 const WALK_MIN_STEP: f64 = 0.01;
 
@@ -118,15 +124,23 @@ impl PoseSearch<'_> {
         let cond = pose_cond(target);
         let mut cands = Distinct::new(self.cfg.distinct);
         let mut q = vec![0.0; self.robot.dof()];
-        self.polish_seeds(target, &cond, i, sampler, &mut cands, &mut q);
-        if cands.is_empty() {
-            for s in 0..FALLBACK_TRIES {
-                uniform_seed(self.robot, self.cfg.seed, i, self.samples + s, &mut q);
-                if let Some(c) = self.polish(target, &mut q) {
-                    cands.push_new(c);
-                    break;
+        let first = |s: usize, q: &mut [f64], sm: &mut Sampler| self.seed(sm, &cond, i, s, q);
+        self.polish_seeds(target, 0..self.samples, first, sampler, &mut cands, &mut q);
+        // No seed polished to a valid solution: rounds of restarts, half of them further
+        // generator samples (cheap and usually close), half uniform draws (the poses whose
+        // samples all land in one wrong basin), each round polished in two stages.
+        let mut round = 0;
+        while cands.is_empty() && round * FALLBACK_ROUND < FALLBACK_TRIES {
+            let r = round * FALLBACK_ROUND..(round + 1) * FALLBACK_ROUND;
+            let restart = |t: usize, q: &mut [f64], sm: &mut Sampler| {
+                if self.cfg.seeds == Seeds::Generator && t.is_multiple_of(2) {
+                    sm.sample(&cond, i, self.samples + t / 2, q);
+                } else {
+                    uniform_seed(self.robot, self.cfg.seed, i, self.samples + t, q);
                 }
-            }
+            };
+            self.polish_seeds(target, r, restart, sampler, &mut cands, &mut q);
+            round += 1;
         }
         let seeded = cands.len();
         self.walk(target, i, &mut cands, 0);
@@ -142,14 +156,15 @@ impl PoseSearch<'_> {
         (cands, 0)
     }
 
-    /// The seeds, polished in two stages: every seed gets [`QUICK_ITERS`] iterations (most
-    /// good seeds converge within them), then the unfinished ones — most promising (lowest
-    /// weighted pose error) first — get the rest of `pose_iters`. Stops at `n_solutions`.
+    /// The seeds `draw(s, q)` for `s` in `range`, polished in two stages: every seed gets
+    /// [`QUICK_ITERS`] iterations (most good seeds converge within them), then the unfinished
+    /// ones — most promising (lowest weighted pose error) first — get the rest of
+    /// `pose_iters`. Stops at `n_solutions`.
     fn polish_seeds(
         &self,
         target: &Frame,
-        cond: &[f64; 9],
-        i: usize,
+        range: std::ops::Range<usize>,
+        mut draw: impl FnMut(usize, &mut [f64], &mut Sampler),
         sampler: &mut Sampler,
         cands: &mut Distinct,
         q: &mut [f64],
@@ -158,12 +173,12 @@ impl PoseSearch<'_> {
         let quick = PosePolish { iters: self.polish.iters.min(QUICK_ITERS), ..self.polish };
         let rest = PosePolish { iters: self.polish.iters - quick.iters, ..self.polish };
         let mut pending: Vec<(f64, Vec<f64>)> = Vec::new();
-        for s in 0..self.samples {
-            self.seed(sampler, cond, i, s, q);
+        for s in range {
+            draw(s, q, sampler);
             let (e, r) = dls_pose(self.robot, target, q, &quick);
             if e <= self.cfg.tol && r <= self.cfg.tol_rot {
-                if !self.robot.in_collision(q) {
-                    cands.keep(Cand { q: q.to_vec(), error: e, rot: r, collision: false });
+                if let Some(c) = self.collision_free(target, q, e, r) {
+                    cands.keep(c);
                     if cands.len() >= k {
                         return;
                     }
@@ -174,13 +189,70 @@ impl PoseSearch<'_> {
         }
         pending.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (_, mut p) in pending {
-            if let Some(c) = self.polish_with(target, &mut p, &rest) {
+            let (e, r) = dls_pose(self.robot, target, &mut p, &rest);
+            if e > self.cfg.tol || r > self.cfg.tol_rot {
+                continue;
+            }
+            if let Some(c) = self.collision_free(target, &p, e, r) {
                 cands.keep(c);
                 if cands.len() >= k {
                     return;
                 }
             }
         }
+    }
+
+    /// The exact solution `q` as a candidate if it is collision-free; on a redundant arm a
+    /// colliding one is first moved along its self-motion (see [`Self::escape`]).
+    fn collision_free(&self, target: &Frame, q: &[f64], e: f64, r: f64) -> Option<Cand> {
+        if !self.robot.in_collision(q) {
+            return Some(Cand { q: q.to_vec(), error: e, rot: r, collision: false });
+        }
+        self.escape(target, q)
+    }
+
+    /// Moves an exact but colliding solution of a redundant arm (dof > 6) along the
+    /// Jacobian's null space — the hand stays on the pose — out of collision: in each of the
+    /// two directions up to [`ESCAPE_STEPS`] steps of [`ESCAPE_STEP`] rad (largest joint
+    /// change), each polished back onto the pose; a direction is given up when a step fails
+    /// or the clearance shrinks. The first exact collision-free configuration, if any.
+    fn escape(&self, target: &Frame, q: &[f64]) -> Option<Cand> {
+        let n = self.robot.dof();
+        if n <= 6 {
+            return None;
+        }
+        let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
+        for sign in [1.0, -1.0] {
+            // A fixed generic direction: its projection is the (one-dimensional, for 7 joints)
+            // self-motion, so the result does not depend on any random stream.
+            let mut dir: Vec<f64> = (0..n).map(|k| sign * (1.0 + 0.1 * k as f64)).collect();
+            let (mut x, mut clearance) = (q.to_vec(), self.robot.clearance(q));
+            for _ in 0..ESCAPE_STEPS {
+                if !project_null_space(self.robot, &x, &mut dir) {
+                    break;
+                }
+                let big = dir.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let mut next: Vec<f64> = x
+                    .iter()
+                    .zip(&dir)
+                    .zip(self.robot.limits())
+                    .map(|((v, d), l)| into_limits(v + ESCAPE_STEP * d / big, *l))
+                    .collect();
+                let (e, r) = dls_pose(self.robot, target, &mut next, &p);
+                if e > self.cfg.tol || r > self.cfg.tol_rot {
+                    break;
+                }
+                let c = self.robot.clearance(&next);
+                if !self.robot.in_collision(&next) {
+                    return Some(Cand { q: next, error: e, rot: r, collision: false });
+                }
+                if c < clearance {
+                    break;
+                }
+                (x, clearance) = (next, c);
+            }
+        }
+        None
     }
 
     /// Polished seeds around the first `sources` solutions (drawn with `explore_spread`);
@@ -272,5 +344,42 @@ impl PoseSearch<'_> {
             *q = next;
         }
         added
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream, uniform};
+
+    /// Colliding configurations of the Panda, their own poses as targets: the escape along
+    /// the self-motion returns exact, in-limit, collision-free solutions for many of them
+    /// (those whose self-motion leaves the collision), and nothing for a 6-joint arm.
+    #[test]
+    fn escape_moves_colliding_solutions_out_of_collision_along_the_self_motion() {
+        let robot = crate::robot::preset("panda").unwrap();
+        let cfg = SolveConfig::default();
+        let search = PoseSearch { robot: &robot, cfg: &cfg, polish: cfg.pose_polish(), samples: 4 };
+        let mut r = stream(41, 0, 0);
+        let (mut tried, mut escaped) = (0, 0);
+        while tried < 60 {
+            let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+            if !robot.in_collision(&q) {
+                continue;
+            }
+            tried += 1;
+            let target = robot.fk(&q);
+            if let Some(c) = search.escape(&target, &q) {
+                escaped += 1;
+                let (ep, er) = crate::kinematics::pose_error(&target, &robot.fk(&c.q));
+                assert!(ep <= 1e-6 && er <= 1e-6, "not exact: {ep} m, {er} rad");
+                assert!(!robot.in_collision(&c.q) && robot.check_limits(&c.q).is_ok());
+            }
+        }
+        assert!(escaped >= 6, "only {escaped} of {tried} colliding solutions escaped");
+        let ur5 = crate::robot::preset("ur5").unwrap();
+        let s6 = PoseSearch { robot: &ur5, cfg: &cfg, polish: cfg.pose_polish(), samples: 4 };
+        let q = [0.0, -3.0, 2.9, 0.0, 0.0, 0.0];
+        assert!(s6.escape(&ur5.fk(&q), &q).is_none());
     }
 }
