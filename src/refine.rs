@@ -1,9 +1,11 @@
 //! Joint-space refinement W(G(z)) of the paper (eq. 37): for a target `x`, a swarm seeded
 //! around a generator sample minimises position error + a collision penalty from the signed
 //! clearance (joint limits are the swarm's box); a damped least-squares polish with the
-//! Jacobian then takes the best particle to machine precision.
+//! Jacobian then takes the best particle to machine precision. Pose targets: the same swarm
+//! on the pose error (position and L-weighted orientation, [`pose_cost`]), then the
+//! Levenberg–Marquardt polish on the 6-D residual ([`Refiner::refine_pose`]).
 
-use crate::kinematics::dls_position;
+use crate::kinematics::{dls_pose, dls_position, pose_error, Frame, PosePolish};
 use crate::pso::{minimize_seq, Bounds, PerParticle, PsoConfig};
 use crate::rng::{normal, stream, tag};
 use crate::robot::Robot;
@@ -110,6 +112,34 @@ pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -
     c
 }
 
+/// Cost of `q` for the pose `target`: `sqrt(|Δp|² + L²θ²)` (θ the orientation error, `L`
+/// metres per radian) and the collision penalty, both over the reach.
+#[inline]
+pub fn pose_cost(robot: &Robot, target: &Frame, q: &[f64], length: f64, cfg: &RefineConfig) -> f64 {
+    let (ep, er) = pose_error(target, &robot.fk(q));
+    let mut c = (ep * ep + length * length * er * er).sqrt() / robot.reach();
+    if cfg.collision_weight > 0.0 {
+        let cl = robot.clearance(q);
+        if cl < cfg.margin {
+            c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
+        }
+    }
+    c
+}
+
+/// A pose refined by [`Refiner::refine_pose`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefinedPose {
+    pub q: Vec<f64>,
+    /// Position (m) and orientation (rad) error after the polish.
+    pub error: f64,
+    pub rot: f64,
+    /// Signed clearance (m); negative = the configuration collides.
+    pub clearance: f64,
+    /// Objective evaluations the swarm used.
+    pub evaluations: usize,
+}
+
 /// The refinement W for one robot, one validated config and one seed: build it once, then
 /// refine any number of samples ([`Refiner::refine`]) in any order or thread — the result
 /// of a sample depends only on (seed, its `swarm` index).
@@ -180,6 +210,29 @@ impl<'a> Refiner<'a> {
         };
         let clearance = robot.clearance(&q);
         Refined { q, error, clearance, evaluations: evals }
+    }
+
+    /// Refines `q0` towards the pose `target`: the swarm (seeded around `q0` as in
+    /// [`Self::refine`], or uniform over the joint box when the spread is ≥ π) on
+    /// [`pose_cost`] with the polish's length scale, then [`dls_pose`] from the best particle.
+    pub fn refine_pose(&self, target: &Frame, q0: &[f64], swarm: u64, polish: &PosePolish) -> RefinedPose {
+        let (robot, cfg) = (self.robot, &self.cfg);
+        let mut init = Vec::new();
+        if cfg.spread < std::f64::consts::PI {
+            let mut start = q0.to_vec();
+            self.bounds.clamp(&mut start);
+            init.extend_from_slice(&start);
+            self.fill_seeds(q0, swarm, &mut init);
+        }
+        let obj = PerParticle(|q: &[f64]| pose_cost(robot, target, q, polish.length, cfg));
+        let seeds = if init.is_empty() { None } else { Some(init.as_slice()) };
+        let (mut q, evaluations) = match minimize_seq(&obj, &self.bounds, &cfg.pso, seeds, swarm) {
+            Ok(res) => (res.best_x, res.evaluations),
+            Err(_) => (q0.to_vec(), 0), // validated config, infallible objective
+        };
+        let (error, rot) = dls_pose(robot, target, &mut q, polish);
+        let clearance = robot.clearance(&q);
+        RefinedPose { q, error, rot, clearance, evaluations }
     }
 
     /// Normal draws around `q0` until `init` holds one row per particle.

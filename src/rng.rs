@@ -26,8 +26,9 @@ pub mod tag {
     pub const SOLVE_REFINE: u64 = 0x5E1F;
     pub const SOLVE_FALLBACK: u64 = 0xFA11;
     pub const SOLVE_EXPLORE: u64 = 0xE4_9103;
-    /// Pose solver: initial directions of the self-motion walk.
+    /// Pose solver: initial directions of the self-motion walk; the last-resort swarms.
     pub const SOLVE_WALK: u64 = 0x3A1C_57E9;
+    pub const SOLVE_SWARM: u64 = 0x5_3A4B;
     /// Evaluation: the uniform seeds of the reference IK solutions (diversity).
     pub const EVAL_REFERENCE: u64 = 0xEF_4EF0;
     /// Refinement: the seed particles drawn around a sample.
@@ -37,7 +38,8 @@ pub mod tag {
     pub const NEVER_COLLIDING: u64 = 0xAC_3000;
 
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 17] = [
+    pub const ALL: [u64; 18] = [
+        SOLVE_SWARM,
         NEVER_COLLIDING,
         DATASET,
         INIT_GENERATOR,

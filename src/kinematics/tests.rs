@@ -580,6 +580,7 @@ fn pose_polish_converges_with_a_joint_held_at_its_limit() {
             solved += 1;
         }
     }
+    eprintln!("held-limit polish solved {solved}/100");
     assert!(solved >= 95, "{solved}/100");
 }
 

@@ -5,9 +5,10 @@
 //! Parallel over targets; every random draw comes from a stream keyed by (seed, target,
 //! sample), so results do not depend on the thread count.
 
-use super::{collect, Cand, Distinct, Sampler, Seeds, Solutions, SolveConfig};
+use super::{collect, Cand, Distinct, Refine, Sampler, Seeds, Solutions, SolveConfig};
 use crate::gan::{pose_cond, IkModel, Target};
-use crate::kinematics::{dls_pose, into_limits, project_null_space, Frame, PosePolish};
+use crate::kinematics::{dls_pose, into_limits, pose_error, project_null_space, Frame, PosePolish};
+use crate::refine::Refiner;
 use crate::rng::{normal, stream, tag, uniform};
 use crate::robot::Robot;
 use crate::{Error, Result};
@@ -17,6 +18,10 @@ use rayon::prelude::*;
 const FALLBACK_TRIES: usize = 64;
 /// …in rounds of this many (see `PoseSearch::target`).
 const FALLBACK_ROUND: usize = 8;
+
+/// Swarms over the joint box on the pose cost with the collision penalty (the paper's W on
+/// pose targets), tried last when neither the seeds nor the restarts gave a valid solution.
+const SWARMS: usize = 2;
 
 /// Iterations every seed gets before the unfinished ones are continued (see `polish_seeds`).
 const QUICK_ITERS: usize = 12;
@@ -53,11 +58,18 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     if cfg.seeds == Seeds::Generator {
         model.expect_target(Target::Pose)?;
     }
+    let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
+    let mut wide = rc.clone();
+    wide.spread = std::f64::consts::PI;
+    wide.accept = wide.accept.min(1e-3);
+    wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
+    wide.pso.iterations = wide.pso.iterations.max(60);
     let search = PoseSearch {
         robot: &model.robot,
         cfg,
         polish: cfg.pose_polish(),
         samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
+        swarm: Some(Refiner::new(&model.robot, &wide, cfg.seed ^ tag::SOLVE_SWARM)?),
     };
     if let [pose] = poses {
         // One target: on this thread (a pool hand-off costs more than a fast solve).
@@ -88,6 +100,8 @@ struct PoseSearch<'a> {
     cfg: &'a SolveConfig,
     polish: PosePolish,
     samples: usize,
+    /// The last-resort swarm ([`SWARMS`]); `None` skips it.
+    swarm: Option<Refiner<'a>>,
 }
 
 impl PoseSearch<'_> {
@@ -124,6 +138,9 @@ impl PoseSearch<'_> {
         let cond = pose_cond(target);
         let mut cands = Distinct::new(self.cfg.distinct);
         let mut q = vec![0.0; self.robot.dof()];
+        if self.cfg.refine == Refine::None {
+            return (self.raw(target, &cond, i, sampler, cands, &mut q), 0);
+        }
         let first = |s: usize, q: &mut [f64], sm: &mut Sampler| self.seed(sm, &cond, i, s, q);
         self.polish_seeds(target, 0..self.samples, first, sampler, &mut cands, &mut q);
         // No seed polished to a valid solution: rounds of restarts, half of them further
@@ -142,6 +159,17 @@ impl PoseSearch<'_> {
             self.polish_seeds(target, r, restart, sampler, &mut cands, &mut q);
             round += 1;
         }
+        let mut evaluations = 0;
+        if let (true, Some(swarm)) = (cands.is_empty(), &self.swarm) {
+            for t in 0..SWARMS {
+                let rf = swarm.refine_pose(target, &q, (i * SWARMS + t) as u64, &self.polish);
+                evaluations += rf.evaluations;
+                if rf.error <= self.cfg.tol && rf.rot <= self.cfg.tol_rot && rf.clearance >= 0.0 {
+                    cands.push_new(Cand { q: rf.q, error: rf.error, rot: rf.rot, collision: false });
+                    break;
+                }
+            }
+        }
         let seeded = cands.len();
         self.walk(target, i, &mut cands, 0);
         if self.cfg.explore > 0 && cands.len() < k {
@@ -153,7 +181,28 @@ impl PoseSearch<'_> {
         let mut cands = cands.into_vec();
         cands.sort_by(|a, b| a.error.total_cmp(&b.error));
         cands.truncate(k);
-        (cands, 0)
+        (cands, evaluations)
+    }
+
+    /// `refine = none`: the seeds as they are, flagged (pose errors, collision), one per
+    /// distinct configuration, at most `n_solutions`, in draw order.
+    fn raw(
+        &self,
+        target: &Frame,
+        cond: &[f64; 9],
+        i: usize,
+        sampler: &mut Sampler,
+        mut cands: Distinct,
+        q: &mut [f64],
+    ) -> Vec<Cand> {
+        for s in 0..self.samples {
+            self.seed(sampler, cond, i, s, q);
+            let (error, rot) = pose_error(target, &self.robot.fk(q));
+            cands.keep(Cand { q: q.to_vec(), error, rot, collision: self.robot.in_collision(q) });
+        }
+        let mut cands = cands.into_vec();
+        cands.truncate(self.cfg.n_solutions);
+        cands
     }
 
     /// The seeds `draw(s, q)` for `s` in `range`, polished in two stages: every seed gets
@@ -359,7 +408,8 @@ mod tests {
     fn escape_moves_colliding_solutions_out_of_collision_along_the_self_motion() {
         let robot = crate::robot::preset("panda").unwrap();
         let cfg = SolveConfig::default();
-        let search = PoseSearch { robot: &robot, cfg: &cfg, polish: cfg.pose_polish(), samples: 4 };
+        let search =
+            PoseSearch { robot: &robot, cfg: &cfg, polish: cfg.pose_polish(), samples: 4, swarm: None };
         let mut r = stream(41, 0, 0);
         let (mut tried, mut escaped) = (0, 0);
         while tried < 60 {
@@ -376,10 +426,38 @@ mod tests {
                 assert!(!robot.in_collision(&c.q) && robot.check_limits(&c.q).is_ok());
             }
         }
+        eprintln!("escaped {escaped} of {tried}");
         assert!(escaped >= 6, "only {escaped} of {tried} colliding solutions escaped");
         let ur5 = crate::robot::preset("ur5").unwrap();
-        let s6 = PoseSearch { robot: &ur5, cfg: &cfg, polish: cfg.pose_polish(), samples: 4 };
+        let s6 = PoseSearch { robot: &ur5, cfg: &cfg, polish: cfg.pose_polish(), samples: 4, swarm: None };
         let q = [0.0, -3.0, 2.9, 0.0, 0.0, 0.0];
         assert!(s6.escape(&ur5.fk(&q), &q).is_none());
+    }
+
+    /// The last-resort swarm on the pose cost: from the zero pose, most random reachable
+    /// Panda poses are found exactly and collision-free; every result is in the limits.
+    #[test]
+    fn swarm_on_the_pose_cost_reaches_poses_from_a_far_start() {
+        let robot = crate::robot::preset("panda").unwrap();
+        let mut rc = crate::refine::RefineConfig::default();
+        rc.spread = std::f64::consts::PI;
+        rc.accept = 1e-3;
+        rc.pso.iterations = 60;
+        let swarm = Refiner::new(&robot, &rc, 9).unwrap();
+        let polish = SolveConfig::default().pose_polish();
+        let data = crate::dataset::Dataset::generate(&robot, 20, 3, true).unwrap();
+        let mut found = 0;
+        for (t, q) in data.q.chunks(7).enumerate() {
+            let target = robot.fk(q);
+            let rf = swarm.refine_pose(&target, &[0.0; 7], t as u64, &polish);
+            assert!(rf.evaluations > 0 && robot.check_limits(&rf.q).is_ok());
+            let (ep, er) = crate::kinematics::pose_error(&target, &robot.fk(&rf.q));
+            assert!((ep - rf.error).abs() < 1e-12 && (er - rf.rot).abs() < 1e-12);
+            if rf.error <= 1e-6 && rf.rot <= 1e-6 && rf.clearance >= 0.0 {
+                found += 1;
+            }
+        }
+        eprintln!("swarm found {found} of 20");
+        assert!(found >= 10, "only {found} of 20 poses");
     }
 }

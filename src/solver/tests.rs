@@ -204,3 +204,31 @@ fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
         }
     }
 }
+
+#[test]
+fn raw_pose_samples_are_returned_flagged_with_refine_none() {
+    use crate::gan::{Mode, Target, TrainConfig};
+    let robot = crate::robot::preset("panda").unwrap();
+    let cfg =
+        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
+    let m = IkModel::new(&robot, &cfg).unwrap();
+    let poses = [robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6])];
+    let k = 4;
+    let cfg = SolveConfig { n_solutions: k, refine: Refine::None, ..Default::default() };
+    let sol = solve_poses(&m, &poses, &cfg).unwrap();
+    assert_eq!(sol.evaluations, 0);
+    let raw = m.predict_poses(&poses, 1, 0).unwrap();
+    assert!(raw.iter().all(|v| v.is_finite()));
+    for s in 0..k {
+        let q = &sol.q[s * 7..(s + 1) * 7];
+        if q[0].is_nan() {
+            continue;
+        }
+        let (ep, er) = crate::kinematics::pose_error(&poses[0], &robot.fk(q));
+        assert_eq!((sol.error[s], sol.rot_error[s]), (ep, er));
+        assert_eq!(sol.collision[s], robot.in_collision(q));
+        assert_eq!(sol.valid[s], ep <= 1e-6 && er <= 1e-6 && !sol.collision[s]);
+    }
+    // An untrained generator is far off: nothing valid, and nothing polished.
+    assert!(!sol.reachable[0] && sol.error[0] > 1e-3);
+}
