@@ -439,9 +439,8 @@ mod tests {
     #[test]
     fn swarm_on_the_pose_cost_reaches_poses_from_a_far_start() {
         let robot = crate::robot::preset("panda").unwrap();
-        let mut rc = crate::refine::RefineConfig::default();
-        rc.spread = std::f64::consts::PI;
-        rc.accept = 1e-3;
+        let mut rc =
+            crate::refine::RefineConfig { spread: std::f64::consts::PI, accept: 1e-3, ..Default::default() };
         rc.pso.iterations = 60;
         let swarm = Refiner::new(&robot, &rc, 9).unwrap();
         let polish = SolveConfig::default().pose_polish();
