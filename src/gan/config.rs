@@ -94,6 +94,11 @@ pub struct TrainConfig {
     pub rot_weight: f64,
     /// Learning-rate decay: epoch e trains with `lr · lr_decay^e` (both networks; 1 = constant).
     pub lr_decay: f64,
+    /// Weight of the self-collision term: the mean over generated rows of
+    /// `(max(0, collision_margin − clearance) / reach)²` (0 = off; older models: 0).
+    pub collision_weight: f64,
+    /// Clearance (m) below which the collision term pushes a generated configuration away.
+    pub collision_margin: f64,
 }
 
 impl Default for TrainConfig {
@@ -124,6 +129,8 @@ impl Default for TrainConfig {
             target: Target::Position,
             rot_weight: 1.0,
             lr_decay: 1.0,
+            collision_weight: 0.0,
+            collision_margin: 0.01,
         }
     }
 }
@@ -237,6 +244,8 @@ impl TrainConfig {
         nonneg("pull_weight", self.pull_weight)?;
         nonneg("grad_clip", self.grad_clip)?;
         nonneg("rot_weight", self.rot_weight)?;
+        nonneg("collision_weight", self.collision_weight)?;
+        nonneg("collision_margin", self.collision_margin)?;
         if !(self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
             return bad("lr_decay", format!("must be in (0, 1], got {}", self.lr_decay));
         }

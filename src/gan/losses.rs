@@ -125,6 +125,52 @@ pub(super) fn fk_pose_row(
     dp.norm_squared() * s2 + rot_weight * w.norm_squared()
 }
 
+/// Self-collision: the mean over generated rows of [`collision_row`].
+pub(super) fn collision(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let weight = b.cfg.collision_weight;
+    if weight <= 0.0 {
+        return;
+    }
+    let (mg, d) = (b.mg(), b.d);
+    let w = weight / mg as f64;
+    for r in 0..mg {
+        let g = &mut gq[r * d..(r + 1) * d];
+        *loss +=
+            w * collision_row(b.robot, &fake.q[r * d..(r + 1) * d], b.cfg.collision_margin, b.scale, w, g);
+    }
+}
+
+/// `(max(0, margin − clearance(q)) · scale)²` (signed clearance of the capsule model: self,
+/// ground, obstacles); adds `weight ×` its gradient — by central differences of the
+/// clearance, so only rows inside the margin pay for them — to `g`.
+pub(super) fn collision_row(
+    robot: &crate::robot::Robot,
+    q: &[f64],
+    margin: f64,
+    scale: f64,
+    weight: f64,
+    g: &mut [f64],
+) -> f64 {
+    const H: f64 = 1e-5;
+    let gap = margin - robot.clearance(q);
+    if gap.is_nan() || gap <= 0.0 {
+        return 0.0;
+    }
+    let (d, s2) = (q.len(), scale * scale);
+    let mut x = [0.0; MAX_DOF];
+    x[..d].copy_from_slice(q);
+    for (j, gj) in g.iter_mut().enumerate() {
+        x[j] = q[j] + H;
+        let up = robot.clearance(&x[..d]);
+        x[j] = q[j] - H;
+        let down = robot.clearance(&x[..d]);
+        x[j] = q[j];
+        // d(gap²)/dq = −2·gap·d(clearance)/dq
+        *gj -= 2.0 * weight * s2 * gap * (up - down) / (2.0 * H);
+    }
+    gap * gap * s2
+}
+
 /// Pull of each refined row towards its W(G(z)) (wrapped joint differences squared).
 pub(super) fn pull_to_refined(
     b: &Batch,

@@ -246,6 +246,44 @@ fn pose_fk_term_gradient_matches_finite_differences() {
 }
 
 #[test]
+fn collision_term_gradient_matches_finite_differences() {
+    let robot = preset("panda").unwrap();
+    let scale = 1.0 / robot.reach();
+    // Configurations within the margin of a contact (drawn until three are found).
+    let mut r = crate::rng::stream(8, 0, 0);
+    let mut checked = 0;
+    while checked < 3 {
+        let q: Vec<f64> = robot.limits().iter().map(|l| crate::rng::uniform(&mut r, l[0], l[1])).collect();
+        let cl = robot.clearance(&q);
+        if !(-0.03..0.0).contains(&cl) {
+            continue;
+        }
+        checked += 1;
+        let margin = 0.02;
+        let mut g = [0.0; 7];
+        let f0 = super::losses::collision_row(&robot, &q, margin, scale, 1.0, &mut g);
+        assert!((f0 - ((margin - cl) * scale).powi(2)).abs() < 1e-15);
+        for j in 0..7 {
+            let h = 1e-4;
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[j] += h;
+            qm[j] -= h;
+            let mut sink = [0.0; 7];
+            let fp = super::losses::collision_row(&robot, &qp, margin, scale, 1.0, &mut sink);
+            let fm = super::losses::collision_row(&robot, &qm, margin, scale, 1.0, &mut sink);
+            let fd = (fp - fm) / (2.0 * h);
+            assert!((fd - g[j]).abs() < 0.05 * fd.abs().max(1e-6), "joint {j}: {} vs numeric {fd}", g[j]);
+        }
+    }
+    // Outside the margin: no loss, no gradient.
+    let free = [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8];
+    let mut g = [0.0; 7];
+    assert!(robot.clearance(&free) > 0.05);
+    assert_eq!(super::losses::collision_row(&robot, &free, 0.02, scale, 1.0, &mut g), 0.0);
+    assert!(g.iter().all(|v| *v == 0.0));
+}
+
+#[test]
 fn diverging_training_is_a_convergence_error_naming_epoch_and_term() {
     let robot = preset("paper-arm").unwrap();
     let small = data().slice(0, 400);
@@ -255,6 +293,7 @@ fn diverging_training_is_a_convergence_error_naming_epoch_and_term() {
         "fk_consistency",
         "pull_to_refined",
         "winner_takes_all",
+        "collision",
         "unit_norm",
         "discriminator",
     ];

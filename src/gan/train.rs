@@ -418,6 +418,8 @@ fn generator_step(
     finite_after(b, "pull_to_refined", g_loss)?;
     losses::winner_takes_all(b, fake, &mut gq, &mut g_loss);
     finite_after(b, "winner_takes_all", g_loss)?;
+    losses::collision(b, fake, &mut gq, &mut g_loss);
+    finite_after(b, "collision", g_loss)?;
     losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
     finite_after(b, "unit_norm", g_loss)?;
     w.gg.zero();
