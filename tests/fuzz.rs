@@ -466,11 +466,12 @@ proptest! {
         };
         let path = tmp(&format!("d{}.npz", rand_name(&b)));
         std::fs::write(&path, &b).unwrap();
-        let res = Dataset::load(&path);
+        let res = Dataset::load(&path, None);
         tally("dataset_npz", N, &res);
         if let Ok(d) = res {
             prop_assert!(!d.is_empty() && d.q.len() == d.len() * d.dof && d.x.len() == d.len() * 3);
-            prop_assert!(d.q.iter().chain(&d.x).all(|v| v.is_finite()));
+            prop_assert!(d.q.iter().chain(&d.x).chain(&d.rot).all(|v| v.is_finite()));
+            prop_assert!(d.rot.is_empty() || d.rot.len() == d.len() * 9);
             if header.is_some() {
                 prop_assert!(d.len() == 20 && d.dof == 3, "crafted header loaded as {} x {}", d.len(), d.dof);
             }

@@ -146,7 +146,8 @@ pub(crate) fn dataset(out: Output, a: &DatasetArgs) -> Result<()> {
 pub(crate) fn training_data(path: Option<&Path>, robot: &Robot, cfg: &RunConfig) -> Result<Dataset> {
     match path {
         Some(p) => {
-            let d = Dataset::load(p)?;
+            let d = Dataset::load(p, Some(robot))?;
+            // `load` checked the robot of a file with meta; this refuses one without (no name).
             d.check_robot(robot).map_err(|e| Error::file(p, e.to_string()))?;
             Ok(d)
         }
@@ -221,7 +222,7 @@ pub(crate) fn eval(out: Output, a: &EvalArgs) -> Result<()> {
         return Ok(());
     }
     let x = match &a.data {
-        Some(p) => Dataset::load(p)?.x,
+        Some(p) => Dataset::load(p, None)?.x,
         None => {
             Dataset::generate(&m.robot, a.n.unwrap_or(cfg.eval.n), a.seed.unwrap_or(cfg.eval.seed), true)?.x
         }

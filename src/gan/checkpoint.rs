@@ -19,7 +19,11 @@ pub const FORMAT_NAME: &str = "ganpso_rs-model";
 /// Bumped whenever the layout changes incompatibly.
 pub const FORMAT_VERSION: u32 = 1;
 
-/// The fingerprint a checkpoint keeps of its training data: CRC-32 of `q` then `x`.
+/// The fingerprint a checkpoint keeps of its training data: CRC-32 of `q` then `x`. The
+/// rotations (`Dataset::rot`, dataset format 2) are not covered: they are a function of `q`
+/// (checked against FK on load) that training recomputes rather than reads, and leaving them
+/// out keeps the fingerprint of the same samples equal whether they come from a format-1 or
+/// a format-2 file, or were generated (so checkpoints written before format 2 still resume).
 pub(crate) fn dataset_crc(data: &crate::dataset::Dataset) -> u32 {
     let bytes: Vec<u8> = data.q.iter().chain(&data.x).flat_map(|v| v.to_le_bytes()).collect();
     crc32(&bytes)

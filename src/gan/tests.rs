@@ -219,6 +219,20 @@ fn crc32_matches_the_standard_check_value_and_flipped_weights_fail_to_load() {
 }
 
 #[test]
+fn dataset_fingerprint_covers_q_and_x_not_the_rotations() {
+    let data = data().slice(0, 300);
+    let crc = super::checkpoint::dataset_crc;
+    // The same samples with or without their rotations (a format-1 file read without its
+    // robot) have one fingerprint; another q or x has another.
+    assert_eq!(crc(&data), crc(&Dataset { rot: Vec::new(), ..data.clone() }));
+    let mut x = data.clone();
+    x.x[5] += 1e-12;
+    let mut q = data.clone();
+    q.q[0] += 1e-12;
+    assert!(crc(&x) != crc(&data) && crc(&q) != crc(&data) && crc(&x) != crc(&q));
+}
+
+#[test]
 fn pose_fk_term_gradient_matches_finite_differences() {
     let robot = preset("panda").unwrap();
     let q = [0.3, -0.4, 0.2, -1.9, 0.1, 1.6, 0.5];

@@ -79,13 +79,20 @@ impl Frame {
             ));
         }
         let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+        Self::check_rotation(what, &rot, tol)?;
+        Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })
+    }
+
+    /// Checks that `rot` is a proper rotation: orthonormal within `tol` (largest entry of
+    /// RᵀR − I) with determinant +1; `what` names it in the error.
+    pub fn check_rotation(what: &str, rot: &Matrix3<f64>, tol: f64) -> crate::Result<()> {
         let err = (rot.transpose() * rot - Matrix3::identity()).abs().max();
-        if err > tol || rot.determinant() < 0.0 {
+        if err > tol || err.is_nan() || rot.determinant() < 0.0 {
             return Err(crate::Error::invalid(
                 what,
                 format!("rotation block is not a proper rotation (orthonormal within {tol:.0e}, det +1; off by {err:.2e})"),
             ));
         }
-        Ok(Frame { rot, pos: Vector3::new(m[3], m[7], m[11]) })
+        Ok(())
     }
 }

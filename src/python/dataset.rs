@@ -8,7 +8,8 @@ use crate::dataset::Dataset;
 use pyo3::prelude::*;
 use std::path::PathBuf;
 
-/// Joint configurations `q` (N, dof) and their end-effector positions `x` (N, 3).
+/// Joint configurations `q` (N, dof), their end-effector positions `x` (N, 3) and full
+/// poses `pose` (N, 4, 4).
 #[pyclass(name = "Dataset", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]
 pub struct PyDataset {
@@ -28,7 +29,8 @@ impl Pickle for PyDataset {
 
 #[pymethods]
 impl PyDataset {
-    /// A dataset from arrays q (N, dof) and x (N, 3) for `robot`.
+    /// A dataset from arrays q (N, dof) and x (N, 3) for `robot` (the rotations of `pose`
+    /// are the FK of q).
     #[new]
     fn new(robot: &PyRobot, q: Array, x: Array) -> PyResult<Self> {
         let (q, _) = q.rows("q", robot.inner.dof())?;
@@ -42,6 +44,27 @@ impl PyDataset {
     #[getter]
     fn x<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         to_array(py, self.inner.x.clone(), &[self.inner.len(), 3])
+    }
+    /// The end-effector poses (N, 4, 4): rotation from the FK of q, translation `x`.
+    /// InvalidValueError when unknown (a file without rotations loaded without its robot).
+    #[getter]
+    fn pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let d = &self.inner;
+        if !d.has_poses() {
+            return Err(crate::Error::invalid(
+                "pose",
+                format!(
+                    "this dataset (robot {:?}) has no rotations: it was read from a file without them and without its robot; pass robot= to Dataset.load",
+                    d.robot
+                ),
+            )
+            .into());
+        }
+        let mut out = vec![0.0; d.len() * 16];
+        for (i, m) in out.chunks_exact_mut(16).enumerate() {
+            d.pose(i).expect("rotations are known").write_row_major(m);
+        }
+        to_array(py, out, &[d.len(), 4, 4])
     }
     #[getter]
     fn robot(&self) -> String {
@@ -64,15 +87,19 @@ impl PyDataset {
         let (a, b, c) = self.inner.split(train, val)?;
         Ok((PyDataset { inner: a }, PyDataset { inner: b }, PyDataset { inner: c }))
     }
-    /// Saves as .npz (arrays q, x, meta), atomically.
+    /// Saves as .npz (arrays q, x, rot (N, 3, 3), meta), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let d = &self.inner;
         Ok(py.detach(|| d.save(&path))?)
     }
-    /// Loads a .npz written by `save`.
+    /// Loads a .npz written by `save` (or numpy's with q and x). `robot` (checked against the
+    /// file's) gives the rotations of a file without them and verifies stored ones; without
+    /// it the preset the file names is used, when it matches.
     #[staticmethod]
-    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        Ok(PyDataset { inner: py.detach(|| Dataset::load(&path))? })
+    #[pyo3(signature = (path, robot=None))]
+    fn load(py: Python<'_>, path: PathBuf, robot: Option<&PyRobot>) -> PyResult<Self> {
+        let robot = robot.map(|r| &r.inner);
+        Ok(PyDataset { inner: py.detach(|| Dataset::load(&path, robot))? })
     }
     /// Pickle support (datasets travel to Ray workers with their seed and robot name).
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {

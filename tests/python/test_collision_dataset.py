@@ -70,6 +70,54 @@ def test_dataset_generation_roundtrip(tmp_path, arm):
     assert len(gp.Dataset.load(p2)) == 10
 
 
+@pytest.mark.parametrize("name", ["paper-arm", "panda"])
+def test_dataset_carries_the_full_fk_pose(tmp_path, name):
+    robot = gp.Robot.preset(name)
+    ds = gp.generate_dataset(robot, 500, seed=4)
+    pose = ds.pose
+    assert pose.shape == (500, 4, 4) and pose.dtype == np.float64
+    assert np.array_equal(pose[:, :3, 3], ds.x)
+    assert np.array_equal(pose[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (500, 1)))
+    rot = pose[:, :3, :3]
+    np.testing.assert_allclose(rot.transpose(0, 2, 1) @ rot, np.broadcast_to(np.eye(3), rot.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-12)
+    np.testing.assert_allclose(pose, robot.fk(ds.q), rtol=0, atol=1e-12)
+    # Stored in the file as rot (N, 3, 3), read back bit-exactly; slices keep their rows.
+    p = tmp_path / "d.npz"
+    ds.save(p)
+    with np.load(p) as z:
+        assert z["rot"].shape == (500, 3, 3) and np.array_equal(z["rot"], rot)
+    assert np.array_equal(gp.Dataset.load(p).pose, pose)
+    assert np.array_equal(gp.Dataset.load(p, robot=robot).pose, pose)
+    tr, _, te = ds.split(0.8, 0.1)
+    assert np.array_equal(tr.pose, pose[:400]) and np.array_equal(te.pose, pose[450:])
+    assert np.array_equal(gp.Dataset(robot, ds.q, ds.x).pose, pose)
+
+
+def test_dataset_files_without_rotations(tmp_path, arm):
+    ds = gp.generate_dataset(arm, 50, seed=1)
+    # numpy's own file: rotations from FK with the robot, else unknown (a typed error).
+    p = tmp_path / "np.npz"
+    np.savez(p, q=ds.q, x=ds.x)
+    assert np.array_equal(gp.Dataset.load(p, robot=arm).pose, ds.pose)
+    with pytest.raises(gp.InvalidValueError, match="robot="):
+        gp.Dataset.load(p).pose
+    with pytest.raises(gp.ModelFileError, match="np.npz"):
+        gp.Dataset.load(p, robot=gp.Robot.preset("panda"))
+    # A stored rotation that is not the FK of its q.
+    ds.save(p)
+    with np.load(p) as z:
+        arrays = dict(z)
+    arrays["rot"][7, 0, 1] += 1e-6
+    np.savez(p, **arrays)
+    with pytest.raises(gp.ModelFileError, match=r"np\.npz.*sample 7"):
+        gp.Dataset.load(p)
+    arrays["rot"] = arrays["rot"].reshape(50, 9)
+    np.savez(p, **arrays)
+    with pytest.raises(gp.ModelFileError, match="shape"):
+        gp.Dataset.load(p)
+
+
 def test_dataset_bad_files(tmp_path):
     p = tmp_path / "bad.npz"
     p.write_bytes(b"not a zip")
