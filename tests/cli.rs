@@ -279,6 +279,20 @@ fn trajectory_and_tune_print_json() {
     std::fs::write(&wp, "# x y z\n0.08 -0.02 0.08\n0.08, 0.0, 0.08\n0.08 0.02 0.08\n").unwrap();
     let v = json(&run(&["--json", "trajectory", "--model", &s(&model), "--waypoints", &s(&wp)]));
     assert_eq!(v["q"].as_array().unwrap().len(), 3);
+    // A position path has no orientation errors (null); a pose path needs a pose model.
+    assert!(v["orientation_error_rad"].as_array().unwrap().iter().all(|e| e.is_null()), "{v}");
+    let out = run(&[
+        "trajectory",
+        "--model",
+        &s(&model),
+        "--from",
+        "0.08,-0.03,0.08,0,0,0,1",
+        "--to",
+        "0.08,0.03,0.08,0,0,0,1",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("pose path") && err.contains("trained on positions"), "{err}");
     let v = json(&run(&[
         "--json",
         "--quiet",
@@ -293,6 +307,76 @@ fn trajectory_and_tune_print_json() {
         "1",
     ]));
     assert!(v["best"]["lr"].as_f64().unwrap() > 0.0 && v["best"]["width"].as_u64().unwrap() >= 16);
+}
+
+/// The shipped Panda pose model.
+const PANDA_POSE: &str =
+    concat!(env!("CARGO_MANIFEST_DIR"), "/python/ganpso_rs/models/panda-pose.safetensors");
+
+#[test]
+fn trajectory_follows_pose_paths_of_a_pose_model() {
+    use ganpso_rs::kinematics::{interpolate_pose, pose_error, pose_from_quaternion};
+    let (m, _) = ganpso_rs::gan::load(Path::new(PANDA_POSE)).unwrap();
+    // 0.2 m along y and down 5 cm while turning 45° about x (quaternion sin 22.5°, cos 22.5°).
+    let (from, to) = ("0.4,0.1,0.5,1,0,0,0", "0.4,-0.1,0.45,0.9238795325112867,0.3826834323650898,0,0");
+    let steps = 12;
+    let v = json(&run(&[
+        "--json",
+        "trajectory",
+        "--model",
+        PANDA_POSE,
+        "--from",
+        from,
+        "--to",
+        to,
+        "--steps",
+        &steps.to_string(),
+    ]));
+    assert_eq!(v["unsolved"], 0, "{v}");
+    let nums = |p: &str| p.split(',').map(|t| t.parse::<f64>().unwrap()).collect::<Vec<_>>();
+    let (a, b) =
+        (pose_from_quaternion("a", &nums(from)).unwrap(), pose_from_quaternion("b", &nums(to)).unwrap());
+    let f64s =
+        |v: &serde_json::Value| v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
+    for t in 0..steps {
+        // Position linear, orientation slerp; the JSON's errors are the errors of its q.
+        let want = interpolate_pose(&a, &b, t as f64 / (steps - 1) as f64);
+        assert_eq!(f64s(&v["x"][t]), want.pos.as_slice());
+        let q = f64s(&v["q"][t]);
+        let (ep, er) = pose_error(&want, &m.robot.fk(&q));
+        assert!(ep <= 1e-6 && er <= 1e-6, "waypoint {t}: {ep} m, {er} rad");
+        assert!((v["error_m"][t].as_f64().unwrap() - ep).abs() < 1e-12);
+        assert!((v["orientation_error_rad"][t].as_f64().unwrap() - er).abs() < 1e-12);
+        assert_eq!(v["collision"][t], false);
+    }
+    // The orientation really turns: 45° between the ends.
+    assert!((pose_error(&a, &b).1 - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+    // A waypoints file of 7 numbers per line (commas or spaces), and the text output.
+    let d = dir("pose_traj");
+    let wp = d.join("poses.txt");
+    std::fs::write(&wp, "# x y z qx qy qz qw\n0.4 0.1 0.5 1 0 0 0\n0.4, 0.0, 0.5, 1, 0, 0, 0\n0.4 -0.1 0.5 2 0 0 0 # normalised\n")
+        .unwrap();
+    let wps = wp.to_string_lossy().into_owned();
+    let v = json(&run(&["--json", "trajectory", "--model", PANDA_POSE, "--waypoints", &wps]));
+    assert_eq!((v["q"].as_array().unwrap().len(), v["unsolved"].as_u64()), (3, Some(0)));
+    assert!(f64s(&v["orientation_error_rad"]).iter().all(|e| *e <= 1e-6));
+    let out = run(&["trajectory", "--model", PANDA_POSE, "--waypoints", &wps]);
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("orientation error"));
+    // Clear errors: mixed points, a position path for a pose model, bad quaternions.
+    let fails = |args: &[&str], want: &[&str]| {
+        let out = run(&[&["trajectory", "--model", PANDA_POSE][..], args].concat());
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        for w in want {
+            assert!(err.contains(w), "{args:?}: {w:?} not in {err}");
+        }
+    };
+    std::fs::write(&wp, "0.4 0.1 0.5 1 0 0 0\n\n0.4 0.0 0.5\n").unwrap();
+    fails(&["--waypoints", &wps], &["poses.txt", "line 3", "3 numbers", "line 1 has 7"]);
+    fails(&["--from", from, "--to", "0.4,-0.1,0.45"], &["--from has 7 numbers and --to 3"]);
+    fails(&["--from", "0.4,0.1,0.5", "--to", "0.4,-0.1,0.45"], &["trained on full poses", "qx,qy,qz,qw"]);
+    fails(&["--from", "0.4,0.1,0.5,0,0,0,0", "--to", to], &["--from", "zero norm"]);
+    fails(&["--from", "0.4,0.1,0.5,1,0,0", "--to", to], &["--from", "x,y,z,qx,qy,qz,qw"]);
 }
 
 const TWO_LINK_URDF: &str = r#"<robot name="two">

@@ -67,7 +67,7 @@ enum Cmd {
     Eval(commands::EvalArgs),
     /// Solve IK for targets given as X,Y,Z (metres).
     Solve(commands::SolveArgs),
-    /// A joint trajectory along a straight line or a waypoints file.
+    /// A joint trajectory along a straight line or a waypoints file (positions or poses).
     Trajectory(motion::TrajectoryArgs),
     /// Tune learning rate and hidden width with a swarm (the paper's Algorithm 2).
     Tune(motion::TuneArgs),

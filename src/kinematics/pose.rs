@@ -77,6 +77,26 @@ pub fn pose_from_quaternion(what: &str, v: &[f64]) -> Result<Frame> {
     Ok(Frame { rot: q.to_rotation_matrix().into_inner(), pos: Vector3::new(v[0], v[1], v[2]) })
 }
 
+/// The pose a fraction `t` ∈ [0, 1] of the way from `a` to `b`: position interpolated
+/// linearly, orientation by slerp along the shorter arc. `t = 0` and `t = 1` return `a` and
+/// `b` exactly.
+pub fn interpolate_pose(a: &Frame, b: &Frame, t: f64) -> Frame {
+    if t <= 0.0 {
+        return *a;
+    }
+    if t >= 1.0 {
+        return *b;
+    }
+    let quat = |f: &Frame| {
+        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(f.rot))
+    };
+    let (qa, qb) = (quat(a), quat(b));
+    // Only (nearly) antipodal quaternions have no slerp, and the shorter arc never is one;
+    // the fallback is for rounding at the (nearly) identical end.
+    let q = qa.try_slerp(&qb, t, 1e-12).unwrap_or(if t < 0.5 { qa } else { qb });
+    Frame { rot: q.to_rotation_matrix().into_inner(), pos: a.pos + (b.pos - a.pos) * t }
+}
+
 /// Settings of [`dls_pose`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PosePolish {

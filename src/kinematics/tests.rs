@@ -571,6 +571,37 @@ fn pose_targets_are_validated() {
 }
 
 #[test]
+fn interpolated_poses_are_linear_in_position_and_slerp_in_orientation() {
+    let a = pose_from_quaternion("a", &[0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0]).unwrap();
+    // 120° about z.
+    let (s, c) = (60f64.to_radians().sin(), 60f64.to_radians().cos());
+    let b = pose_from_quaternion("b", &[0.5, -0.2, 0.3, 0.0, 0.0, s, c]).unwrap();
+    assert_eq!(interpolate_pose(&a, &b, 0.0), a);
+    assert_eq!(interpolate_pose(&a, &b, 1.0), b);
+    for t in [0.1, 0.25, 0.5, 0.9] {
+        let f = interpolate_pose(&a, &b, t);
+        assert!((f.pos - (a.pos * (1.0 - t) + b.pos * t)).norm() < 1e-15);
+        // Uniform angular speed about the fixed axis: angle 120°·t about +z.
+        let (ep, er) = pose_error(&a, &f);
+        assert!(ep > 0.0 && (er - 120f64.to_radians() * t).abs() < 1e-12, "{t}: {er}");
+        assert!((f.rot[(2, 2)] - 1.0).abs() < 1e-12 && f.rot[(1, 0)] > 0.0);
+        assert!(Frame::check_rotation("f", &f.rot, 1e-12).is_ok());
+    }
+    // The shorter arc: from +170° to -170° about z is 20° through 180°, not 340° through 0°.
+    let about_z = |deg: f64| {
+        let h = (deg / 2.0).to_radians();
+        pose_from_quaternion("z", &[0.0, 0.0, 0.0, 0.0, 0.0, h.sin(), h.cos()]).unwrap()
+    };
+    let mid = interpolate_pose(&about_z(170.0), &about_z(-170.0), 0.5);
+    assert!(pose_error(&about_z(180.0), &mid).1 < 1e-12);
+    let quarter = interpolate_pose(&about_z(170.0), &about_z(-170.0), 0.25);
+    assert!(pose_error(&about_z(175.0), &quarter).1 < 1e-12);
+    // Identical orientations: no division by a zero angle.
+    let f = interpolate_pose(&a, &Frame { pos: b.pos, ..a }, 0.5);
+    assert!((f.rot - a.rot).abs().max() < 1e-15);
+}
+
+#[test]
 fn ur_closed_form_gives_eight_exact_branches_including_the_original() {
     use crate::rng::{stream, uniform};
     let ur5 = preset_chain("ur5").unwrap();
