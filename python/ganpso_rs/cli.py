@@ -4,7 +4,8 @@ It runs the Rust command line (``ganpso_rs.cli`` of the crate, the same code as 
 binary) through ``_core.cli_main``; ``reproduce`` and ``sweep`` are implemented in Python
 (``ganpso_rs.reproduce.main`` / ``ganpso_rs.sweep.main``), ``pose-report`` (the pose
 evaluation report with figures, ``ganpso_rs.reproduce.pose_main``), and ``demo`` (a kinematics
-table, Python only) and ``panda`` are handled here.
+table, Python only) and ``panda`` are handled here. ``ganpso --help`` (``-h``, ``help``, or no
+arguments) prints the Rust help followed by a section naming these Python-implemented commands.
 """
 
 from __future__ import annotations
@@ -12,12 +13,37 @@ from __future__ import annotations
 import sys
 from typing import Optional
 
+#: The commands implemented in Python, as the help lists them (the Rust help names only
+#: ``reproduce`` and ``sweep``, which it hands to Python).
+PYTHON_COMMANDS = (
+    ("demo", "Kinematics and collision table of paper-arm (ganpso demo [--n N] [--seed S])"),
+    ("panda", "Full-pose IK on the Franka Panda with the shipped model, N random poses (ganpso panda [N])"),
+    ("pose-report", "Evaluation report of a pose model, with figures (ganpso pose-report --help)"),
+    ("reproduce", "The paper's experiments, tables and figures (ganpso reproduce --help)"),
+    ("sweep", "Many trainings from a JSON/TOML list of configs, locally or on Ray (ganpso sweep --help)"),
+)
+
+
+def python_commands_help() -> str:
+    """The help section naming the Python-implemented commands, one line each."""
+    w = max(len(c) for c, _ in PYTHON_COMMANDS)
+    lines = ["Implemented in Python (this package; the standalone binary does not run them):"]
+    lines += [f"  {c:<{w}}  {d}" for c, d in PYTHON_COMMANDS]
+    return "\n".join(lines)
+
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Runs ``ganpso ARGS`` (default: ``sys.argv[1:]``) and returns the exit status."""
     from . import _core
 
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv in ([], ["-h"], ["--help"], ["help"]):
+        # The Rust help (printed by the extension on the process's stdout), then ours.
+        sys.stdout.flush()
+        _core.cli_main(["--help"])
+        print()
+        print(python_commands_help())
+        return 0 if argv else 2  # no command at all is a usage error
     if argv[:1] == ["demo"]:
         from .__main__ import demo_main
 

@@ -14,7 +14,8 @@ import pytest
 import ganpso_rs as gp
 
 ROOT = Path(__file__).resolve().parents[2]
-COMMANDS = ["dataset", "train", "eval", "solve", "trajectory", "reproduce", "sweep", "tune"]
+COMMANDS = ["dataset", "train", "eval", "solve", "trajectory", "reproduce", "sweep", "tune", "robot"]
+PYTHON_COMMANDS = ["demo", "panda", "pose-report", "reproduce", "sweep"]
 SMALL = 'robot = "paper-arm"\n[dataset]\nn = 600\n[train]\nepochs = 2\nmode = "gan"\nval_samples = 50\n'
 
 
@@ -53,11 +54,24 @@ def model(tmp_path_factory):
 
 
 @pytest.mark.parametrize("how", [console_script, module])
-def test_help_lists_every_command(how):
-    out = run(how(), "--help")
-    assert out.returncode == 0, out.stderr
+@pytest.mark.parametrize("args", [["--help"], ["-h"], ["help"], []])
+def test_help_lists_every_command(how, args):
+    out = run(how(), *args)
+    assert out.returncode == (0 if args else 2), out.stderr  # no command at all: a usage error
+    rust, _, python = out.stdout.partition("Implemented in Python")
+    assert "Usage: ganpso" in rust
     for c in COMMANDS:
-        assert f"  {c} " in out.stdout, (c, out.stdout)
+        assert f"  {c} " in rust, (c, out.stdout)
+    # The section after the Rust help: every Python-implemented command with a description.
+    lines = python.splitlines()[1:]
+    assert [ln.split()[0] for ln in lines] == PYTHON_COMMANDS, python
+    assert all(len(ln.split()) >= 4 for ln in lines), python
+
+
+def test_binary_help_is_the_rust_help_alone():
+    out = run(binary(), "--help")
+    assert out.returncode == 0 and "Usage: ganpso" in out.stdout
+    assert "Implemented in Python" not in out.stdout and "  pose-report " not in out.stdout
 
 
 def test_eval_and_solve_json_equal_the_binary(model):
