@@ -1,6 +1,7 @@
 """Full-pose IK benchmark (issue 13): this solver seeded by its generator, the same polish
 seeded uniformly (the ablation without the generator), and — when installed — the peers
-roboticstoolbox-python (`Robot.ik_LM`, C++ Levenberg–Marquardt, joint limits on, no collision
+roboticstoolbox-python (`Robot.ik_LM`, C++ Levenberg–Marquardt, on up to 2 000 poses, and
+`Robot.ikine_LM`, its Python Levenberg–Marquardt, on up to 200; joint limits on, no collision
 checks) on the same random reachable poses, in one run on this machine.
 
     python benches/bench_pose.py [--robot panda|ur5] [--model FILE] [--n 10000] [--seed 12345]
@@ -95,7 +96,7 @@ def ours(model, poses, n_timed):
     return out
 
 
-def rtb_peer(robot_name, q, n_timed):
+def rtb_peer(robot_name, q, n_timed, method="ik_LM"):
     try:
         import roboticstoolbox as rtb
     except ImportError:
@@ -109,7 +110,7 @@ def rtb_peer(robot_name, q, n_timed):
     sols = []
     for i, T in enumerate(Ts):
         t = time.perf_counter()
-        r = peer.ik_LM(T.A, tol=1e-12, joint_limits=True)
+        r = getattr(peer, method)(T.A, tol=1e-12, joint_limits=True)
         dt = (time.perf_counter() - t) * 1e6
         if i < n_timed:
             times.append(dt)
@@ -120,7 +121,7 @@ def rtb_peer(robot_name, q, n_timed):
             if np.linalg.norm(E[:3, 3]) <= 1e-6 and ang <= 1e-6:
                 ok += 1
                 sols.append(qs)
-    return {"peer": f"roboticstoolbox {rtb.__version__} DH {robot_name} ets().ik_LM", "success": ok / len(Ts),
+    return {"peer": f"roboticstoolbox {rtb.__version__} DH {robot_name} ets().{method}", "success": ok / len(Ts),
             "first_median_us": pct(times, 50), "first_p99_us": pct(times, 99), "solutions": np.array(sols)}
 
 
@@ -141,11 +142,14 @@ def main():
     res = {"robot": a.robot, "poses": a.n, "threads": gp.num_threads(), "ours": ours(model, poses, a.timed)}
     ev = gp.evaluate(model, n=min(a.n, 1000), seed=a.seed + 1, n_solutions=8)
     res["raw_generator"] = ev["raw"]
-    peer = rtb_peer(a.robot, q[: min(a.n, 2000)], a.timed)
-    if peer is not None:
-        sols = peer.pop("solutions")
-        peer["colliding_share"] = float(robot.in_collision(sols).mean()) if len(sols) else float("nan")
-        res["peer"] = peer
+    # The C++ LM on up to 2 000 poses, the Python ikine_LM (ms per pose) on up to 200.
+    for key, method, n_peer in [("peer", "ik_LM", 2000), ("peer_ikine", "ikine_LM", 200)]:
+        peer = rtb_peer(a.robot, q[: min(a.n, n_peer)], a.timed, method)
+        if peer is not None:
+            sols = peer.pop("solutions")
+            peer["colliding_share"] = float(robot.in_collision(sols).mean()) if len(sols) else float("nan")
+            peer["poses"] = min(a.n, n_peer)
+            res[key] = peer
     swarm = pyswarms_peer(robot, poses[: a.pyswarms]) if a.pyswarms > 0 else None
     if swarm is not None:
         res["pyswarms"] = swarm
@@ -160,12 +164,14 @@ def main():
     for k, v in res["ours"].items():
         print(f"| ours, {k} seeds | {100 * v['success']:.2f} % | {v['first_median_us']:.1f} | {v['first_p99_us']:.0f} | "
               f"{v['batch_per_s']:.0f} |")
-    if "peer" in res:
-        p = res["peer"]
-        print(f"| {p['peer']} | {100 * p['success']:.2f} % | {p['first_median_us']:.1f} | {p['first_p99_us']:.0f} | — | — |"
-              f"  (colliding: {100 * p['colliding_share']:.1f} % of its solutions)")
+    for key in ["peer", "peer_ikine"]:
+        if key not in res:
+            continue
+        p = res[key]
+        print(f"| {p['peer']} ({p['poses']} poses) | {100 * p['success']:.2f} % | {p['first_median_us']:.1f} | "
+              f"{p['first_p99_us']:.0f} | — |  (colliding: {100 * p['colliding_share']:.1f} % of its solutions)")
         o = res["ours"]["generator"]["first_median_us"]
-        print(f"ratio, first-solution median: peer / ours = {p['first_median_us'] / o:.1f}x")
+        print(f"ratio, first-solution median: {p['peer'].split()[-1]} / ours = {p['first_median_us'] / o:.1f}x")
     if "pyswarms" in res:
         p = res["pyswarms"]
         print(f"| {p['peer']} ({p['poses']} poses) | {100 * p['success']:.2f} % | {p['first_median_us']:.0f} | "
