@@ -116,13 +116,18 @@ pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -
 /// metres per radian) and the collision penalty, both over the reach.
 #[inline]
 pub fn pose_cost(robot: &Robot, target: &Frame, q: &[f64], length: f64, cfg: &RefineConfig) -> f64 {
-    let (ep, er) = pose_error(target, &robot.fk(q));
-    let mut c = (ep * ep + length * length * er * er).sqrt() / robot.reach();
-    if cfg.collision_weight > 0.0 {
-        let cl = robot.clearance(q);
-        if cl < cfg.margin {
-            c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
-        }
+    let cost = |pose: &Frame| {
+        let (ep, er) = pose_error(target, pose);
+        (ep * ep + length * length * er * er).sqrt() / robot.reach()
+    };
+    if cfg.collision_weight == 0.0 {
+        return cost(&robot.fk(q));
+    }
+    // One pass over the frames gives both the hand's pose and the clearance.
+    let (pose, cl) = robot.pose_and_clearance(q);
+    let mut c = cost(&pose);
+    if cl < cfg.margin {
+        c += cfg.collision_weight * (cfg.margin - cl) / robot.reach();
     }
     c
 }

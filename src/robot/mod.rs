@@ -112,6 +112,12 @@ impl Robot {
         })
     }
 
+    /// End-effector pose and signed clearance from one forward pass.
+    #[inline]
+    pub fn pose_and_clearance(&self, q: &[f64]) -> (Frame, f64) {
+        self.with_frames(q, |f| (f[f.len() - 1].mul(self.tool()), self.collision.contact_at(f).clearance))
+    }
+
     /// Smallest clearance and the pair it is on.
     pub fn contact(&self, q: &[f64]) -> Contact {
         self.with_frames(q, |f| self.collision.contact_at(f))

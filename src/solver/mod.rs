@@ -278,17 +278,24 @@ struct Search<'a> {
     samples: usize,
 }
 
+/// `rc` as a global search: every particle uniform over the joint box (spread π, no polish
+/// first), accepting at most `accept`, at least `iterations` iterations, velocity clamp ≥ 0.1.
+pub(crate) fn global_swarm(rc: &RefineConfig, accept: f64, iterations: usize) -> RefineConfig {
+    let mut wide = rc.clone();
+    wide.spread = std::f64::consts::PI;
+    wide.polish_first = false;
+    wide.accept = wide.accept.min(accept);
+    wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
+    wide.pso.iterations = wide.pso.iterations.max(iterations);
+    wide
+}
+
 impl<'a> Search<'a> {
     fn new(model: &'a IkModel, cfg: &'a SolveConfig) -> Result<Self> {
         let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
         let refiner = Refiner::new(&model.robot, rc, cfg.seed ^ tag::SOLVE_REFINE)?;
-        let mut wide = rc.clone();
-        wide.spread = std::f64::consts::PI;
-        wide.polish_first = false;
-        wide.accept = wide.accept.min(1e-4);
-        wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
-        wide.pso.iterations = wide.pso.iterations.max(100);
-        let fallback = Refiner::new(&model.robot, &wide, cfg.seed ^ tag::SOLVE_FALLBACK)?;
+        let fallback =
+            Refiner::new(&model.robot, &global_swarm(rc, 1e-4, 100), cfg.seed ^ tag::SOLVE_FALLBACK)?;
         Ok(Search { model, cfg, refiner, fallback, samples: cfg.samples() })
     }
 

@@ -5,7 +5,7 @@
 //! Parallel over targets; every random draw comes from a stream keyed by (seed, target,
 //! sample), so results do not depend on the thread count.
 
-use super::{collect, Cand, Distinct, Refine, Sampler, Seeds, Solutions, SolveConfig};
+use super::{collect, global_swarm, Cand, Distinct, Refine, Sampler, Seeds, Solutions, SolveConfig};
 use crate::gan::{pose_cond, IkModel, Target};
 use crate::kinematics::{dls_pose, into_limits, pose_error, project_null_space, Frame, PosePolish};
 use crate::refine::Refiner;
@@ -59,11 +59,7 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
         model.expect_target(Target::Pose)?;
     }
     let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
-    let mut wide = rc.clone();
-    wide.spread = std::f64::consts::PI;
-    wide.accept = wide.accept.min(1e-3);
-    wide.pso.velocity_clamp = wide.pso.velocity_clamp.max(0.1);
-    wide.pso.iterations = wide.pso.iterations.max(60);
+    let wide = global_swarm(rc, 1e-3, 60);
     let search = PoseSearch {
         robot: &model.robot,
         cfg,
@@ -277,22 +273,14 @@ impl PoseSearch<'_> {
             let mut dir: Vec<f64> = (0..n).map(|k| sign * (1.0 + 0.1 * k as f64)).collect();
             let (mut x, mut clearance) = (q.to_vec(), self.robot.clearance(q));
             for _ in 0..ESCAPE_STEPS {
-                if !project_null_space(self.robot, &x, &mut dir) {
-                    break;
-                }
-                let big = dir.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                let mut next: Vec<f64> = x
-                    .iter()
-                    .zip(&dir)
-                    .zip(self.robot.limits())
-                    .map(|((v, d), l)| into_limits(v + ESCAPE_STEP * d / big, *l))
-                    .collect();
+                let Some(mut next) = self.null_step(&x, &mut dir, ESCAPE_STEP) else { break };
                 let (e, r) = dls_pose(self.robot, target, &mut next, &p);
                 if e > self.cfg.tol || r > self.cfg.tol_rot {
                     break;
                 }
+                // in_collision(q) ≡ clearance(q) < 0: one query gives both.
                 let c = self.robot.clearance(&next);
-                if !self.robot.in_collision(&next) {
+                if c >= 0.0 {
                     return Some(Cand { q: next, error: e, rot: r, collision: false });
                 }
                 if c < clearance {
@@ -375,18 +363,26 @@ impl PoseSearch<'_> {
         }
     }
 
-    /// One walker step (see [`Self::walk`]); whether the walker goes on.
-    fn step(&self, target: &Frame, q: &mut Vec<f64>, dir: &mut [f64], h: f64, cands: &mut Distinct) -> bool {
+    /// `q` moved by `h` (largest joint change, into the limits) along `dir` projected onto
+    /// the Jacobian's null space at `q` (`dir` is left projected); `None` when no self-motion
+    /// is left in `dir`.
+    fn null_step(&self, q: &[f64], dir: &mut [f64], h: f64) -> Option<Vec<f64>> {
         if !project_null_space(self.robot, q, dir) {
-            return false;
+            return None;
         }
         let big = dir.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut next: Vec<f64> = q
-            .iter()
-            .zip(dir.iter())
-            .zip(self.robot.limits())
-            .map(|((v, d), l)| into_limits(v + h * d / big, *l))
-            .collect();
+        Some(
+            q.iter()
+                .zip(dir.iter())
+                .zip(self.robot.limits())
+                .map(|((v, d), l)| into_limits(v + h * d / big, *l))
+                .collect(),
+        )
+    }
+
+    /// One walker step (see [`Self::walk`]); whether the walker goes on.
+    fn step(&self, target: &Frame, q: &mut Vec<f64>, dir: &mut [f64], h: f64, cands: &mut Distinct) -> bool {
+        let Some(mut next) = self.null_step(q, dir, h) else { return false };
         let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
         let added = self.polish_with(target, &mut next, &p).is_some_and(|c| cands.push_new(c));
         if added {
