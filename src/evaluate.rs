@@ -347,12 +347,27 @@ pub enum AnyEvaluation {
 /// `ganpso eval` and `gp.evaluate` report. Pose models also time the first 200 targets one
 /// by one.
 pub fn evaluate_held_out(model: &IkModel, n: usize, seed: u64, sc: &SolveConfig) -> Result<AnyEvaluation> {
-    let data = crate::dataset::Dataset::generate(&model.robot, n, seed, true)?;
+    evaluate_dataset(model, &crate::dataset::Dataset::generate(&model.robot, n, seed, true)?, sc)
+}
+
+/// The evaluation of [`evaluate_held_out`] on the samples of `data` (which must belong to
+/// the model's robot): their positions, or for a pose model their poses (FK of q where the
+/// dataset does not carry the rotations).
+pub fn evaluate_dataset(
+    model: &IkModel,
+    data: &crate::dataset::Dataset,
+    sc: &SolveConfig,
+) -> Result<AnyEvaluation> {
+    data.check_robot(&model.robot)?;
     match model.target() {
         crate::gan::Target::Position => Ok(AnyEvaluation::Position(evaluate_with(model, &data.x, sc)?)),
         crate::gan::Target::Pose => {
-            let poses: Vec<Frame> = data.q.chunks_exact(data.dof).map(|q| model.robot.fk(q)).collect();
-            Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, 200.min(n))?))
+            let poses: Vec<Frame> = (0..data.len())
+                .map(|i| {
+                    data.pose(i).unwrap_or_else(|| model.robot.fk(&data.q[i * data.dof..(i + 1) * data.dof]))
+                })
+                .collect();
+            Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, 200.min(data.len()))?))
         }
     }
 }

@@ -379,6 +379,25 @@ fn trajectory_follows_pose_paths_of_a_pose_model() {
     fails(&["--from", "0.4,0.1,0.5,1,0,0", "--to", to], &["--from", "x,y,z,qx,qy,qz,qw"]);
 }
 
+#[test]
+fn eval_of_a_pose_model_on_a_dataset_file_uses_its_poses() {
+    let d = dir("pose_eval");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let (data, paper) = (d.join("panda.npz"), d.join("paper.npz"));
+    assert!(run(&["dataset", "--robot", "panda", "--n", "12", "--seed", "5", "--out", &s(&data)])
+        .status
+        .success());
+    let v = json(&run(&["--json", "eval", "--model", PANDA_POSE, "--data", &s(&data), "--n-solutions", "2"]));
+    assert_eq!(v["targets"], 12, "{v}");
+    // Every pose of the file is solved exactly: the solver saw the file's orientations.
+    assert_eq!(v["generator"]["success"], 1.0, "{v}");
+    assert!(v["raw"]["median_deg"].as_f64().unwrap() > 0.0);
+    // A dataset of another robot is a clear error.
+    assert!(run(&["dataset", "--robot", "paper-arm", "--n", "12", "--out", &s(&paper)]).status.success());
+    let out = run(&["eval", "--model", PANDA_POSE, "--data", &s(&paper)]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
 const TWO_LINK_URDF: &str = r#"<robot name="two">
   <link name="base"><collision><geometry><cylinder radius="0.03" length="0.05"/></geometry></collision></link>
   <link name="upper"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.02" length="0.2"/></geometry></collision></link>

@@ -211,13 +211,16 @@ pub(crate) fn eval(out: Output, a: &EvalArgs) -> Result<()> {
         explore: a.explore,
         ..Default::default()
     };
-    if m.target() == gan::Target::Pose && a.data.is_none() {
-        let ev = crate::evaluate::evaluate_held_out(
-            &m,
-            a.n.unwrap_or(cfg.eval.n),
-            a.seed.unwrap_or(cfg.eval.seed),
-            &sc,
-        )?;
+    if m.target() == gan::Target::Pose {
+        let ev = match &a.data {
+            Some(p) => crate::evaluate::evaluate_dataset(&m, &Dataset::load(p, Some(&m.robot))?, &sc)?,
+            None => crate::evaluate::evaluate_held_out(
+                &m,
+                a.n.unwrap_or(cfg.eval.n),
+                a.seed.unwrap_or(cfg.eval.seed),
+                &sc,
+            )?,
+        };
         print_json(&ev);
         return Ok(());
     }

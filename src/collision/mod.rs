@@ -14,4 +14,4 @@ mod query;
 
 pub use distance::segment_distance;
 pub use model::{Body, CollisionModel, FramePoint, Obstacle, ObstacleShape};
-pub use query::{ClosestPair, Contact};
+pub use query::{AxisPoint, ClosestPair, Contact, Witness};

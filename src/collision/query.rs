@@ -1,14 +1,14 @@
 //! Clearance and collision queries. The hot path works on flat pair lists built by
 //! [`CollisionModel::rebuild`](super::CollisionModel) and stack-allocated frames.
 
-use super::distance::{seg_pair_clearance, to_p, world};
+use super::distance::{seg_pair_clearance, segment_distance, to_p, world, FramePoint};
 use super::model::ObstacleShape;
 use super::CollisionModel;
 use crate::kinematics::Frame;
 use nalgebra::Vector3;
 use parry3d_f64::math::{Matrix as PMat3, Pose, Rot3, Vector as PVec};
 use parry3d_f64::query;
-use parry3d_f64::shape::{Ball, Capsule, Cuboid, Segment};
+use parry3d_f64::shape::{Ball, Capsule, Cuboid};
 
 /// Which checked pair is the closest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -30,7 +30,19 @@ pub struct Contact {
     pub pair: ClosestPair,
 }
 
-fn obstacle_clearance(model: &CollisionModel, k: usize, a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> f64 {
+/// A point on a capsule's axis and the unit direction in which moving it shrinks a distance.
+type AxisWitness = (Vector3<f64>, Vector3<f64>);
+
+/// Signed distance of capsule `a`–`b` (radius `r`) to obstacle `k`, and where it is
+/// measured: the closest point on the capsule's axis and the unit direction in which moving
+/// that point shrinks the distance fastest (None where parry gives no witness).
+fn obstacle_contact(
+    model: &CollisionModel,
+    k: usize,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    r: f64,
+) -> (f64, Option<AxisWitness>) {
     let o = &model.obstacles[k];
     let m = o.rotation;
     let rot = Rot3::from_mat3(&PMat3::from_cols(
@@ -40,52 +52,123 @@ fn obstacle_clearance(model: &CollisionModel, k: usize, a: &Vector3<f64>, b: &Ve
     ));
     let pose = Pose::from_parts(PVec::new(o.translation[0], o.translation[1], o.translation[2]), rot);
     let cap = Capsule::new(to_p(a), to_p(b), r);
+    let from_p = |v: PVec| Vector3::new(v.x, v.y, v.z);
     // A large prediction distance makes parry always report the signed distance.
-    let c = match &o.shape {
+    let (c, back) = match &o.shape {
         ObstacleShape::Sphere { radius } => {
-            query::contact(&Pose::IDENTITY, &cap, &pose, &Ball::new(*radius), 1e9)
+            (query::contact(&Pose::IDENTITY, &cap, &pose, &Ball::new(*radius), 1e9), None)
         }
         ObstacleShape::Box { half_extents } => {
             let cuboid = Cuboid::new(PVec::new(half_extents[0], half_extents[1], half_extents[2]));
             if m == [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] {
-                query::contact(&Pose::IDENTITY, &cap, &pose, &cuboid, 1e9)
+                (query::contact(&Pose::IDENTITY, &cap, &pose, &cuboid, 1e9), None)
             } else {
                 // A rotated box is queried in its own frame (the capsule moved there): with the
                 // rotation in parry's pose, GJK/EPA failed for elongated boxes (half extents
                 // 3e4 x 0.15 x 0.14 m, found by tests/fuzz.rs) and reported touching (0) for a
                 // capsule 2 cm away.
-                let rt = nalgebra::Matrix3::from_row_slice(&m).transpose();
+                let rm = nalgebra::Matrix3::from_row_slice(&m);
                 let t = Vector3::from(o.translation);
+                let rt = rm.transpose();
                 let local = Capsule::new(to_p(&(rt * (a - t))), to_p(&(rt * (b - t))), r);
-                query::contact(&Pose::IDENTITY, &local, &Pose::IDENTITY, &cuboid, 1e9)
+                (query::contact(&Pose::IDENTITY, &local, &Pose::IDENTITY, &cuboid, 1e9), Some((rm, t)))
             }
         }
         ObstacleShape::Capsule { a: oa, b: ob, radius } => {
-            let oa = pose * PVec::new(oa[0], oa[1], oa[2]);
-            let ob = pose * PVec::new(ob[0], ob[1], ob[2]);
-            let d = query::details::distance_segment_segment(
-                &Pose::IDENTITY,
-                &Segment::new(to_p(a), to_p(b)),
-                &Segment::new(oa, ob),
-            );
-            return d - r - radius;
+            let oa = from_p(pose * PVec::new(oa[0], oa[1], oa[2]));
+            let ob = from_p(pose * PVec::new(ob[0], ob[1], ob[2]));
+            let d = segment_distance(a, b, &oa, &ob) - r - radius;
+            let (s, t) = closest_params(a, b, &oa, &ob);
+            let (pa, pb) = (a.lerp(b, s), oa.lerp(&ob, t));
+            let gap = pa - pb;
+            let n = gap.norm();
+            return (d, (n > 1e-12).then(|| (pa, gap / n)));
         }
     };
     match c {
-        Ok(Some(c)) => c.dist,
+        Ok(Some(c)) => {
+            let (mut p, mut n) = (from_p(c.point1), from_p(c.normal1));
+            if let Some((rm, t)) = back {
+                (p, n) = (rm * p + t, rm * n);
+            }
+            // point1 is on the capsule's surface; its axis point is r behind it.
+            (c.dist, Some((p - n * r, -n)))
+        }
         // parry supports every pair used here; treat the impossible case as touching.
-        _ => 0.0,
+        _ => (0.0, None),
     }
+}
+
+/// Parameters (s, t) in [0, 1] of the closest points `a0 + s(a1 − a0)`, `b0 + t(b1 − b0)`
+/// of two segments (degenerate segments and parallel ones included).
+pub(crate) fn closest_params(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+) -> (f64, f64) {
+    const EPS: f64 = 1e-18;
+    let (d1, d2, r) = (a1 - a0, b1 - b0, a0 - b0);
+    let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
+    if a <= EPS && e <= EPS {
+        return (0.0, 0.0);
+    }
+    if a <= EPS {
+        return (0.0, (f / e).clamp(0.0, 1.0));
+    }
+    let c = d1.dot(&r);
+    if e <= EPS {
+        return ((-c / a).clamp(0.0, 1.0), 0.0);
+    }
+    let b = d1.dot(&d2);
+    let denom = a * e - b * b;
+    let s = if denom > EPS * a * e { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+    let t = (b * s + f) / e;
+    if t < 0.0 {
+        ((-c / a).clamp(0.0, 1.0), 0.0)
+    } else if t > 1.0 {
+        (((b - c) / a).clamp(0.0, 1.0), 1.0)
+    } else {
+        (s, t)
+    }
+}
+
+/// The checked pair a clearance is measured on, by segment index.
+#[derive(Clone, Copy)]
+enum Site {
+    Segments(usize, usize),
+    Ground(usize),
+    /// (segment, obstacle)
+    Obstacle(usize, usize),
+}
+
+/// A point on a capsule's axis: `a + t(b − a)` with the segment's ends fixed in joint frames.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisPoint {
+    pub a: FramePoint,
+    pub b: FramePoint,
+    pub t: f64,
+}
+
+/// The closest pair's clearance and its first-order motion: moving the witness points by
+/// `dp0`, `dp1` changes the clearance by `normal · (dp0 − dp1)` (`points[1]` is None for
+/// the ground and obstacles, which do not move). `normal` is zero where it is undefined
+/// (axes that cross).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Witness {
+    pub clearance: f64,
+    pub normal: Vector3<f64>,
+    pub points: [Option<AxisPoint>; 2],
 }
 
 impl CollisionModel {
     /// Walks every checked pair at `frames`; `visit` gets (clearance, pair) and returns
     /// `true` to stop early.
-    fn walk(&self, frames: &[Frame], mut visit: impl FnMut(f64, ClosestPair) -> bool) {
+    fn walk(&self, frames: &[Frame], mut visit: impl FnMut(f64, Site) -> bool) {
         let d = &self.derived;
         for &(a, b) in &d.seg_pairs {
             let c = seg_pair_clearance(&d.segs[a], &d.segs[b], frames);
-            if visit(c, ClosestPair::Bodies(d.segs[a].0, d.segs[b].0)) {
+            if visit(c, Site::Segments(a, b)) {
                 return;
             }
         }
@@ -94,15 +177,15 @@ impl CollisionModel {
                 let seg = &d.segs[s];
                 let za = world(frames, &seg.1)[2];
                 let zb = world(frames, &seg.2)[2];
-                if visit(za.min(zb) - seg.3 - z0, ClosestPair::Ground(seg.0)) {
+                if visit(za.min(zb) - seg.3 - z0, Site::Ground(s)) {
                     return;
                 }
             }
         }
         for k in 0..self.obstacles.len() {
-            for seg in &d.segs {
-                let c = obstacle_clearance(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3);
-                if visit(c, ClosestPair::Obstacle(seg.0, k)) {
+            for (s, seg) in d.segs.iter().enumerate() {
+                let c = obstacle_contact(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3).0;
+                if visit(c, Site::Obstacle(s, k)) {
                     return;
                 }
             }
@@ -111,14 +194,63 @@ impl CollisionModel {
 
     /// Smallest signed clearance at the given frames and which pair it is on.
     pub fn contact_at(&self, frames: &[Frame]) -> Contact {
-        let mut best = Contact { clearance: f64::INFINITY, pair: ClosestPair::None };
-        self.walk(frames, |c, p| {
-            if c < best.clearance {
-                best = Contact { clearance: c, pair: p };
+        let (clearance, site) = self.closest_site(frames);
+        let segs = &self.derived.segs;
+        let pair = match site {
+            None => ClosestPair::None,
+            Some(Site::Segments(a, b)) => ClosestPair::Bodies(segs[a].0, segs[b].0),
+            Some(Site::Ground(s)) => ClosestPair::Ground(segs[s].0),
+            Some(Site::Obstacle(s, k)) => ClosestPair::Obstacle(segs[s].0, k),
+        };
+        Contact { clearance, pair }
+    }
+
+    fn closest_site(&self, frames: &[Frame]) -> (f64, Option<Site>) {
+        let mut best = (f64::INFINITY, None);
+        self.walk(frames, |c, site| {
+            if c < best.0 {
+                best = (c, Some(site));
             }
             false
         });
         best
+    }
+
+    /// The closest pair at `frames` with the witness points and normal its clearance
+    /// changes along (see [`Witness`]): what a clearance gradient needs.
+    pub fn witness_at(&self, frames: &[Frame]) -> Witness {
+        let (clearance, site) = self.closest_site(frames);
+        let segs = &self.derived.segs;
+        let ends = |s: usize| (world(frames, &segs[s].1), world(frames, &segs[s].2));
+        let point = |s: usize, t: f64| Some(AxisPoint { a: segs[s].1, b: segs[s].2, t });
+        let (normal, points) = match site {
+            None => (Vector3::zeros(), [None, None]),
+            Some(Site::Segments(i, j)) => {
+                let ((a0, a1), (b0, b1)) = (ends(i), ends(j));
+                let (s, t) = closest_params(&a0, &a1, &b0, &b1);
+                let gap = a0.lerp(&a1, s) - b0.lerp(&b1, t);
+                let n = gap.norm();
+                let normal = if n > 1e-12 { gap / n } else { Vector3::zeros() };
+                (normal, [point(i, s), point(j, t)])
+            }
+            Some(Site::Ground(s)) => {
+                let (a, b) = ends(s);
+                (Vector3::z(), [point(s, if a[2] <= b[2] { 0.0 } else { 1.0 }), None])
+            }
+            Some(Site::Obstacle(s, k)) => {
+                let (a, b) = ends(s);
+                match obstacle_contact(self, k, &a, &b, segs[s].3).1 {
+                    Some((p, n)) => {
+                        let ab = b - a;
+                        let l2 = ab.norm_squared();
+                        let t = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                        (n, [point(s, t), None])
+                    }
+                    None => (Vector3::zeros(), [None, None]),
+                }
+            }
+        };
+        Witness { clearance, normal, points }
     }
 
     /// Whether any checked pair penetrates (clearance < 0), stopping at the first.

@@ -99,6 +99,15 @@ pub struct TrainConfig {
     pub collision_weight: f64,
     /// Clearance (m) below which the collision term pushes a generated configuration away.
     pub collision_margin: f64,
+    /// The last `finetune_epochs` of `epochs` are a fine-tuning phase on accuracy: no
+    /// adversarial term (the discriminator rests), the winner-takes-all pull at
+    /// `finetune_wta_weight`, Adam restarted at `finetune_lr` (decaying by `lr_decay` from
+    /// there). The FK and collision terms stay. 0 = off (older models: 0).
+    pub finetune_epochs: usize,
+    /// Generator learning rate at the start of the fine-tuning phase.
+    pub finetune_lr: f64,
+    /// Winner-takes-all weight in the fine-tuning phase (a little keeps the codes spread).
+    pub finetune_wta_weight: f64,
 }
 
 impl Default for TrainConfig {
@@ -131,6 +140,9 @@ impl Default for TrainConfig {
             lr_decay: 1.0,
             collision_weight: 0.0,
             collision_margin: 0.01,
+            finetune_epochs: 0,
+            finetune_lr: 1e-3,
+            finetune_wta_weight: 0.0,
         }
     }
 }
@@ -149,6 +161,20 @@ impl TrainConfig {
             refine_fraction: 1.0,
             ..TrainConfig::default()
         }
+    }
+
+    /// Whether epoch `e` (0-based) is in the fine-tuning phase.
+    pub fn in_finetune(&self, e: usize) -> bool {
+        self.finetune_epochs > 0 && e + self.finetune_epochs >= self.epochs
+    }
+
+    /// The loss weights epoch `e` trains with: the config's own, or in the fine-tuning
+    /// phase no adversarial term and the fine-tuning winner-takes-all weight.
+    pub fn for_epoch(&self, e: usize) -> TrainConfig {
+        if !self.in_finetune(e) {
+            return self.clone();
+        }
+        TrainConfig { adv_weight: 0.0, wta_weight: self.finetune_wta_weight, ..self.clone() }
     }
 
     /// Generator rows per real sample in a training step (one per code).
@@ -246,6 +272,23 @@ impl TrainConfig {
         nonneg("rot_weight", self.rot_weight)?;
         nonneg("collision_weight", self.collision_weight)?;
         nonneg("collision_margin", self.collision_margin)?;
+        pos("finetune_lr", self.finetune_lr)?;
+        nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
+        if self.finetune_epochs >= self.epochs {
+            return bad(
+                "finetune_epochs",
+                format!("must be < epochs ({}), got {}", self.epochs, self.finetune_epochs),
+            );
+        }
+        if self.finetune_epochs > 0 && self.fk_weight == 0.0 {
+            return bad(
+                "finetune_epochs",
+                "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
+            );
+        }
+        if self.finetune_wta_weight > 0.0 && self.codes == 0 {
+            return bad("finetune_wta_weight", "winner-takes-all needs codes > 0".into());
+        }
         if !(self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
             return bad("lr_decay", format!("must be in (0, 1], got {}", self.lr_decay));
         }

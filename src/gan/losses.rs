@@ -86,14 +86,33 @@ pub(super) fn fk_consistency(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut 
 
 /// The pose form of [`fk_consistency`]: the mean over the generator rows of [`fk_pose_row`].
 fn fk_pose(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
-    let (mg, d) = (b.mg(), b.d);
-    let weight = b.cfg.fk_weight / mg as f64;
-    for r in 0..mg {
-        let g = &mut gq[r * d..(r + 1) * d];
-        let c = b.cond(r / b.g);
-        *loss += weight
-            * fk_pose_row(b.robot, &fake.q[r * d..(r + 1) * d], c, b.scale, b.cfg.rot_weight, weight, g);
-    }
+    let weight = b.cfg.fk_weight / b.mg() as f64;
+    *loss += weight
+        * per_row(b, gq, |r, g| {
+            fk_pose_row(
+                b.robot,
+                &fake.q[r * b.d..(r + 1) * b.d],
+                b.cond(r / b.g),
+                b.scale,
+                b.cfg.rot_weight,
+                weight,
+                g,
+            )
+        });
+}
+
+/// Runs `row(r, gradient of row r)` over the generator rows of the batch in parallel and
+/// returns the sum of the values in row order, so the result does not depend on the threads.
+fn per_row(b: &Batch, gq: &mut [f64], row: impl Fn(usize, &mut [f64]) -> f64 + Sync) -> f64 {
+    use rayon::prelude::*;
+    let mut vals = vec![0.0; b.mg()];
+    gq[..b.mg() * b.d]
+        .par_chunks_mut(b.d)
+        .zip(vals.par_iter_mut())
+        .enumerate()
+        .with_min_len(32)
+        .for_each(|(r, (g, v))| *v = row(r, g));
+    vals.iter().sum()
 }
 
 /// `|Δp|²·scale² + rot_weight·|ω|²` of one generated `q` against the pose conditioning
@@ -131,18 +150,15 @@ pub(super) fn collision(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) 
     if weight <= 0.0 {
         return;
     }
-    let (mg, d) = (b.mg(), b.d);
-    let w = weight / mg as f64;
-    for r in 0..mg {
-        let g = &mut gq[r * d..(r + 1) * d];
-        *loss +=
-            w * collision_row(b.robot, &fake.q[r * d..(r + 1) * d], b.cfg.collision_margin, b.scale, w, g);
-    }
+    let w = weight / b.mg() as f64;
+    let (margin, d) = (b.cfg.collision_margin, b.d);
+    *loss +=
+        w * per_row(b, gq, |r, g| collision_row(b.robot, &fake.q[r * d..(r + 1) * d], margin, b.scale, w, g));
 }
 
 /// `(max(0, margin − clearance(q)) · scale)²` (signed clearance of the capsule model: self,
-/// ground, obstacles); adds `weight ×` its gradient — by central differences of the
-/// clearance, so only rows inside the margin pay for them — to `g`.
+/// ground, obstacles); adds `weight ×` its gradient — from the closest pair's witness
+/// points ([`Robot::clearance_gradient`](crate::robot::Robot::clearance_gradient)) — to `g`.
 pub(super) fn collision_row(
     robot: &crate::robot::Robot,
     q: &[f64],
@@ -151,22 +167,16 @@ pub(super) fn collision_row(
     weight: f64,
     g: &mut [f64],
 ) -> f64 {
-    const H: f64 = 1e-5;
-    let gap = margin - robot.clearance(q);
+    let d = q.len();
+    let mut grad = [0.0; MAX_DOF];
+    let gap = margin - robot.clearance_gradient(q, &mut grad[..d]);
     if gap.is_nan() || gap <= 0.0 {
         return 0.0;
     }
-    let (d, s2) = (q.len(), scale * scale);
-    let mut x = [0.0; MAX_DOF];
-    x[..d].copy_from_slice(q);
-    for (j, gj) in g.iter_mut().enumerate() {
-        x[j] = q[j] + H;
-        let up = robot.clearance(&x[..d]);
-        x[j] = q[j] - H;
-        let down = robot.clearance(&x[..d]);
-        x[j] = q[j];
+    let s2 = scale * scale;
+    for (gj, dc) in g.iter_mut().zip(&grad[..d]) {
         // d(gap²)/dq = −2·gap·d(clearance)/dq
-        *gj -= 2.0 * weight * s2 * gap * (up - down) / (2.0 * H);
+        *gj -= 2.0 * weight * s2 * gap * dc;
     }
     gap * gap * s2
 }

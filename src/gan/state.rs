@@ -25,9 +25,20 @@ impl TrainState {
         }
     }
 
-    /// Sets both learning rates for epoch `e`: the config's rates times `lr_decay^e`.
+    /// Sets both learning rates for epoch `e`: the config's rates times `lr_decay^e`; in the
+    /// fine-tuning phase `finetune_lr` times `lr_decay^(e − its first epoch)`, the generator's
+    /// Adam moments restarted on its first epoch (the discriminator does not train then).
     pub fn schedule(&mut self, cfg: &TrainConfig, e: usize) {
-        let f = cfg.lr_decay.powi(e.min(i32::MAX as usize) as i32);
+        let decay = |k: usize| cfg.lr_decay.powi(k.min(i32::MAX as usize) as i32);
+        if cfg.in_finetune(e) {
+            let first = cfg.epochs - cfg.finetune_epochs;
+            if e == first {
+                self.opt_g = Adam::with_params(cfg.finetune_lr, cfg.beta1, 0.999, 1e-8);
+            }
+            self.opt_g.lr = cfg.finetune_lr * decay(e - first);
+            return;
+        }
+        let f = decay(e);
         self.opt_g.lr = cfg.lr * f;
         self.opt_d.lr = cfg.lr_d.unwrap_or(cfg.lr) * f;
     }

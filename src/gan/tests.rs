@@ -36,6 +36,10 @@ fn same_seed_same_weights_on_one_and_two_threads() {
     let (a, b) = (run(1), run(2));
     assert_eq!(a.generator.params(), b.generator.params());
     assert_eq!(a.discriminator.params(), b.discriminator.params());
+    // Called outside any pool (this test's thread), the large products split over the
+    // global pool's threads by rows: still the same weights.
+    let direct = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    assert_eq!(a.generator.params(), direct.generator.params());
     let c = train(&robot, &small, &TrainConfig { seed: 1, ..cfg }, &mut |_| true).unwrap();
     assert_ne!(a.generator.params(), c.generator.params());
 }
@@ -57,6 +61,43 @@ fn resumed_training_equals_uninterrupted() {
     train_from(&mut back, &mut st, &small, 4, &mut |_| true).unwrap();
     assert_eq!(back.generator.params(), full.generator.params());
     assert_eq!(back.history.val_error, full.history.val_error);
+}
+
+#[test]
+fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = TrainConfig { finetune_epochs: 2, finetune_wta_weight: 0.5, ..quick_cfg(4, Mode::Gan) };
+    assert!(!cfg.in_finetune(1) && cfg.in_finetune(2) && cfg.in_finetune(3));
+    assert_eq!((cfg.for_epoch(2).adv_weight, cfg.for_epoch(2).wta_weight), (0.0, 0.5));
+    assert_eq!(cfg.for_epoch(1), cfg);
+    let full = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    let mut model = IkModel::new(&robot, &cfg).unwrap();
+    let mut state = TrainState::new(&cfg);
+    train_from(&mut model, &mut state, &small, 2, &mut |_| true).unwrap();
+    let d_before = model.discriminator.params().to_vec();
+    let p = tmp("ckpt-finetune.safetensors");
+    save(&model, Some(&state), &p).unwrap();
+    let (mut back, st) = load(&p).unwrap();
+    let mut st = st.unwrap();
+    train_from(&mut back, &mut st, &small, 4, &mut |_| true).unwrap();
+    assert_eq!(back.generator.params(), full.generator.params());
+    assert_eq!(back.discriminator.params(), &d_before[..], "the discriminator does not train in the phase");
+    assert_ne!(back.generator.params(), model.generator.params());
+    let h = &full.history.d_loss;
+    assert!(h[..2].iter().all(|v| v.is_finite()) && h[2..].iter().all(|v| v.is_nan()), "{h:?}");
+    assert!((st.opt_g.lr - cfg.finetune_lr * cfg.lr_decay).abs() < 1e-15);
+    for (bad, key) in [
+        (TrainConfig { finetune_epochs: 4, ..cfg.clone() }, "finetune_epochs"),
+        (TrainConfig { finetune_lr: 0.0, ..cfg.clone() }, "finetune_lr"),
+        (TrainConfig { finetune_wta_weight: f64::NAN, ..cfg.clone() }, "finetune_wta_weight"),
+        (TrainConfig { fk_weight: 0.0, ..cfg.clone() }, "finetune_epochs"),
+    ] {
+        match bad.validate() {
+            Err(Error::Config { key: k, .. }) => assert_eq!(k, key),
+            other => panic!("{key}: {other:?}"),
+        }
+    }
 }
 
 #[test]

@@ -160,8 +160,9 @@ pub fn train_from(
         let e = state.epoch;
         state.schedule(&cfg, e);
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
+        let ecfg = cfg.for_epoch(e);
         let (sum_d, sum_g, sum_ref, n_ref) =
-            epoch_or_rollback(model, state, &Batch { epoch: e, ..tmpl }, &mut w, &perm, bs)?;
+            epoch_or_rollback(model, state, &Batch { epoch: e, cfg: &ecfg, ..tmpl }, &mut w, &perm, bs)?;
         state.epoch += 1;
         let errs = raw_errors(model, &val_x, cfg.seed)?;
         let val_mean = errs.iter().sum::<f64>() / errs.len() as f64;
@@ -335,8 +336,13 @@ fn batch_step(
     fill_real(b, w);
     let fake = generate(model, b, w);
     let refined = refine_subset(b, &fake.q)?;
-    let d_loss = discriminator_steps(model, state, b, w, &fake, refined.as_deref());
-    if !d_loss.is_finite() {
+    // The discriminator rests in the fine-tuning phase (its loss is recorded as NaN).
+    let d_loss = if b.cfg.in_finetune(b.epoch) {
+        f64::NAN
+    } else {
+        discriminator_steps(model, state, b, w, &fake, refined.as_deref())
+    };
+    if !d_loss.is_finite() && !b.cfg.in_finetune(b.epoch) {
         return Err(diverged(b, "the discriminator loss", d_loss));
     }
     let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref())?;

@@ -465,6 +465,13 @@ impl Chain {
         p
     }
 
+    /// World axis (unit) and a point on it of joint `j` at `frames` (from [`Chain::frames`]),
+    /// and whether the joint is prismatic: joint `j` moves frames `j + 1 ..`.
+    pub fn joint_axis(&self, j: usize, frames: &[Frame]) -> (Vector3<f64>, Vector3<f64>, bool) {
+        let (z, o) = self.links[j].world_axis(&frames[j], &frames[j + 1]);
+        (z, o, self.joint_types[j] == JointType::Prismatic)
+    }
+
     /// Joint origins (points the link capsules run between): base origin, then each frame.
     pub fn joint_origins(&self, q: &[f64], out: &mut [Vector3<f64>]) {
         let n = self.dof();

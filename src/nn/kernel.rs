@@ -11,6 +11,12 @@
 
 use super::scalar::Scalar;
 
+/// Smallest product (multiply-adds) that [`MatMul::run_with`] splits over threads: ~0.3 ms
+/// on one core, far above rayon's wake-up cost.
+const SPLIT_MIN_MACS: usize = 1 << 20;
+/// Fewest rows of C in one thread's part of a split product.
+const SPLIT_MIN_ROWS: usize = 16;
+
 /// Initial value of C before the products are added.
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Start<'a, T> {
@@ -94,12 +100,40 @@ impl<T: Scalar> MatMul<'_, T> {
         }
     }
 
-    /// Runs the product into `c` (row-major, leading dimension `ldc`).
+    /// Runs the product into `c` (row-major, leading dimension `ldc`). A large product
+    /// called outside rayon's pool (a training step) is split by rows of C over the pool:
+    /// each element's sum does not depend on the row blocking, so the result is the same
+    /// bit for bit on any number of threads. Inside the pool (batch prediction, which is
+    /// parallel over its rows already) it runs on the calling thread.
     pub(crate) fn run_with(&self, path: Path, c: &mut [T], ldc: usize) {
         self.check(c, ldc);
         if self.m == 0 || self.n == 0 {
             return;
         }
+        let threads = rayon::current_num_threads();
+        if path == Path::Auto
+            && threads > 1
+            && self.k > 0
+            && self.m >= 2 * SPLIT_MIN_ROWS
+            && self.m * self.k * self.n >= SPLIT_MIN_MACS
+            && rayon::current_thread_index().is_none()
+        {
+            use rayon::prelude::*;
+            let rows = self.m.div_ceil(threads).max(SPLIT_MIN_ROWS);
+            let m = self.m;
+            c.par_chunks_mut(rows * ldc).enumerate().for_each(|(i, ci)| {
+                let i0 = i * rows;
+                if i0 < m {
+                    let part = MatMul { m: rows.min(m - i0), a: &self.a[i0 * self.rsa..], ..*self };
+                    part.run_on_thread(path, ci, ldc);
+                }
+            });
+            return;
+        }
+        self.run_on_thread(path, c, ldc);
+    }
+
+    fn run_on_thread(&self, path: Path, c: &mut [T], ldc: usize) {
         if path == Path::Gemm {
             return self.run_gemm(c, ldc);
         }

@@ -117,7 +117,9 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined, refine_fraction, refine
 /// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip, target
 /// ("position" | "pose"), rot_weight (pose: orientation part of the FK term), lr_decay,
-/// collision_weight / collision_margin (self-collision term of generated rows) — and
+/// collision_weight / collision_margin (self-collision term of generated rows),
+/// finetune_epochs / finetune_lr / finetune_wta_weight (the last epochs train on accuracy:
+/// no adversarial term, Adam restarted) — and
 /// `pso` (PsoConfig or dict), short for `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]

@@ -337,3 +337,83 @@ fn huge_but_accepted_obstacles_match_the_closed_form() {
         assert!((c.clearance - want).abs() < 1e-9, "sphere {h}: {c:?} vs {want}");
     }
 }
+
+/// Central differences of the clearance, for checking [`Robot::clearance_gradient`].
+fn clearance_fd(robot: &Robot, q: &[f64]) -> Vec<f64> {
+    const H: f64 = 1e-5;
+    let mut x = q.to_vec();
+    (0..q.len())
+        .map(|j| {
+            x[j] = q[j] + H;
+            let up = robot.clearance(&x);
+            x[j] = q[j] - H;
+            let down = robot.clearance(&x);
+            x[j] = q[j];
+            (up - down) / (2.0 * H)
+        })
+        .collect()
+}
+
+#[test]
+fn clearance_gradient_matches_central_differences_for_every_pair_kind() {
+    let mut panda = preset("panda").unwrap();
+    let id = Matrix3::identity();
+    let tilt = nalgebra::Rotation3::from_euler_angles(0.3, -0.5, 0.8).into_inner();
+    for o in [
+        Obstacle::new("ball", ObstacleShape::Sphere { radius: 0.08 }, id, V::new(0.45, 0.1, 0.5)),
+        Obstacle::new(
+            "box",
+            ObstacleShape::Box { half_extents: [0.1, 0.15, 0.05] },
+            id,
+            V::new(-0.3, 0.4, 0.3),
+        ),
+        Obstacle::new(
+            "tilted",
+            ObstacleShape::Box { half_extents: [0.2, 0.05, 0.1] },
+            tilt,
+            V::new(0.2, -0.5, 0.4),
+        ),
+        Obstacle::new(
+            "rod",
+            ObstacleShape::Capsule { a: [0.0, 0.0, -0.3], b: [0.0, 0.0, 0.3], radius: 0.03 },
+            tilt,
+            V::new(-0.4, -0.3, 0.6),
+        ),
+    ] {
+        panda.collision_mut().add_obstacle(o.unwrap());
+    }
+    for (name, robot, want) in
+        [("ur5", preset("ur5").unwrap(), [10, 10, 0]), ("panda+obstacles", panda, [10, 10, 10])]
+    {
+        let d = robot.dof();
+        let (mut agree, mut total) = (0, 0);
+        let mut kinds = [0usize; 3];
+        let mut grad = vec![0.0; d];
+        for i in 0..400u64 {
+            let mut r = stream(77, i, 0);
+            let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+            let c = robot.clearance_gradient(&q, &mut grad);
+            assert_eq!(c.to_bits(), robot.clearance(&q).to_bits(), "{name}: same clearance as the query");
+            let fd = clearance_fd(&robot, &q);
+            total += 1;
+            let k = match robot.contact(&q).pair {
+                ClosestPair::Bodies(..) => 0,
+                ClosestPair::Ground(_) => 1,
+                _ => 2,
+            };
+            // Segment pairs and the ground are closed forms; obstacle distances come from
+            // parry's iterative GJK/EPA, whose ~1e-8 m convergence shows in the differences.
+            let tol = if k == 2 { 2e-3 } else { 1e-6 };
+            if grad.iter().zip(&fd).all(|(g, f)| (g - f).abs() <= tol * (1.0 + f.abs())) {
+                agree += 1;
+                kinds[k] += 1;
+            }
+        }
+        // Where the closest pair switches within the difference step the two disagree.
+        assert!(agree * 100 >= total * 97, "{name}: {agree} of {total} agree");
+        assert!(
+            kinds.iter().zip(want).all(|(&k, w)| k >= w),
+            "{name}: agreeing cases by pair kind (self, ground, obstacle) {kinds:?}"
+        );
+    }
+}

@@ -118,6 +118,40 @@ impl Robot {
         self.with_frames(q, |f| (f[f.len() - 1].mul(self.tool()), self.collision.contact_at(f).clearance))
     }
 
+    /// Signed clearance of `q` and its gradient over the joints into `grad` (`dof` values):
+    /// the closest pair's witness points moved by each joint (the envelope theorem: the
+    /// closest points stay put to first order). Where the closest pair switches, or two
+    /// capsule axes cross, this is one of the one-sided gradients (zero for crossing axes);
+    /// `+inf` with a zero gradient when nothing is checked.
+    pub fn clearance_gradient(&self, q: &[f64], grad: &mut [f64]) -> f64 {
+        debug_assert_eq!(grad.len(), self.dof());
+        self.with_frames(q, |f| {
+            let w = self.collision.witness_at(f);
+            grad.fill(0.0);
+            let chain = self.chain();
+            for (side, sign) in w.points.iter().zip([1.0, -1.0]) {
+                let Some(p) = side else { continue };
+                let ends = [(p.a, 1.0 - p.t), (p.b, p.t)];
+                for (j, g) in grad.iter_mut().enumerate() {
+                    let (z, o, prismatic) = chain.joint_axis(j, f);
+                    for (fp, wt) in ends {
+                        // Joint j moves the points fixed in frames j + 1 and later.
+                        if wt == 0.0 || fp.frame <= j {
+                            continue;
+                        }
+                        let v = if prismatic {
+                            z
+                        } else {
+                            z.cross(&(f[fp.frame].apply(&Vector3::from(fp.offset)) - o))
+                        };
+                        *g += sign * wt * w.normal.dot(&v);
+                    }
+                }
+            }
+            w.clearance
+        })
+    }
+
     /// Smallest clearance and the pair it is on.
     pub fn contact(&self, q: &[f64]) -> Contact {
         self.with_frames(q, |f| self.collision.contact_at(f))
