@@ -26,17 +26,6 @@ crate::error::named_enum! {
     }
 }
 
-impl Target {
-    /// Length of the conditioning vector: position (3), plus the rotation's first two
-    /// columns (6) for poses.
-    pub fn cond_dim(self) -> usize {
-        match self {
-            Target::Position => 3,
-            Target::Pose => 9,
-        }
-    }
-}
-
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -108,6 +97,10 @@ pub struct TrainConfig {
     pub finetune_lr: f64,
     /// Winner-takes-all weight in the fine-tuning phase (a little keeps the codes spread).
     pub finetune_wta_weight: f64,
+    /// Pose targets: columns of the rotation matrix in the conditioning vector, 2 (the
+    /// continuous 6-D encoding; older models) or 3 (the third column too: the cross product
+    /// of the first two, which a ReLU network would otherwise have to approximate).
+    pub rot_columns: usize,
 }
 
 impl Default for TrainConfig {
@@ -143,6 +136,7 @@ impl Default for TrainConfig {
             finetune_epochs: 0,
             finetune_lr: 1e-3,
             finetune_wta_weight: 0.0,
+            rot_columns: 2,
         }
     }
 }
@@ -160,6 +154,15 @@ impl TrainConfig {
             pull_weight: 10.0,
             refine_fraction: 1.0,
             ..TrainConfig::default()
+        }
+    }
+
+    /// Length of the generator's conditioning vector: position (3), plus for pose targets
+    /// `rot_columns` columns of the rotation (3 each).
+    pub fn cond_dim(&self) -> usize {
+        match self.target {
+            Target::Position => 3,
+            Target::Pose => 3 + 3 * self.rot_columns,
         }
     }
 
@@ -272,6 +275,9 @@ impl TrainConfig {
         nonneg("rot_weight", self.rot_weight)?;
         nonneg("collision_weight", self.collision_weight)?;
         nonneg("collision_margin", self.collision_margin)?;
+        if !(2..=3).contains(&self.rot_columns) {
+            return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));
+        }
         pos("finetune_lr", self.finetune_lr)?;
         nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
         if self.finetune_epochs >= self.epochs {

@@ -71,10 +71,24 @@ pub(crate) fn write_cond(row: &mut [Float], x: &[f64], scale: f64) {
     }
 }
 
-/// The conditioning vector of a pose model: position, then the first two columns of R.
-pub fn pose_cond(f: &Frame) -> [f64; 9] {
-    let r = &f.rot;
-    [f.pos[0], f.pos[1], f.pos[2], r[(0, 0)], r[(1, 0)], r[(2, 0)], r[(0, 1)], r[(1, 1)], r[(2, 1)]]
+/// The conditioning vector of a pose model: position, then the columns of R (a model with
+/// `rot_columns = 2` reads the first 9 entries, with 3 all 12).
+pub fn pose_cond(f: &Frame) -> [f64; 12] {
+    let (p, r) = (&f.pos, &f.rot);
+    [
+        p[0],
+        p[1],
+        p[2],
+        r[(0, 0)],
+        r[(1, 0)],
+        r[(2, 0)],
+        r[(0, 1)],
+        r[(1, 1)],
+        r[(2, 1)],
+        r[(0, 2)],
+        r[(1, 2)],
+        r[(2, 2)],
+    ]
 }
 
 /// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
@@ -113,7 +127,7 @@ impl IkModel {
         config.validate()?;
         let d = robot.dof();
         let act = Activation::LeakyRelu(config.leaky_slope);
-        let c = config.target.cond_dim();
+        let c = config.cond_dim();
         let mut gs = vec![c + config.codes + config.noise_dim];
         gs.extend(&config.hidden);
         gs.push(2 * d);
@@ -169,7 +183,8 @@ impl IkModel {
     /// [`IkModel::predict`] for a pose model: `poses` are the targets.
     pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
         self.expect_target(Target::Pose)?;
-        let cond: Vec<f64> = poses.iter().flat_map(pose_cond).collect();
+        let cd = self.config.cond_dim();
+        let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f)[..cd].to_vec()).collect();
         crate::limits::check_coords("targets", &cond)?;
         self.predict_cond(&cond, n_samples, seed)
     }
@@ -193,7 +208,7 @@ impl IkModel {
 
     /// Samples for conditioning vectors `cond` (N × cond_dim, positions unscaled).
     pub(crate) fn predict_cond(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
-        let cd = self.config.target.cond_dim();
+        let cd = self.config.cond_dim();
         let n = crate::kinematics::check_batch("x", x, cd)?;
         if n_samples == 0 {
             return Err(Error::invalid("n_samples", "must be >= 1"));
@@ -219,7 +234,7 @@ impl IkModel {
 
     /// Samples of targets `i0..` (conditioning rows `x`) into `out`.
     fn predict_block(&self, x: &[f64], i0: usize, n_samples: usize, seed: u64, out: &mut [f64]) {
-        let cd = self.config.target.cond_dim();
+        let cd = self.config.cond_dim();
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
         let rows = x.len() / cd * n_samples;
         // Inputs, network and decoding all run in fixed chunks of targets (each row's noise

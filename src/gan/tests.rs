@@ -92,6 +92,7 @@ fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
         (TrainConfig { finetune_lr: 0.0, ..cfg.clone() }, "finetune_lr"),
         (TrainConfig { finetune_wta_weight: f64::NAN, ..cfg.clone() }, "finetune_wta_weight"),
         (TrainConfig { fk_weight: 0.0, ..cfg.clone() }, "finetune_epochs"),
+        (TrainConfig { rot_columns: 4, ..cfg.clone() }, "rot_columns"),
     ] {
         match bad.validate() {
             Err(Error::Config { key: k, .. }) => assert_eq!(k, key),

@@ -45,7 +45,7 @@ pub fn raw_errors(model: &IkModel, x: &[f64], seed: u64) -> Result<Vec<f64>> {
     let d = model.dof();
     let q = model.predict_cond(x, 1, seed ^ tag::TRAIN_VALIDATION)?;
     Ok(q.chunks_exact(d)
-        .zip(x.chunks_exact(model.config.target.cond_dim()))
+        .zip(x.chunks_exact(model.config.cond_dim()))
         .map(|(qi, xi)| {
             let p = model.robot.position(qi);
             ((p[0] - xi[0]).powi(2) + (p[1] - xi[1]).powi(2) + (p[2] - xi[2]).powi(2)).sqrt()
@@ -55,10 +55,13 @@ pub fn raw_errors(model: &IkModel, x: &[f64], seed: u64) -> Result<Vec<f64>> {
 
 /// The conditioning vectors of a dataset's samples (N × cond_dim): its positions, or for a
 /// pose model the FK pose of each q (position, first two rotation columns).
-fn conditioning(robot: &Robot, data: &Dataset, target: Target) -> Vec<f64> {
-    match target {
+fn conditioning(robot: &Robot, data: &Dataset, cfg: &TrainConfig) -> Vec<f64> {
+    let cd = cfg.cond_dim();
+    match cfg.target {
         Target::Position => data.x.clone(),
-        Target::Pose => data.q.chunks_exact(data.dof).flat_map(|q| pose_cond(&robot.fk(q))).collect(),
+        Target::Pose => {
+            data.q.chunks_exact(data.dof).flat_map(|q| pose_cond(&robot.fk(q))[..cd].to_vec()).collect()
+        }
     }
 }
 
@@ -116,9 +119,9 @@ pub fn train_from(
     let (train, val) = split_for_training(data, &cfg)?;
     let d = robot.dof();
     let g = cfg.rows_per_sample();
-    let cdim = cfg.target.cond_dim();
+    let cdim = cfg.cond_dim();
     let (nin_g, nin_d) = (cdim + cfg.codes + cfg.noise_dim, cdim + 2 * d);
-    let (cond, val_cond) = (conditioning(&robot, &train, cfg.target), conditioning(&robot, &val, cfg.target));
+    let (cond, val_cond) = (conditioning(&robot, &train, &cfg), conditioning(&robot, &val, &cfg));
     let n = train.len();
     let bs = cfg.batch_size.min(n);
     let scale = 1.0 / robot.reach();

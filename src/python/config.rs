@@ -116,7 +116,8 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// leaky_slope, lr, lr_d, beta1, noise_dim, codes, wta_weight, d_steps, mode ("gan" |
 /// "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined, refine_fraction, refine
 /// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip, target
-/// ("position" | "pose"), rot_weight (pose: orientation part of the FK term), lr_decay,
+/// ("position" | "pose"), rot_weight (pose: orientation part of the FK term), rot_columns
+/// (pose: 2 or 3 columns of R in the generator's input), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
 /// finetune_epochs / finetune_lr / finetune_wta_weight (the last epochs train on accuracy:
 /// no adversarial term, Adam restarted) — and

@@ -114,7 +114,7 @@ impl PoseSearch<'_> {
         Some(Cand { q: q.to_vec(), error, rot, collision: false })
     }
 
-    fn seed(&self, sampler: &mut Sampler, cond: &[f64; 9], i: usize, s: usize, q: &mut [f64]) {
+    fn seed(&self, sampler: &mut Sampler, cond: &[f64], i: usize, s: usize, q: &mut [f64]) {
         match self.cfg.seeds {
             Seeds::Generator => sampler.sample(cond, i, s, q),
             Seeds::Zero if s == 0 => {
@@ -131,13 +131,14 @@ impl PoseSearch<'_> {
             return (Vec::new(), 0); // unreachable, answered without search
         }
         let k = self.cfg.n_solutions;
-        let cond = pose_cond(target);
+        let full = pose_cond(target);
+        let cond = &full[..sampler.model.config.cond_dim()];
         let mut cands = Distinct::new(self.cfg.distinct);
         let mut q = vec![0.0; self.robot.dof()];
         if self.cfg.refine == Refine::None {
-            return (self.raw(target, &cond, i, sampler, cands, &mut q), 0);
+            return (self.raw(target, cond, i, sampler, cands, &mut q), 0);
         }
-        let first = |s: usize, q: &mut [f64], sm: &mut Sampler| self.seed(sm, &cond, i, s, q);
+        let first = |s: usize, q: &mut [f64], sm: &mut Sampler| self.seed(sm, cond, i, s, q);
         self.polish_seeds(target, 0..self.samples, first, sampler, &mut cands, &mut q);
         // No seed polished to a valid solution: rounds of restarts, half of them further
         // generator samples (cheap and usually close), half uniform draws (the poses whose
@@ -147,7 +148,7 @@ impl PoseSearch<'_> {
             let r = round * FALLBACK_ROUND..(round + 1) * FALLBACK_ROUND;
             let restart = |t: usize, q: &mut [f64], sm: &mut Sampler| {
                 if self.cfg.seeds == Seeds::Generator && t.is_multiple_of(2) {
-                    sm.sample(&cond, i, self.samples + t / 2, q);
+                    sm.sample(cond, i, self.samples + t / 2, q);
                 } else {
                     uniform_seed(self.robot, self.cfg.seed, i, self.samples + t, q);
                 }
@@ -185,7 +186,7 @@ impl PoseSearch<'_> {
     fn raw(
         &self,
         target: &Frame,
-        cond: &[f64; 9],
+        cond: &[f64],
         i: usize,
         sampler: &mut Sampler,
         mut cands: Distinct,

@@ -66,6 +66,7 @@ fn ur5_pose_model() -> &'static IkModel {
             target: Target::Pose,
             codes: 8,
             hidden: vec![128, 128, 128],
+            rot_columns: 3,
             ..TrainConfig::default()
         };
         train(&robot, &ds, &cfg, &mut |_| true).unwrap()
@@ -76,6 +77,8 @@ fn ur5_pose_model() -> &'static IkModel {
 fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
     let m = ur5_pose_model();
     let robot = &m.robot;
+    // Conditioned on the position and all three rotation columns.
+    assert_eq!(m.generator.input_dim(), 12 + 8 + m.noise_dim());
     let test = Dataset::generate(robot, 60, 91, true).unwrap();
     let poses: Vec<_> = test.q.chunks_exact(6).map(|q| robot.fk(q)).collect();
     let k = 8;
