@@ -47,8 +47,22 @@ def test_panda_urdf_equals_preset_and_pickles():
 def pose_model():
     ur5 = gp.Robot.preset("ur5")
     data = gp.generate_dataset(ur5, 3000, seed=1)
-    cfg = gp.TrainConfig(target="pose", mode="gan", codes=8, epochs=3, hidden=[64, 64, 64])
+    # All three rotation columns in the input, and a one-epoch fine-tuning phase at the end.
+    cfg = gp.TrainConfig(
+        target="pose", mode="gan", codes=8, epochs=3, hidden=[64, 64, 64], rot_columns=3, finetune_epochs=1
+    )
     return gp.train(ur5, data, cfg, progress=False)
+
+
+def test_pose_model_options_reach_the_model(pose_model):
+    assert pose_model.config.rot_columns == 3 and pose_model.config.finetune_epochs == 1
+    d = pose_model.history["d_loss"]
+    # The discriminator rests in the fine-tuning phase: its loss is recorded as NaN there.
+    assert np.isfinite(d[:2]).all() and np.isnan(d[2])
+    with pytest.raises(gp.ConfigError, match="rot_columns"):
+        gp.TrainConfig(target="pose", mode="gan", rot_columns=4)
+    with pytest.raises(gp.ConfigError, match="finetune_epochs"):
+        gp.TrainConfig(epochs=3, finetune_epochs=3)
 
 
 def _quat_xyzw(R):
