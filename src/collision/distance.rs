@@ -15,6 +15,14 @@ pub struct FramePoint {
     pub offset: [f64; 3],
 }
 
+impl FramePoint {
+    /// The point in world space at `frames` (from [`crate::kinematics::Chain::frames`]).
+    #[inline]
+    pub fn at(&self, frames: &[Frame]) -> Vector3<f64> {
+        world(frames, self)
+    }
+}
+
 #[inline(always)]
 pub(crate) fn to_p(v: &Vector3<f64>) -> PVec {
     PVec::new(v[0], v[1], v[2])

@@ -33,15 +33,17 @@ pub struct Contact {
 /// A point on a capsule's axis and the unit direction in which moving it shrinks a distance.
 type AxisWitness = (Vector3<f64>, Vector3<f64>);
 
-/// Signed distance of capsule `a`–`b` (radius `r`) to obstacle `k`, and where it is
-/// measured: the closest point on the capsule's axis and the unit direction in which moving
-/// that point shrinks the distance fastest (None where parry gives no witness).
+/// Signed distance of capsule `a`–`b` (radius `r`) to obstacle `k`, and with `witness`
+/// where it is measured: the closest point on the capsule's axis and the unit direction in
+/// which moving that point shrinks the distance fastest (None where parry gives no witness,
+/// and always without `witness`: the clearance walk does not pay for it).
 fn obstacle_contact(
     model: &CollisionModel,
     k: usize,
     a: &Vector3<f64>,
     b: &Vector3<f64>,
     r: f64,
+    witness: bool,
 ) -> (f64, Option<AxisWitness>) {
     let o = &model.obstacles[k];
     let m = o.rotation;
@@ -78,6 +80,9 @@ fn obstacle_contact(
             let oa = from_p(pose * PVec::new(oa[0], oa[1], oa[2]));
             let ob = from_p(pose * PVec::new(ob[0], ob[1], ob[2]));
             let d = segment_distance(a, b, &oa, &ob) - r - radius;
+            if !witness {
+                return (d, None);
+            }
             let (s, t) = closest_params(a, b, &oa, &ob);
             let (pa, pb) = (a.lerp(b, s), oa.lerp(&ob, t));
             let gap = pa - pb;
@@ -86,6 +91,7 @@ fn obstacle_contact(
         }
     };
     match c {
+        Ok(Some(c)) if !witness => (c.dist, None),
         Ok(Some(c)) => {
             let (mut p, mut n) = (from_p(c.point1), from_p(c.normal1));
             if let Some((rm, t)) = back {
@@ -184,7 +190,8 @@ impl CollisionModel {
         }
         for k in 0..self.obstacles.len() {
             for (s, seg) in d.segs.iter().enumerate() {
-                let c = obstacle_contact(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3).0;
+                let c =
+                    obstacle_contact(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3, false).0;
                 if visit(c, Site::Obstacle(s, k)) {
                     return;
                 }
@@ -239,7 +246,7 @@ impl CollisionModel {
             }
             Some(Site::Obstacle(s, k)) => {
                 let (a, b) = ends(s);
-                match obstacle_contact(self, k, &a, &b, segs[s].3).1 {
+                match obstacle_contact(self, k, &a, &b, segs[s].3, true).1 {
                     Some((p, n)) => {
                         let ab = b - a;
                         let l2 = ab.norm_squared();

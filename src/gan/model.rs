@@ -184,7 +184,7 @@ impl IkModel {
     pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
         self.expect_target(Target::Pose)?;
         let cd = self.config.cond_dim();
-        let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f)[..cd].to_vec()).collect();
+        let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
         crate::limits::check_coords("targets", &cond)?;
         self.predict_cond(&cond, n_samples, seed)
     }

@@ -60,7 +60,7 @@ fn conditioning(robot: &Robot, data: &Dataset, cfg: &TrainConfig) -> Vec<f64> {
     match cfg.target {
         Target::Position => data.x.clone(),
         Target::Pose => {
-            data.q.chunks_exact(data.dof).flat_map(|q| pose_cond(&robot.fk(q))[..cd].to_vec()).collect()
+            data.q.chunks_exact(data.dof).flat_map(|q| pose_cond(&robot.fk(q)).into_iter().take(cd)).collect()
         }
     }
 }
@@ -343,11 +343,12 @@ fn batch_step(
     let d_loss = if b.cfg.in_finetune(b.epoch) {
         f64::NAN
     } else {
-        discriminator_steps(model, state, b, w, &fake, refined.as_deref())
+        let d = discriminator_steps(model, state, b, w, &fake, refined.as_deref());
+        if !d.is_finite() {
+            return Err(diverged(b, "the discriminator loss", d));
+        }
+        d
     };
-    if !d_loss.is_finite() && !b.cfg.in_finetune(b.epoch) {
-        return Err(diverged(b, "the discriminator loss", d_loss));
-    }
     let g_loss = generator_step(model, state, b, w, &fake, refined.as_deref())?;
     Ok((d_loss, g_loss, refined))
 }

@@ -128,24 +128,26 @@ impl Robot {
         self.with_frames(q, |f| {
             let w = self.collision.witness_at(f);
             grad.fill(0.0);
-            let chain = self.chain();
+            // The witness points' segment ends, in world space once: (frame, point, weight
+            // (1 − t or t) × side sign), the second side's motion counting negatively.
+            let mut ends = [(0usize, Vector3::zeros(), 0.0); 4];
+            let mut n_ends = 0;
             for (side, sign) in w.points.iter().zip([1.0, -1.0]) {
                 let Some(p) = side else { continue };
-                let ends = [(p.a, 1.0 - p.t), (p.b, p.t)];
-                for (j, g) in grad.iter_mut().enumerate() {
-                    let (z, o, prismatic) = chain.joint_axis(j, f);
-                    for (fp, wt) in ends {
-                        // Joint j moves the points fixed in frames j + 1 and later.
-                        if wt == 0.0 || fp.frame <= j {
-                            continue;
-                        }
-                        let v = if prismatic {
-                            z
-                        } else {
-                            z.cross(&(f[fp.frame].apply(&Vector3::from(fp.offset)) - o))
-                        };
-                        *g += sign * wt * w.normal.dot(&v);
+                for (fp, wt) in [(p.a, 1.0 - p.t), (p.b, p.t)] {
+                    if wt != 0.0 {
+                        ends[n_ends] = (fp.frame, fp.at(f), sign * wt);
+                        n_ends += 1;
                     }
+                }
+            }
+            let chain = self.chain();
+            for (j, g) in grad.iter_mut().enumerate() {
+                let (z, o, prismatic) = chain.joint_axis(j, f);
+                // Joint j moves the points fixed in frames j + 1 and later.
+                for (_, x, wt) in ends[..n_ends].iter().filter(|e| e.0 > j) {
+                    let v = if prismatic { z } else { z.cross(&(x - o)) };
+                    *g += wt * w.normal.dot(&v);
                 }
             }
             w.clearance
