@@ -342,6 +342,10 @@ fn trajectory_follows_pose_paths_of_a_pose_model() {
         // Position linear, orientation slerp; the JSON's errors are the errors of its q.
         let want = interpolate_pose(&a, &b, t as f64 / (steps - 1) as f64);
         assert_eq!(f64s(&v["x"][t]), want.pos.as_slice());
+        let back =
+            pose_from_quaternion("quat", &[&want.pos.as_slice()[..], &f64s(&v["quat"][t])[..]].concat())
+                .unwrap();
+        assert!(pose_error(&want, &back).1 < 1e-12, "waypoint {t}: the JSON quaternion is not the pose's");
         let q = f64s(&v["q"][t]);
         let (ep, er) = pose_error(&want, &m.robot.fk(&q));
         assert!(ep <= 1e-6 && er <= 1e-6, "waypoint {t}: {ep} m, {er} rad");
@@ -359,6 +363,7 @@ fn trajectory_follows_pose_paths_of_a_pose_model() {
     let wps = wp.to_string_lossy().into_owned();
     let v = json(&run(&["--json", "trajectory", "--model", PANDA_POSE, "--waypoints", &wps]));
     assert_eq!((v["q"].as_array().unwrap().len(), v["unsolved"].as_u64()), (3, Some(0)));
+    assert_eq!(f64s(&v["quat"][2]), [1.0, 0.0, 0.0, 0.0], "the non-unit quaternion is reported normalised");
     assert!(f64s(&v["orientation_error_rad"]).iter().all(|e| *e <= 1e-6));
     let out = run(&["trajectory", "--model", PANDA_POSE, "--waypoints", &wps]);
     assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("orientation error"));

@@ -81,10 +81,17 @@ def panda_demo(argv: list[str]) -> int:
 
     import ganpso_rs as gp
 
-    n = int(argv[0]) if argv else 200
+    try:
+        n = int(argv[0]) if argv else 200
+        if n < 1 or len(argv) > 1:
+            raise ValueError
+    except ValueError:
+        print(f"ganpso panda: expected one positive count N, got {' '.join(argv)!r}", file=sys.stderr)
+        return 2
     model = gp.IkModel.pretrained("panda")
     robot = model.robot
-    poses = robot.fk(gp.generate_dataset(robot, n, seed=2026).q)
+    # The dataset carries every sample's FK pose (collision-free, in-limit configurations).
+    poses = gp.generate_dataset(robot, n, seed=2026).pose
     t = time.perf_counter()
     sol = model.solve(poses, n_solutions=8)
     dt = time.perf_counter() - t

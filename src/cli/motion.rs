@@ -182,6 +182,14 @@ fn check_kind(m: &IkModel, path: &Waypoints) -> Result<()> {
     }
 }
 
+/// The orientation of `f` as a unit quaternion `(qx, qy, qz, qw)` (scalar last, `qw >= 0`).
+fn quaternion_xyzw(f: &crate::kinematics::Frame) -> [f64; 4] {
+    let u =
+        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(f.rot));
+    let s = if u.w < 0.0 { -1.0 } else { 1.0 };
+    [s * u.i, s * u.j, s * u.k, s * u.w]
+}
+
 pub(crate) fn trajectory(out: Output, a: &TrajectoryArgs) -> Result<()> {
     let (m, _) = gan::load(&a.model)?;
     let path = waypoints(a)?;
@@ -198,11 +206,16 @@ pub(crate) fn trajectory(out: Output, a: &TrajectoryArgs) -> Result<()> {
     let unsolved = tr.q.chunks(d).filter(|r| r[0].is_nan()).count();
     if out.json {
         // NaN (unsolved waypoints; every orientation error of a position path) is null.
-        print_json(&serde_json::json!({
+        let mut v = serde_json::json!({
             "x": rows_of3(&x), "q": rows(&tr.q), "qdot": rows(&tr.qdot), "error_m": tr.error,
             "orientation_error_rad": tr.rot_error, "collision": tr.collision, "switches": tr.switches,
             "max_step": tr.max_step, "unsolved": unsolved,
-        }));
+        });
+        if let Waypoints::Poses(p) = &path {
+            // Each waypoint's orientation as a unit quaternion (qx, qy, qz, qw), scalar last.
+            v["quat"] = p.iter().map(|f| quaternion_xyzw(f).to_vec()).collect::<Vec<_>>().into();
+        }
+        print_json(&v);
         return Ok(());
     }
     let largest = |v: &[f64]| v.iter().copied().filter(|e| e.is_finite()).fold(0.0, f64::max);

@@ -166,3 +166,16 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
     assert p.returncode == 130, err
     assert json.loads(out)["interrupted"] is True
     assert (tmp_path / "m.safetensors.ckpt").exists() and not (tmp_path / "m.safetensors").exists()
+
+
+def test_panda_demo_solves_poses_and_rejects_a_bad_count():
+    out = run(module(), "panda", 12)
+    assert out.returncode == 0, out.stderr
+    table = dict(line.rsplit("  ", 1) for line in out.stdout.splitlines() if "  " in line)
+    table = {k.strip(): v.strip() for k, v in table.items()}
+    assert table["poses"] == "12"
+    assert table["colliding among returned"] == "0"
+    assert float(table["largest position error"].split()[0]) <= 1e-6
+    for bad in (["zero"], ["0"], ["3", "4"]):
+        out = run(module(), "panda", *bad)
+        assert out.returncode == 2 and "expected one positive count" in out.stderr, (bad, out.stderr)
