@@ -147,6 +147,10 @@ pub struct PoseEvaluation {
     /// The same with branches closer than the solver's `distinct` to each other counted as one
     /// (the solver returns one solution for them, by design).
     pub branch_coverage_at_distinct: Option<f64>,
+    /// The share the generator's seeds alone reach: the same solve without exploration
+    /// (`explore = 0`: every solution comes from polishing one of the generator's samples), so
+    /// it measures how many IK branches the generator proposes.
+    pub branch_coverage_generator: Option<f64>,
 }
 
 /// Diversity against a reference set of IK solutions (PAIK's protocol): on each of the first
@@ -265,12 +269,19 @@ pub fn evaluate_poses(
         pose_solve(model, poses, &SolveConfig { seeds: Seeds::Generator, ..sc.clone() }, timed)?;
     let (uniform, _) = pose_solve(model, poses, &SolveConfig { seeds: Seeds::Uniform, ..sc.clone() }, timed)?;
     let diversity = pose_diversity(model, &poses[..poses.len().min(DIVERSITY_TARGETS)], sc)?;
-    let (branch_coverage, branch_coverage_at_distinct) = if crate::kinematics::is_ur_structure(&model.robot) {
-        let cover = |merge| crate::metrics::ur_branch_coverage(&model.robot, poses, &sol.q, 1e-3, merge);
-        (Some(cover(0.0)?), Some(cover(sc.distinct)?))
-    } else {
-        (None, None)
-    };
+    let (branch_coverage, branch_coverage_at_distinct, branch_coverage_generator) =
+        if crate::kinematics::is_ur_structure(&model.robot) {
+            let cover =
+                |q: &[f64], merge| crate::metrics::ur_branch_coverage(&model.robot, poses, q, 1e-3, merge);
+            let seeds_only = solve_poses(
+                model,
+                poses,
+                &SolveConfig { seeds: Seeds::Generator, explore: 0, ..sc.clone() },
+            )?;
+            (Some(cover(&sol.q, 0.0)?), Some(cover(&sol.q, sc.distinct)?), Some(cover(&seeds_only.q, 0.0)?))
+        } else {
+            (None, None, None)
+        };
     Ok(PoseEvaluation {
         targets: poses.len(),
         n_solutions: sc.n_solutions,
@@ -280,6 +291,7 @@ pub fn evaluate_poses(
         diversity,
         branch_coverage,
         branch_coverage_at_distinct,
+        branch_coverage_generator,
     })
 }
 

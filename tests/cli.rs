@@ -343,8 +343,7 @@ fn trajectory_follows_pose_paths_of_a_pose_model() {
         let want = interpolate_pose(&a, &b, t as f64 / (steps - 1) as f64);
         assert_eq!(f64s(&v["x"][t]), want.pos.as_slice());
         let back =
-            pose_from_quaternion("quat", &[&want.pos.as_slice()[..], &f64s(&v["quat"][t])[..]].concat())
-                .unwrap();
+            pose_from_quaternion("quat", &[want.pos.as_slice(), &f64s(&v["quat"][t])].concat()).unwrap();
         assert!(pose_error(&want, &back).1 < 1e-12, "waypoint {t}: the JSON quaternion is not the pose's");
         let q = f64s(&v["q"][t]);
         let (ep, er) = pose_error(&want, &m.robot.fk(&q));

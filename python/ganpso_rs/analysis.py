@@ -311,6 +311,8 @@ def pose_table(report: Mapping[str, Any]) -> str:
         rows.append((f"UR branch coverage vs the closed-form branches ({k} solutions)", f"{ev['branch_coverage']:.3f}", "—"))
     if ev.get("branch_coverage_at_distinct") is not None:
         rows.append(("… counting branches closer than `distinct` (0.1 rad) as one", f"{ev['branch_coverage_at_distinct']:.3f}", "—"))
+    if ev.get("branch_coverage_generator") is not None:
+        rows.append(("… by the generator's seeds alone (no exploration)", f"{ev['branch_coverage_generator']:.3f}", "—"))
     rows.append(("returned rows flagged valid that are not (generator / uniform; must be 0)",
                  f"{g['unflagged_invalid']} / {u['unflagged_invalid']}", "—"))
     head = "| measure | ours (measured here, CPU) | published anchor (cited, not measured here) |"

@@ -38,6 +38,8 @@ const WALK_ITERS: usize = 12;
 /// colliding exact solution of a redundant arm out of collision (`PoseSearch::escape`).
 const ESCAPE_STEPS: usize = 4;
 const ESCAPE_STEP: f64 = 0.15;
+/// Steps up the clearance gradient tried first (see `PoseSearch::escape`).
+const ESCAPE_ASCENT_STEPS: usize = 8;
 /// Smallest self-motion step (rad), for `distinct = 0`.
 const WALK_MIN_STEP: f64 = 0.01;
 
@@ -258,37 +260,70 @@ impl PoseSearch<'_> {
     }
 
     /// Moves an exact but colliding solution of a redundant arm (dof > 6) along the
-    /// Jacobian's null space — the hand stays on the pose — out of collision: in each of the
-    /// two directions up to [`ESCAPE_STEPS`] steps of [`ESCAPE_STEP`] rad (largest joint
-    /// change), each polished back onto the pose; a direction is given up when a step fails
-    /// or the clearance shrinks. The first exact collision-free configuration, if any.
+    /// Jacobian's null space — the hand stays on the pose — out of collision. First up the
+    /// clearance: each step follows the clearance gradient projected onto the null space (the
+    /// self-motion that separates the closest pair fastest), up to [`ESCAPE_ASCENT_STEPS`];
+    /// then, where that gradient gives no direction (crossing capsule axes) or the ascent
+    /// stalls, a fixed direction each way, up to [`ESCAPE_STEPS`]. Steps are [`ESCAPE_STEP`]
+    /// rad (largest joint change), each polished back onto the pose; a path is given up when
+    /// a step fails or the clearance shrinks. The first exact collision-free configuration.
     fn escape(&self, target: &Frame, q: &[f64]) -> Option<Cand> {
         let n = self.robot.dof();
         if n <= 6 {
             return None;
         }
-        let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
+        let mut grad = vec![0.0; n];
+        let ascent = |x: &[f64], dir: &mut Vec<f64>| {
+            self.robot.clearance_gradient(x, &mut grad);
+            dir.clone_from(&grad);
+        };
+        if let Some(c) = self.escape_path(target, q, ESCAPE_ASCENT_STEPS, ascent) {
+            return Some(c);
+        }
         for sign in [1.0, -1.0] {
             // A fixed generic direction: its projection is the (one-dimensional, for 7 joints)
             // self-motion, so the result does not depend on any random stream.
-            let mut dir: Vec<f64> = (0..n).map(|k| sign * (1.0 + 0.1 * k as f64)).collect();
-            let (mut x, mut clearance) = (q.to_vec(), self.robot.clearance(q));
-            for _ in 0..ESCAPE_STEPS {
-                let Some(mut next) = self.null_step(&x, &mut dir, ESCAPE_STEP) else { break };
-                let (e, r) = dls_pose(self.robot, target, &mut next, &p);
-                if e > self.cfg.tol || r > self.cfg.tol_rot {
-                    break;
+            let fixed = |_: &[f64], dir: &mut Vec<f64>| {
+                if dir.is_empty() {
+                    *dir = (0..n).map(|k| sign * (1.0 + 0.1 * k as f64)).collect();
                 }
-                // in_collision(q) ≡ clearance(q) < 0: one query gives both.
-                let c = self.robot.clearance(&next);
-                if c >= 0.0 {
-                    return Some(Cand { q: next, error: e, rot: r, collision: false });
-                }
-                if c < clearance {
-                    break;
-                }
-                (x, clearance) = (next, c);
+            };
+            if let Some(c) = self.escape_path(target, q, ESCAPE_STEPS, fixed) {
+                return Some(c);
             }
+        }
+        None
+    }
+
+    /// One escape path from `q`: up to `steps` null-space steps along `direction(x, dir)`
+    /// (which sets `dir` at each step, or leaves the projected previous one), each polished
+    /// back onto the pose; stops at the first step that fails or loses clearance.
+    fn escape_path(
+        &self,
+        target: &Frame,
+        q: &[f64],
+        steps: usize,
+        mut direction: impl FnMut(&[f64], &mut Vec<f64>),
+    ) -> Option<Cand> {
+        let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
+        let (mut x, mut clearance) = (q.to_vec(), self.robot.clearance(q));
+        let mut dir = Vec::new();
+        for _ in 0..steps {
+            direction(&x, &mut dir);
+            let Some(mut next) = self.null_step(&x, &mut dir, ESCAPE_STEP) else { break };
+            let (e, r) = dls_pose(self.robot, target, &mut next, &p);
+            if e > self.cfg.tol || r > self.cfg.tol_rot {
+                break;
+            }
+            // in_collision(q) ≡ clearance(q) < 0: one query gives both.
+            let c = self.robot.clearance(&next);
+            if c >= 0.0 {
+                return Some(Cand { q: next, error: e, rot: r, collision: false });
+            }
+            if c < clearance {
+                break;
+            }
+            (x, clearance) = (next, c);
         }
         None
     }

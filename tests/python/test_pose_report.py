@@ -54,6 +54,7 @@ def test_panda_report_fields_are_finite_and_sensible(panda_report):
         assert finite(raw[key]) and raw[key] > 0
     assert 0.0 <= raw["outside_limits"] <= 1.0 and 0.0 <= raw["colliding"] <= 1.0
     assert ev["branch_coverage"] is None  # Panda is no UR-structured arm
+    assert ev["branch_coverage_generator"] is None
     # the per-pose errors of the figure are the sample evaluate scores (same poses, same draw)
     pp = rep["raw_per_pose"]
     assert pp["position_mm"]["n"] == N and pp["rotation_deg"]["n"] == N
@@ -97,8 +98,11 @@ def test_ur5_report_defaults_to_16_solutions_and_branch_coverage():
     rep = reproduce.pose_report("ur5", n=20, timed=5, thousand=False, progress=False)
     ev = rep["evaluate"]
     assert ev["n_solutions"] == 16 and 0.0 <= ev["branch_coverage"] <= 1.0
+    # The generator's seeds alone are the first stage of the same solve: never more.
+    assert 0.0 < ev["branch_coverage_generator"] <= ev["branch_coverage"] + 1e-12
     assert ev["generator"]["unflagged_invalid"] == 0 and ev["uniform"]["unflagged_invalid"] == 0
     assert "TRAC-IK UR5 99.17 %" in rep["table"] and "UR branch coverage" in rep["table"]
+    assert "generator's seeds alone" in rep["table"]
     assert rep["figures"] == {}
 
 
