@@ -24,6 +24,15 @@ pub struct Array {
 impl<'a, 'py> FromPyObject<'a, 'py> for Array {
     type Error = PyErr;
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        // Fast path: a contiguous float64 ndarray is read as it is (no dtype probe, no numpy
+        // calls: this is most of a single-pose solve's binding cost).
+        if let Ok(arr) = obj.cast::<PyArrayDyn<f64>>() {
+            if let Ok(ro) = arr.try_readonly() {
+                if let Ok(v) = ro.as_slice() {
+                    return Ok(Array { data: v.to_vec(), shape: arr.shape().to_vec() });
+                }
+            }
+        }
         let np = obj.py().import("numpy")?;
         // numpy casts datetime64/timedelta64 to float64 (seconds, days, ...): not a length or
         // an angle, so refused rather than silently read as one.
