@@ -14,6 +14,10 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+/// Metres per radian of the orientation residual in the training refinement of pose targets
+/// (the solver's default `length_scale`).
+const POSE_LENGTH: f64 = 0.2;
+
 /// Settings of the refinement W.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -238,6 +242,47 @@ impl<'a> Refiner<'a> {
         let (error, rot) = dls_pose(robot, target, &mut q, polish);
         let clearance = robot.clearance(&q);
         RefinedPose { q, error, rot, clearance, evaluations }
+    }
+
+    /// W for pose targets (gan-pso on poses): with `polish_first`, the Levenberg–Marquardt
+    /// polish alone first, kept when it is exact (position and orientation within
+    /// `exact_tol`, m and rad) and collision-free; otherwise [`Self::refine_pose`] from the
+    /// sample. `error` is the position error of the result.
+    pub fn refine_pose_first(&self, target: &Frame, q0: &[f64], swarm: u64) -> Refined {
+        let cfg = &self.cfg;
+        let tol = cfg.exact_tol.max(1e-12);
+        let polish = PosePolish { iters: cfg.polish_iters, tol_pos: tol, tol_rot: tol, length: POSE_LENGTH };
+        if cfg.polish_first && cfg.polish_iters > 0 {
+            let mut q = q0.to_vec();
+            self.bounds.clamp(&mut q);
+            let (error, rot) = dls_pose(self.robot, target, &mut q, &polish);
+            let clearance = self.robot.clearance(&q);
+            if error <= tol && rot <= tol && clearance >= 0.0 {
+                return Refined { q, error, clearance, evaluations: 0 };
+            }
+        }
+        let r = self.refine_pose(target, q0, swarm, &polish);
+        Refined { q: r.q, error: r.error, clearance: r.clearance, evaluations: r.evaluations }
+    }
+
+    /// [`Self::refine_pose_first`] of every row of `q0` (N·k rows of dof) against `targets`
+    /// (N poses, k rows each), in parallel; row i uses swarm stream i.
+    pub fn refine_pose_many(&self, targets: &[Frame], q0: &[f64]) -> Result<Vec<Refined>> {
+        let d = self.robot.dof();
+        let (n, m) = (q0.len() / d, targets.len());
+        if m == 0 || !n.is_multiple_of(m) {
+            return Err(Error::shape(
+                "refine samples",
+                format!("a multiple of {m} rows"),
+                format!("{n} rows"),
+            ));
+        }
+        let per = n / m;
+        Ok((0..n)
+            .into_par_iter()
+            .with_min_len(4)
+            .map(|i| self.refine_pose_first(&targets[i / per], &q0[i * d..(i + 1) * d], i as u64))
+            .collect())
     }
 
     /// Normal draws around `q0` until `init` holds one row per particle.

@@ -225,12 +225,6 @@ impl TrainConfig {
         if self.noise_dim == 0 {
             return bad("noise_dim", "must be >= 1".into());
         }
-        if self.target == Target::Pose && self.mode == Mode::GanPso {
-            return bad(
-                "mode",
-                "pose targets train with mode = \"gan\" (the swarm refinement W of gan-pso works on positions)".into(),
-            );
-        }
         if self.d_steps == 0 {
             return bad("d_steps", "must be >= 1".into());
         }

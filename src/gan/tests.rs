@@ -384,3 +384,51 @@ fn resuming_with_another_dataset_is_refused() {
     let (_, s) = train_checkpointed(&robot, &a, &cfg, &path, 1, &mut |_| true).unwrap();
     assert_eq!(s.epoch, 2);
 }
+
+/// GAN-PSO on pose targets: W refines each generated row on the full pose (polish first, the
+/// swarm on the pose cost otherwise), the discriminator sees W(G(z)) and the generator is
+/// pulled towards it. The refined rows land on the pose (the recorded mean position error
+/// is that of W's output), and the run is the same on one and two threads.
+#[test]
+fn pose_targets_train_in_gan_pso_mode_with_the_pose_refinement() {
+    use crate::kinematics::pose_error;
+    let panda = preset("panda").unwrap();
+    let ds = Dataset::generate(&panda, 1200, 4, true).unwrap();
+    let cfg = TrainConfig {
+        epochs: 2,
+        mode: Mode::GanPso,
+        target: Target::Pose,
+        rot_weight: 0.05,
+        fk_weight: 10.0,
+        codes: 4,
+        refine_fraction: 0.25,
+        val_samples: 50,
+        ..Default::default()
+    };
+    cfg.validate().unwrap();
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| train(&panda, &ds, &cfg, &mut |_| true).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.generator.params(), b.generator.params());
+    assert_eq!(a.history.refined_error, b.history.refined_error);
+    // Most rows polish onto the pose from a poorly trained generator's samples: the mean of
+    // the refined position errors is far below the raw validation error.
+    for (r, v) in a.history.refined_error.iter().zip(&a.history.val_error) {
+        assert!(r.is_finite() && *r < 0.1 * v, "refined {r} m vs raw {v} m");
+    }
+    // W itself: a pose from the dataset, a start 0.1 rad off its configuration.
+    let rf = crate::refine::Refiner::new(&panda, &cfg.refine, 3).unwrap();
+    let q = &ds.q[..7];
+    let target = panda.fk(q);
+    let start: Vec<f64> = q.iter().map(|v| v + 0.1).collect();
+    let out = rf.refine_pose_many(&[target], &start).unwrap();
+    let (ep, er) = pose_error(&target, &panda.fk(&out[0].q));
+    assert!(ep <= 1e-9 && er <= 1e-9 && (out[0].error - ep).abs() < 1e-15, "{ep} m, {er} rad");
+    assert!(panda.check_limits(&out[0].q).is_ok());
+    assert!(rf.refine_pose_many(&[target, target], &start).is_err(), "1 row for 2 targets");
+}

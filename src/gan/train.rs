@@ -10,6 +10,7 @@ use super::losses;
 use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
+use crate::kinematics::Frame;
 use crate::nn::{bce_with_logits_label, Cache, Float};
 use crate::refine::{Refined, Refiner};
 use crate::rng::{stream, tag, Rng};
@@ -304,7 +305,18 @@ fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
     Fake { raw, unit, q }
 }
 
-/// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples).
+/// The pose a pose conditioning vector encodes: position, then the rotation's first two
+/// columns (the third is their cross product).
+fn cond_frame(c: &[f64]) -> Frame {
+    let (c1, c2) = (nalgebra::Vector3::new(c[3], c[4], c[5]), nalgebra::Vector3::new(c[6], c[7], c[8]));
+    Frame {
+        rot: nalgebra::Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]),
+        pos: nalgebra::Vector3::new(c[0], c[1], c[2]),
+    }
+}
+
+/// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples); pose
+/// targets are refined on the pose (polish first, the swarm on the pose cost otherwise).
 fn refine_subset(b: &Batch, q: &[f64]) -> Result<Option<Vec<Refined>>> {
     let cfg = b.cfg;
     if !(cfg.mode == Mode::GanPso && cfg.refine_fraction > 0.0) {
@@ -312,11 +324,9 @@ fn refine_subset(b: &Batch, q: &[f64]) -> Result<Option<Vec<Refined>>> {
     }
     let (m, g, d) = (b.m(), b.g, b.d);
     let k = ((m as f64 * cfg.refine_fraction).ceil() as usize).clamp(1, m);
-    let mut targets = Vec::with_capacity(3 * k);
     let mut q0 = Vec::with_capacity(k * g * d);
     let lim = b.robot.limits();
     for r in 0..k {
-        targets.extend_from_slice(b.x(r));
         for c in 0..g {
             for j in 0..d {
                 q0.push(q[(r * g + c) * d + j].clamp(lim[j][0], lim[j][1]));
@@ -324,7 +334,14 @@ fn refine_subset(b: &Batch, q: &[f64]) -> Result<Option<Vec<Refined>>> {
         }
     }
     let seed = cfg.seed ^ tag::TRAIN_REFINE ^ b.step.wrapping_mul(0x9E37_79B9);
-    Ok(Some(Refiner::new(b.robot, &cfg.refine, seed)?.refine_many(&targets, &q0)?))
+    let refiner = Refiner::new(b.robot, &cfg.refine, seed)?;
+    if cfg.target == Target::Pose {
+        // The pose each sample's conditioning vector encodes (position, first two columns).
+        let poses: Vec<Frame> = (0..k).map(|r| cond_frame(b.cond(r))).collect();
+        return Ok(Some(refiner.refine_pose_many(&poses, &q0)?));
+    }
+    let targets: Vec<f64> = (0..k).flat_map(|r| b.x(r).iter().copied()).collect();
+    Ok(Some(refiner.refine_many(&targets, &q0)?))
 }
 
 /// One minibatch: refinement (gan-pso), k discriminator steps, one generator step.
