@@ -268,21 +268,7 @@ impl<'a> Refiner<'a> {
     /// [`Self::refine_pose_first`] of every row of `q0` (N·k rows of dof) against `targets`
     /// (N poses, k rows each), in parallel; row i uses swarm stream i.
     pub fn refine_pose_many(&self, targets: &[Frame], q0: &[f64]) -> Result<Vec<Refined>> {
-        let d = self.robot.dof();
-        let (n, m) = (q0.len() / d, targets.len());
-        if m == 0 || !n.is_multiple_of(m) {
-            return Err(Error::shape(
-                "refine samples",
-                format!("a multiple of {m} rows"),
-                format!("{n} rows"),
-            ));
-        }
-        let per = n / m;
-        Ok((0..n)
-            .into_par_iter()
-            .with_min_len(4)
-            .map(|i| self.refine_pose_first(&targets[i / per], &q0[i * d..(i + 1) * d], i as u64))
-            .collect())
+        self.rows(targets.len(), q0, |t, q, i| self.refine_pose_first(&targets[t], q, i))
     }
 
     /// Normal draws around `q0` until `init` holds one row per particle.
@@ -299,9 +285,21 @@ impl<'a> Refiner<'a> {
     /// `targets[i / per]` (`targets` M×3, `per = N / M` samples per target), row i with
     /// swarm index i.
     pub fn refine_many(&self, targets: &[f64], q0: &[f64]) -> Result<Vec<Refined>> {
+        self.rows(targets.len() / 3, q0, |t, q, i| {
+            self.refine(&Vector3::new(targets[3 * t], targets[3 * t + 1], targets[3 * t + 2]), q, i)
+        })
+    }
+
+    /// `one(target index, row, swarm index)` for every row of `q0` (N·k rows of dof, k rows
+    /// per target of `m`), in parallel, in row order.
+    fn rows(
+        &self,
+        m: usize,
+        q0: &[f64],
+        one: impl Fn(usize, &[f64], u64) -> Refined + Sync,
+    ) -> Result<Vec<Refined>> {
         let d = self.robot.dof();
         let n = q0.len() / d;
-        let m = targets.len() / 3;
         if m == 0 || !n.is_multiple_of(m) {
             return Err(Error::shape(
                 "refine samples",
@@ -313,10 +311,7 @@ impl<'a> Refiner<'a> {
         Ok((0..n)
             .into_par_iter()
             .with_min_len(4)
-            .map(|i| {
-                let t = &targets[3 * (i / per)..3 * (i / per) + 3];
-                self.refine(&Vector3::new(t[0], t[1], t[2]), &q0[i * d..(i + 1) * d], i as u64)
-            })
+            .map(|i| one(i / per, &q0[i * d..(i + 1) * d], i as u64))
             .collect())
     }
 }
