@@ -184,8 +184,7 @@ fn check_kind(m: &IkModel, path: &Waypoints) -> Result<()> {
 
 /// The orientation of `f` as a unit quaternion `(qx, qy, qz, qw)` (scalar last, `qw >= 0`).
 fn quaternion_xyzw(f: &crate::kinematics::Frame) -> [f64; 4] {
-    let u =
-        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(f.rot));
+    let u = crate::kinematics::frame_quaternion(f);
     let s = if u.w < 0.0 { -1.0 } else { 1.0 };
     [s * u.i, s * u.j, s * u.k, s * u.w]
 }

@@ -13,7 +13,6 @@ use super::model::IkModel;
 use crate::kinematics::{rotation_vector, wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Float};
 use crate::refine::Refined;
-use nalgebra::{Matrix3, Vector3};
 
 /// Weight of the unit-norm term: keeps |(c, s)| near 1 so atan2 stays well conditioned.
 const NORM_WEIGHT: f64 = 0.1;
@@ -131,10 +130,9 @@ pub(super) fn fk_pose_row(
     let d = q.len();
     let mut jac = [0.0; 6 * MAX_DOF];
     let pose = robot.jacobian(q, &mut jac[..6 * d]);
-    let (c1, c2) = (Vector3::new(c[3], c[4], c[5]), Vector3::new(c[6], c[7], c[8]));
-    let rt = Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]);
-    let w = rotation_vector(&(rt * pose.rot.transpose()));
-    let dp = pose.pos - Vector3::new(c[0], c[1], c[2]);
+    let t = super::model::cond_frame(c);
+    let w = rotation_vector(&(t.rot * pose.rot.transpose()));
+    let dp = pose.pos - t.pos;
     let s2 = scale * scale;
     let e = [dp[0] * s2, dp[1] * s2, dp[2] * s2, -rot_weight * w[0], -rot_weight * w[1], -rot_weight * w[2]];
     for (j, gj) in g.iter_mut().enumerate() {

@@ -91,6 +91,16 @@ pub fn pose_cond(f: &Frame) -> [f64; 12] {
     ]
 }
 
+/// The pose a pose conditioning vector encodes: position, then the rotation's first two
+/// columns (the third is their cross product, whether or not the vector carries it).
+pub(crate) fn cond_frame(c: &[f64]) -> Frame {
+    let (c1, c2) = (nalgebra::Vector3::new(c[3], c[4], c[5]), nalgebra::Vector3::new(c[6], c[7], c[8]));
+    Frame {
+        rot: nalgebra::Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]),
+        pos: nalgebra::Vector3::new(c[0], c[1], c[2]),
+    }
+}
+
 /// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
 #[inline]
 pub fn encode_q(q: &[f64], out: &mut [Float]) {

@@ -7,7 +7,7 @@ use super::batch::{Batch, Fake, Work};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::losses;
-use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
+use super::model::{cond_frame, encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
@@ -303,16 +303,6 @@ fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
         }
     }
     Fake { raw, unit, q }
-}
-
-/// The pose a pose conditioning vector encodes: position, then the rotation's first two
-/// columns (the third is their cross product).
-fn cond_frame(c: &[f64]) -> Frame {
-    let (c1, c2) = (nalgebra::Vector3::new(c[3], c[4], c[5]), nalgebra::Vector3::new(c[6], c[7], c[8]));
-    Frame {
-        rot: nalgebra::Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]),
-        pos: nalgebra::Vector3::new(c[0], c[1], c[2]),
-    }
 }
 
 /// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples); pose

@@ -77,6 +77,11 @@ pub fn pose_from_quaternion(what: &str, v: &[f64]) -> Result<Frame> {
     Ok(Frame { rot: q.to_rotation_matrix().into_inner(), pos: Vector3::new(v[0], v[1], v[2]) })
 }
 
+/// The orientation of `f` as a unit quaternion (the inverse of [`pose_from_quaternion`]'s).
+pub fn frame_quaternion(f: &Frame) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(f.rot))
+}
+
 /// The pose a fraction `t` ∈ [0, 1] of the way from `a` to `b`: position interpolated
 /// linearly, orientation by slerp along the shorter arc. `t = 0` and `t = 1` return `a` and
 /// `b` exactly.
@@ -87,10 +92,7 @@ pub fn interpolate_pose(a: &Frame, b: &Frame, t: f64) -> Frame {
     if t >= 1.0 {
         return *b;
     }
-    let quat = |f: &Frame| {
-        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(f.rot))
-    };
-    let (qa, qb) = (quat(a), quat(b));
+    let (qa, qb) = (frame_quaternion(a), frame_quaternion(b));
     // Only (nearly) antipodal quaternions have no slerp, and the shorter arc never is one;
     // the fallback is for rounding at the (nearly) identical end.
     let q = qa.try_slerp(&qb, t, 1e-12).unwrap_or(if t < 0.5 { qa } else { qb });

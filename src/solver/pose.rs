@@ -272,12 +272,12 @@ impl PoseSearch<'_> {
         if n <= 6 {
             return None;
         }
-        let mut grad = vec![0.0; n];
+        let start = self.robot.clearance(q);
         let ascent = |x: &[f64], dir: &mut Vec<f64>| {
-            self.robot.clearance_gradient(x, &mut grad);
-            dir.clone_from(&grad);
+            dir.resize(n, 0.0);
+            self.robot.clearance_gradient(x, dir);
         };
-        if let Some(c) = self.escape_path(target, q, ESCAPE_ASCENT_STEPS, ascent) {
+        if let Some(c) = self.escape_path(target, (q, start), ESCAPE_ASCENT_STEPS, ascent) {
             return Some(c);
         }
         for sign in [1.0, -1.0] {
@@ -288,25 +288,26 @@ impl PoseSearch<'_> {
                     *dir = (0..n).map(|k| sign * (1.0 + 0.1 * k as f64)).collect();
                 }
             };
-            if let Some(c) = self.escape_path(target, q, ESCAPE_STEPS, fixed) {
+            if let Some(c) = self.escape_path(target, (q, start), ESCAPE_STEPS, fixed) {
                 return Some(c);
             }
         }
         None
     }
 
-    /// One escape path from `q`: up to `steps` null-space steps along `direction(x, dir)`
-    /// (which sets `dir` at each step, or leaves the projected previous one), each polished
-    /// back onto the pose; stops at the first step that fails or loses clearance.
+    /// One escape path from `q` (with its clearance): up to `steps` null-space steps along
+    /// `direction(x, dir)` (which sets `dir` at each step, or leaves the projected previous
+    /// one), each polished back onto the pose; stops at the first step that fails or loses
+    /// clearance.
     fn escape_path(
         &self,
         target: &Frame,
-        q: &[f64],
+        (q, start): (&[f64], f64),
         steps: usize,
         mut direction: impl FnMut(&[f64], &mut Vec<f64>),
     ) -> Option<Cand> {
         let p = PosePolish { iters: self.polish.iters.min(WALK_ITERS), ..self.polish };
-        let (mut x, mut clearance) = (q.to_vec(), self.robot.clearance(q));
+        let (mut x, mut clearance) = (q.to_vec(), start);
         let mut dir = Vec::new();
         for _ in 0..steps {
             direction(&x, &mut dir);
