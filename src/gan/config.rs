@@ -63,6 +63,10 @@ pub struct TrainConfig {
     pub fk_weight: f64,
     /// Weight of the pull towards W(G(z)) in gan-pso mode (squared wrapped angle, rad²).
     pub pull_weight: f64,
+    /// Weight of the pull of every generated row towards one damped Gauss–Newton step on its
+    /// own FK residual, `|Δq|²` (rad²) with `Δq = Jᵀ(JJᵀ + λ²I)⁻¹e` (a cheap W: the FK
+    /// term's gradient preconditioned by the arm's Jacobian). 0 = off (older models: 0).
+    pub newton_weight: f64,
     /// In gan-pso mode, whether the discriminator's fake samples are W(G(z)) (eq. 37) or G(z).
     pub d_sees_refined: bool,
     /// Fraction of each generator minibatch refined by the swarm in gan-pso mode (1 = all).
@@ -97,6 +101,8 @@ pub struct TrainConfig {
     pub finetune_lr: f64,
     /// Winner-takes-all weight in the fine-tuning phase (a little keeps the codes spread).
     pub finetune_wta_weight: f64,
+    /// `newton_weight` in the fine-tuning phase (older models: 0).
+    pub finetune_newton_weight: f64,
     /// Pose targets: columns of the rotation matrix in the conditioning vector, 2 (the
     /// continuous 6-D encoding; older models) or 3 (the third column too: the cross product
     /// of the first two, which a ReLU network would otherwise have to approximate).
@@ -122,6 +128,7 @@ impl Default for TrainConfig {
             adv_weight: 1.0,
             fk_weight: 1.0,
             pull_weight: 1.0,
+            newton_weight: 0.0,
             d_sees_refined: true,
             refine_fraction: 0.25,
             refine: RefineConfig::default(),
@@ -136,6 +143,7 @@ impl Default for TrainConfig {
             finetune_epochs: 0,
             finetune_lr: 1e-3,
             finetune_wta_weight: 0.0,
+            finetune_newton_weight: 0.0,
             rot_columns: 2,
         }
     }
@@ -177,7 +185,12 @@ impl TrainConfig {
         if !self.in_finetune(e) {
             return self.clone();
         }
-        TrainConfig { adv_weight: 0.0, wta_weight: self.finetune_wta_weight, ..self.clone() }
+        TrainConfig {
+            adv_weight: 0.0,
+            wta_weight: self.finetune_wta_weight,
+            newton_weight: self.finetune_newton_weight,
+            ..self.clone()
+        }
     }
 
     /// Generator rows per real sample in a training step (one per code).
@@ -265,6 +278,7 @@ impl TrainConfig {
             return bad("wta_weight", "winner-takes-all needs codes > 0".into());
         }
         nonneg("pull_weight", self.pull_weight)?;
+        nonneg("newton_weight", self.newton_weight)?;
         nonneg("grad_clip", self.grad_clip)?;
         nonneg("rot_weight", self.rot_weight)?;
         nonneg("collision_weight", self.collision_weight)?;
@@ -274,6 +288,7 @@ impl TrainConfig {
         }
         pos("finetune_lr", self.finetune_lr)?;
         nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
+        nonneg("finetune_newton_weight", self.finetune_newton_weight)?;
         if self.finetune_epochs >= self.epochs {
             return bad(
                 "finetune_epochs",
@@ -292,7 +307,7 @@ impl TrainConfig {
         if !(self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
             return bad("lr_decay", format!("must be in (0, 1], got {}", self.lr_decay));
         }
-        if self.adv_weight + self.fk_weight + self.pull_weight + self.wta_weight == 0.0 {
+        if self.adv_weight + self.fk_weight + self.pull_weight + self.wta_weight + self.newton_weight == 0.0 {
             return bad("adv_weight", "all generator loss weights are 0".into());
         }
         if !(0.0..=1.0).contains(&self.refine_fraction) {

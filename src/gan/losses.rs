@@ -13,6 +13,7 @@ use super::model::IkModel;
 use crate::kinematics::{rotation_vector, wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Float};
 use crate::refine::Refined;
+use nalgebra::{Matrix6, Vector3, Vector6};
 
 /// Weight of the unit-norm term: keeps |(c, s)| near 1 so atan2 stays well conditioned.
 const NORM_WEIGHT: f64 = 0.1;
@@ -129,10 +130,7 @@ pub(super) fn fk_pose_row(
 ) -> f64 {
     let d = q.len();
     let mut jac = [0.0; 6 * MAX_DOF];
-    let pose = robot.jacobian(q, &mut jac[..6 * d]);
-    let t = super::model::cond_frame(c);
-    let w = rotation_vector(&(t.rot * pose.rot.transpose()));
-    let dp = pose.pos - t.pos;
+    let (dp, w) = pose_residual(robot, q, c, &mut jac[..6 * d]);
     let s2 = scale * scale;
     let e = [dp[0] * s2, dp[1] * s2, dp[2] * s2, -rot_weight * w[0], -rot_weight * w[1], -rot_weight * w[2]];
     for (j, gj) in g.iter_mut().enumerate() {
@@ -140,6 +138,98 @@ pub(super) fn fk_pose_row(
         *gj += 2.0 * weight * jt;
     }
     dp.norm_squared() * s2 + rot_weight * w.norm_squared()
+}
+
+/// Damping λ² of the Gauss–Newton step of [`newton`] (the residual is in reach units).
+const NEWTON_DAMPING: f64 = 1e-4;
+/// Largest joint change (rad) of that step: far from the target the linearisation means
+/// little, and a near-singular Jacobian would otherwise give a huge pull.
+const NEWTON_MAX_STEP: f64 = 0.5;
+
+/// Pull of every generated row towards one damped Gauss–Newton step on its own residual:
+/// the mean of [`newton_row`].
+pub(super) fn newton(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let weight = b.cfg.newton_weight;
+    if weight <= 0.0 {
+        return;
+    }
+    let w = weight / b.mg() as f64;
+    let pose = b.cfg.target == Target::Pose;
+    let rot = if pose { b.cfg.rot_weight.sqrt() } else { 0.0 };
+    *loss += w * per_row(b, gq, |r, g| {
+        let c = if pose { b.cond(r / b.g) } else { b.x(r / b.g) };
+        newton_row(b.robot, &fake.q[r * b.d..(r + 1) * b.d], c, pose, b.scale, rot, w, g)
+    });
+}
+
+/// `|Δq|²` for `Δq = Jᵀ(JJᵀ + λ²I)⁻¹e`, `e` the residual from FK(q) to the target `c` (a
+/// position, or a pose conditioning vector): position rows ×`scale`, for poses the rotation
+/// vector ×`rot`; the step is shortened to [`NEWTON_MAX_STEP`]. Δq is held fixed (the target
+/// q + Δq is not differentiated), so `weight ×` the gradient added to `g` is `−2·Δq`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn newton_row(
+    robot: &crate::robot::Robot,
+    q: &[f64],
+    c: &[f64],
+    pose: bool,
+    scale: f64,
+    rot: f64,
+    weight: f64,
+    g: &mut [f64],
+) -> f64 {
+    let d = q.len();
+    let mut jac = [0.0; 6 * MAX_DOF];
+    let (dp, w) = if pose {
+        pose_residual(robot, q, c, &mut jac[..6 * d])
+    } else {
+        (robot.jacobian(q, &mut jac[..6 * d]).pos - Vector3::new(c[0], c[1], c[2]), Vector3::zeros())
+    };
+    let rows = if pose { 6 } else { 3 };
+    let (dp, w) = (-dp * scale, w * rot);
+    let e = Vector6::new(dp[0], dp[1], dp[2], w[0], w[1], w[2]);
+    // The scaled Jacobian, row k: position rows × scale, rotation rows × rot.
+    let s = |k: usize| if k < 3 { scale } else { rot };
+    let mut a = Matrix6::<f64>::identity();
+    for r in 0..6 {
+        for cc in 0..6 {
+            a[(r, cc)] = if r < rows && cc < rows {
+                (0..d).map(|j| jac[r * d + j] * jac[cc * d + j]).sum::<f64>() * s(r) * s(cc)
+            } else {
+                f64::from(u8::from(r == cc))
+            };
+        }
+        a[(r, r)] += NEWTON_DAMPING;
+    }
+    let Some(y) = a.cholesky().map(|ch| ch.solve(&e)) else { return 0.0 };
+    let mut step = [0.0; MAX_DOF];
+    for (j, sj) in step[..d].iter_mut().enumerate() {
+        *sj = (0..rows).map(|k| jac[k * d + j] * s(k) * y[k]).sum::<f64>();
+    }
+    let big = step[..d].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !big.is_finite() {
+        return 0.0;
+    }
+    let shrink = if big > NEWTON_MAX_STEP { NEWTON_MAX_STEP / big } else { 1.0 };
+    let mut value = 0.0;
+    for (gj, sj) in g.iter_mut().zip(&step[..d]) {
+        let sj = sj * shrink;
+        *gj -= 2.0 * weight * sj;
+        value += sj * sj;
+    }
+    value
+}
+
+/// FK of `q` (its 6×dof Jacobian into `jac`) against the pose conditioning vector `c`:
+/// (FK position − target position, rotation vector ω of `R_target·Rᵀ`).
+fn pose_residual(
+    robot: &crate::robot::Robot,
+    q: &[f64],
+    c: &[f64],
+    jac: &mut [f64],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let pose = robot.jacobian(q, jac);
+    let t = super::model::cond_frame(c);
+    (pose.pos - t.pos, rotation_vector(&(t.rot * pose.rot.transpose())))
 }
 
 /// Self-collision: the mean over generated rows of [`collision_row`].

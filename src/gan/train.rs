@@ -431,6 +431,8 @@ fn generator_step(
     let mut gq = vec![0.0f64; mg * b.d];
     losses::fk_consistency(b, fake, &mut gq, &mut g_loss);
     finite_after(b, "fk_consistency", g_loss)?;
+    losses::newton(b, fake, &mut gq, &mut g_loss);
+    finite_after(b, "newton", g_loss)?;
     losses::pull_to_refined(b, fake, refined, &mut gq, &mut g_loss);
     finite_after(b, "pull_to_refined", g_loss)?;
     losses::winner_takes_all(b, fake, &mut gq, &mut g_loss);

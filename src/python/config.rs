@@ -114,12 +114,14 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// winner-takes-all and the FK-consistency term; `TrainConfig.paper()` is the published recipe
 /// (configs/paper.toml). Keywords are the fields: epochs, batch_size, seed, hidden,
 /// leaky_slope, lr, lr_d, beta1, noise_dim, codes, wta_weight, d_steps, mode ("gan" |
-/// "gan-pso"), adv_weight, fk_weight, pull_weight, d_sees_refined, refine_fraction, refine
+/// "gan-pso"), adv_weight, fk_weight, pull_weight, newton_weight (pull towards one
+/// Gauss–Newton step on each row's own FK residual), d_sees_refined, refine_fraction, refine
 /// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip, target
 /// ("position" | "pose"), rot_weight (pose: orientation part of the FK term), rot_columns
 /// (pose: 2 or 3 columns of R in the generator's input), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
-/// finetune_epochs / finetune_lr / finetune_wta_weight (the last epochs train on accuracy:
+/// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight (the last
+/// epochs train on accuracy:
 /// no adversarial term, Adam restarted) — and
 /// `pso` (PsoConfig or dict), short for `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
