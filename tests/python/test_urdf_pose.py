@@ -47,15 +47,26 @@ def test_panda_urdf_equals_preset_and_pickles():
 def pose_model():
     ur5 = gp.Robot.preset("ur5")
     data = gp.generate_dataset(ur5, 3000, seed=1)
-    # All three rotation columns in the input, and a one-epoch fine-tuning phase at the end.
+    # All three rotation columns in the input, a one-epoch fine-tuning phase at the end, and
+    # the Gauss-Newton pull in both phases.
     cfg = gp.TrainConfig(
-        target="pose", mode="gan", codes=8, epochs=3, hidden=[64, 64, 64], rot_columns=3, finetune_epochs=1
+        target="pose",
+        mode="gan",
+        codes=8,
+        epochs=3,
+        hidden=[64, 64, 64],
+        rot_columns=3,
+        finetune_epochs=1,
+        newton_weight=1.0,
+        finetune_newton_weight=0.5,
     )
     return gp.train(ur5, data, cfg, progress=False)
 
 
 def test_pose_model_options_reach_the_model(pose_model):
     assert pose_model.config.rot_columns == 3 and pose_model.config.finetune_epochs == 1
+    assert pose_model.config.newton_weight == 1.0 and pose_model.config.finetune_newton_weight == 0.5
+    assert np.isfinite(pose_model.history["g_loss"]).all()
     d = pose_model.history["d_loss"]
     # The discriminator rests in the fine-tuning phase: its loss is recorded as NaN there.
     assert np.isfinite(d[:2]).all() and np.isnan(d[2])
@@ -63,6 +74,9 @@ def test_pose_model_options_reach_the_model(pose_model):
         gp.TrainConfig(target="pose", mode="gan", rot_columns=4)
     with pytest.raises(gp.ConfigError, match="finetune_epochs"):
         gp.TrainConfig(epochs=3, finetune_epochs=3)
+    for key in ("newton_weight", "finetune_newton_weight"):
+        with pytest.raises(gp.ConfigError, match=key):
+            gp.TrainConfig(**{key: -1.0})
 
 
 def _quat_xyzw(R):
