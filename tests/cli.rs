@@ -175,7 +175,9 @@ fn bad_input_gives_clear_errors() {
 
 #[test]
 fn shipped_configs_parse() {
-    for f in ["paper", "default", "gan", "gan-pso-100", "quick"] {
+    for f in
+        ["paper", "default", "gan", "gan-pso-100", "quick", "panda-pose", "ur5-pose", "panda-pose-newton"]
+    {
         let p = format!("{}/configs/{f}.toml", env!("CARGO_MANIFEST_DIR"));
         let d = dir(&format!("cfg_{f}"));
         // A 1-sample-epoch dry run would train; parsing is checked by `dataset`, which loads it.
