@@ -155,29 +155,28 @@ pub(super) fn newton(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
     }
     let w = weight / b.mg() as f64;
     let pose = b.cfg.target == Target::Pose;
-    let rot = if pose { b.cfg.rot_weight.sqrt() } else { 0.0 };
+    let rot = b.cfg.rot_weight.sqrt();
     *loss += w * per_row(b, gq, |r, g| {
         let c = if pose { b.cond(r / b.g) } else { b.x(r / b.g) };
-        newton_row(b.robot, &fake.q[r * b.d..(r + 1) * b.d], c, pose, b.scale, rot, w, g)
+        newton_row(b.robot, &fake.q[r * b.d..(r + 1) * b.d], c, b.scale, rot, w, g)
     });
 }
 
 /// `|Δq|²` for `Δq = Jᵀ(JJᵀ + λ²I)⁻¹e`, `e` the residual from FK(q) to the target `c` (a
-/// position, or a pose conditioning vector): position rows ×`scale`, for poses the rotation
-/// vector ×`rot`; the step is shortened to [`NEWTON_MAX_STEP`]. Δq is held fixed (the target
-/// q + Δq is not differentiated), so `weight ×` the gradient added to `g` is `−2·Δq`.
-#[allow(clippy::too_many_arguments)]
+/// position (3 values), or a pose conditioning vector): position rows ×`scale`, for poses the
+/// rotation vector ×`rot`; the step is shortened to [`NEWTON_MAX_STEP`]. Δq is held fixed
+/// (the target q + Δq is not differentiated), so `weight ×` the gradient added to `g` is `−2·Δq`.
 pub(super) fn newton_row(
     robot: &crate::robot::Robot,
     q: &[f64],
     c: &[f64],
-    pose: bool,
     scale: f64,
     rot: f64,
     weight: f64,
     g: &mut [f64],
 ) -> f64 {
     let d = q.len();
+    let pose = c.len() > 3;
     let mut jac = [0.0; 6 * MAX_DOF];
     let (dp, w) = if pose {
         pose_residual(robot, q, c, &mut jac[..6 * d])
@@ -189,15 +188,14 @@ pub(super) fn newton_row(
     let e = Vector6::new(dp[0], dp[1], dp[2], w[0], w[1], w[2]);
     // The scaled Jacobian, row k: position rows × scale, rotation rows × rot.
     let s = |k: usize| if k < 3 { scale } else { rot };
+    // (JJᵀ + λ²I) on the residual's rows; the unused rows of a position target are identity.
     let mut a = Matrix6::<f64>::identity();
-    for r in 0..6 {
-        for cc in 0..6 {
-            a[(r, cc)] = if r < rows && cc < rows {
-                (0..d).map(|j| jac[r * d + j] * jac[cc * d + j]).sum::<f64>() * s(r) * s(cc)
-            } else {
-                f64::from(u8::from(r == cc))
-            };
+    for r in 0..rows {
+        for cc in 0..rows {
+            a[(r, cc)] = (0..d).map(|j| jac[r * d + j] * jac[cc * d + j]).sum::<f64>() * s(r) * s(cc);
         }
+    }
+    for r in 0..6 {
         a[(r, r)] += NEWTON_DAMPING;
     }
     let Some(y) = a.cholesky().map(|ch| ch.solve(&e)) else { return 0.0 };

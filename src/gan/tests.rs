@@ -445,7 +445,7 @@ fn newton_term_pulls_each_row_to_a_gauss_newton_step_of_its_pose() {
     // by an order of magnitude in one step, and the pull is a descent direction of the FK term.
     let q: Vec<f64> = goal.iter().enumerate().map(|(j, v)| v + 0.02 * (1.0 + j as f64 / 7.0)).collect();
     let mut g = [0.0; 7];
-    let v = super::losses::newton_row(&robot, &q, &c, true, scale, wr.sqrt(), 1.0, &mut g);
+    let v = super::losses::newton_row(&robot, &q, &c, scale, wr.sqrt(), 1.0, &mut g);
     let step: f64 = g.iter().map(|x| x * x / 4.0).sum();
     assert!((v - step).abs() < 1e-12 * v.max(1.0), "value {v} is |dq|^2 {step}");
     let moved: Vec<f64> = q.iter().zip(&g).map(|(a, b)| a - b / 2.0).collect();
@@ -458,12 +458,12 @@ fn newton_term_pulls_each_row_to_a_gauss_newton_step_of_its_pose() {
     // Far away the step is capped (largest joint change 0.5 rad); positions use 3 rows.
     let far = [-1.0, 0.8, -1.2, -0.5, 1.5, 3.0, -2.0];
     let mut g = [0.0; 7];
-    super::losses::newton_row(&robot, &far, &c, true, scale, wr.sqrt(), 1.0, &mut g);
+    super::losses::newton_row(&robot, &far, &c, scale, wr.sqrt(), 1.0, &mut g);
     let big = g.iter().fold(0.0f64, |m, x| m.max(x.abs() / 2.0));
     assert!(big > 0.1 && big <= 0.5 + 1e-12, "largest step {big}");
     let x = [target.pos[0], target.pos[1], target.pos[2]];
     let mut g = [0.0; 7];
-    super::losses::newton_row(&robot, &q, &x, false, scale, 0.0, 1.0, &mut g);
+    super::losses::newton_row(&robot, &q, &x, scale, 0.0, 1.0, &mut g);
     let moved: Vec<f64> = q.iter().zip(&g).map(|(a, b)| a - b / 2.0).collect();
     assert!(err(&moved).0 < 0.05 * e0, "position step: {} m from {e0}", err(&moved).0);
 }
