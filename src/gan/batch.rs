@@ -75,4 +75,6 @@ pub(super) struct Fake {
     pub raw: Vec<Float>,
     pub unit: Vec<Float>,
     pub q: Vec<f64>,
+    /// Each real sample's azimuth φ (`canonical_yaw`; 0 otherwise).
+    pub phi: Vec<f64>,
 }

@@ -107,6 +107,15 @@ pub struct TrainConfig {
     /// continuous 6-D encoding; older models) or 3 (the third column too: the cross product
     /// of the first two, which a ReLU network would otherwise have to approximate).
     pub rot_columns: usize,
+    /// The generator works in the target's own azimuth frame: the target is turned about the
+    /// base z axis (joint 1's axis — the robot must have joint 1 turn about it) into the
+    /// half-plane y = 0, x ≥ 0, and joint 1 comes out relative to the target's azimuth φ. IK
+    /// is equivariant under that turn (q solves T ⇔ q + φ·e₁ solves Rz(φ)·T), so the network
+    /// fits one slice of the workspace instead of all of it. False for older models.
+    pub canonical_yaw: bool,
+    /// With `canonical_yaw`: (cos φ, sin φ) are generator inputs too — for an arm whose
+    /// joint 1 covers less than a turn, which configurations are in limits depends on φ.
+    pub azimuth_input: bool,
 }
 
 impl Default for TrainConfig {
@@ -145,6 +154,8 @@ impl Default for TrainConfig {
             finetune_wta_weight: 0.0,
             finetune_newton_weight: 0.0,
             rot_columns: 2,
+            canonical_yaw: false,
+            azimuth_input: true,
         }
     }
 }
@@ -172,6 +183,12 @@ impl TrainConfig {
             Target::Position => 3,
             Target::Pose => 3 + 3 * self.rot_columns,
         }
+    }
+
+    /// Length of the generator's conditioning input: the conditioning vector, plus
+    /// (cos φ, sin φ) of the target's azimuth with `canonical_yaw` and `azimuth_input`.
+    pub fn gen_cond_dim(&self) -> usize {
+        self.cond_dim() + if self.canonical_yaw && self.azimuth_input { 2 } else { 0 }
     }
 
     /// Whether epoch `e` (0-based) is in the fine-tuning phase.

@@ -11,6 +11,7 @@ mod train;
 
 pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, Target, TrainConfig};
+pub(crate) use model::decode_turned;
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{

@@ -467,3 +467,153 @@ fn newton_term_pulls_each_row_to_a_gauss_newton_step_of_its_pose() {
     let moved: Vec<f64> = q.iter().zip(&g).map(|(a, b)| a - b / 2.0).collect();
     assert!(err(&moved).0 < 0.05 * e0, "position step: {} m from {e0}", err(&moved).0);
 }
+
+/// A pose model of `robot` with `canonical_yaw`, trained (or not) on `ds` for `epochs`.
+fn yaw_cfg(epochs: usize, canonical: bool, azimuth_input: bool) -> TrainConfig {
+    TrainConfig {
+        epochs,
+        mode: Mode::Gan,
+        target: Target::Pose,
+        rot_weight: 0.05,
+        fk_weight: 10.0,
+        adv_weight: 0.0,
+        codes: 4,
+        hidden: vec![32, 32],
+        val_samples: 50,
+        canonical_yaw: canonical,
+        azimuth_input,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn canonical_yaw_generator_is_equivariant_about_joint_1() {
+    use crate::kinematics::wrap_angle;
+    // Turning a target by α about the base z axis turns every sample's joint 1 by α and
+    // leaves the other joints as they were: the generator sees the same input either way.
+    for name in ["ur5", "panda"] {
+        let robot = preset(name).unwrap();
+        let m = IkModel::new(&robot, &yaw_cfg(1, true, false)).unwrap();
+        let ds = Dataset::generate(&robot, 40, 5, true).unwrap();
+        let d = robot.dof();
+        let targets: Vec<_> = ds.q.chunks_exact(d).map(|q| robot.fk(q)).collect();
+        let alpha = 0.9;
+        let rz = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), alpha);
+        let turned: Vec<_> = targets
+            .iter()
+            .map(|f| crate::kinematics::Frame { rot: rz.matrix() * f.rot, pos: rz * f.pos })
+            .collect();
+        let (a, b) = (m.predict_poses(&targets, 4, 7).unwrap(), m.predict_poses(&turned, 4, 7).unwrap());
+        let lim = robot.limits()[0];
+        let mut compared = 0;
+        for (qa, qb) in a.chunks_exact(d).zip(b.chunks_exact(d)) {
+            for j in 1..d {
+                assert!((qa[j] - qb[j]).abs() < 1e-4, "{name} joint {}: {} vs {}", j + 1, qa[j], qb[j]);
+            }
+            // Joint 1 turns with the target, unless the clamp into its limits cut it.
+            let want = wrap_angle(qa[0] + alpha);
+            if qa[0] > lim[0] && qa[0] < lim[1] && want > lim[0] && want < lim[1] {
+                assert!(wrap_angle(qb[0] - want).abs() < 1e-4, "{name} joint 1: {} vs {want}", qb[0]);
+                compared += 1;
+            }
+        }
+        assert!(compared > 100, "{name}: only {compared} rows compared");
+        // Without canonical_yaw the same test fails: the network sees another input.
+        let plain = IkModel::new(&robot, &yaw_cfg(1, false, true)).unwrap();
+        let (a, b) =
+            (plain.predict_poses(&targets, 1, 7).unwrap(), plain.predict_poses(&turned, 1, 7).unwrap());
+        assert!(a.iter().zip(&b).skip(1).any(|(x, y)| (x - y).abs() > 1e-3));
+        // With the azimuth input the generator's rows differ in (cos φ, sin φ) only.
+        let m = IkModel::new(&robot, &yaw_cfg(1, true, true)).unwrap();
+        let (cd, din) = (m.config.cond_dim(), m.generator.input_dim());
+        for (f, g) in targets.iter().zip(&turned) {
+            let (mut ra, mut rb) = (vec![0.0; din], vec![0.0; din]);
+            let pa =
+                m.fill_input(&super::model::pose_cond(f)[..cd], 1, &mut crate::rng::stream(1, 2, 3), &mut ra);
+            let pb =
+                m.fill_input(&super::model::pose_cond(g)[..cd], 1, &mut crate::rng::stream(1, 2, 3), &mut rb);
+            assert!((wrap_angle(pb - pa) - alpha).abs() < 1e-9);
+            assert_eq!(
+                (ra[cd] as f64, ra[cd + 1] as f64),
+                ((pa.cos() as crate::nn::Float) as f64, (pa.sin() as crate::nn::Float) as f64)
+            );
+            for k in (0..din).filter(|&k| k != cd && k != cd + 1) {
+                assert!((ra[k] - rb[k]).abs() < 1e-5, "{name} input {k}: {} vs {}", ra[k], rb[k]);
+            }
+        }
+    }
+}
+
+#[test]
+fn canonical_yaw_training_equals_training_on_targets_turned_into_the_canonical_frame() {
+    use crate::kinematics::wrap_angle;
+    // The UR5 (joint 1 covers ±2π: no clamp) trained with canonical_yaw on D, and without it
+    // on D turned into each sample's azimuth frame (q1 − φ, target Rz(−φ)·T), from the same
+    // initial weights (no azimuth input: the same shapes): the same losses, so the same
+    // training, up to rounding — the turn of the output and of its gradient are wired right.
+    let robot = preset("ur5").unwrap();
+    let ds = Dataset::generate(&robot, 640, 6, true).unwrap();
+    let d = robot.dof();
+    let mut q2 = ds.q.clone();
+    for q in q2.chunks_exact_mut(d) {
+        let p = robot.position(q);
+        q[0] = wrap_angle(q[0] - p[1].atan2(p[0]));
+    }
+    let x2: Vec<f64> =
+        q2.chunks_exact(d).flat_map(|q| robot.position(q).iter().copied().collect::<Vec<_>>()).collect();
+    let ds2 = Dataset::from_arrays(&robot, q2, x2).unwrap();
+    let a = train(&robot, &ds, &yaw_cfg(2, true, false), &mut |_| true).unwrap();
+    let b = train(&robot, &ds2, &yaw_cfg(2, false, false), &mut |_| true).unwrap();
+    for (la, lb) in a.history.g_loss.iter().zip(&b.history.g_loss) {
+        assert!((la - lb).abs() < 1e-4 * lb.abs(), "G loss {la} vs {lb}");
+    }
+    let targets: Vec<_> = ds.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
+    let canon: Vec<_> = ds2.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
+    let (pa, pb) = (a.predict_poses(&targets, 2, 3).unwrap(), b.predict_poses(&canon, 2, 3).unwrap());
+    for (i, (qa, qb)) in pa.chunks_exact(d).zip(pb.chunks_exact(d)).enumerate() {
+        let p = targets[i / 2].pos;
+        let phi = p[1].atan2(p[0]);
+        assert!(
+            wrap_angle(qa[0] - qb[0] - phi).abs() < 1e-3,
+            "row {i} joint 1: {} vs {} + {phi}",
+            qa[0],
+            qb[0]
+        );
+        for j in 1..d {
+            assert!((qa[j] - qb[j]).abs() < 1e-3, "row {i} joint {}: {} vs {}", j + 1, qa[j], qb[j]);
+        }
+    }
+}
+
+#[test]
+fn canonical_yaw_needs_joint_1_about_the_base_z_axis() {
+    use crate::kinematics::Frame;
+    let ur5 = preset("ur5").unwrap();
+    let c = ur5.chain();
+    let on_base = |rot: nalgebra::Matrix3<f64>, pos: nalgebra::Vector3<f64>| {
+        let (dh, lim) = (c.dh().to_vec(), Some(c.limits().to_vec()));
+        let chain = crate::kinematics::Chain::new(
+            "ur5",
+            c.convention().unwrap(),
+            dh,
+            lim,
+            Some(Frame { rot, pos }),
+            Some(c.tool().clone()),
+        );
+        crate::robot::Robot::from_chain(chain.unwrap())
+    };
+    let cfg = yaw_cfg(1, true, true);
+    // The same arm on a base tilted about x: joint 1 no longer turns about the base z axis.
+    let tilt = *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.4).matrix();
+    match IkModel::new(&on_base(tilt, nalgebra::Vector3::zeros()), &cfg) {
+        Err(Error::Config { key, reason }) => {
+            assert!(key == "canonical_yaw" && reason.contains("joint 1"), "{reason}")
+        }
+        other => panic!("expected a config error, got {other:?}"),
+    }
+    // Shifted along z the axis is still the base z axis: accepted; shifted along x it is not.
+    let id = nalgebra::Matrix3::identity();
+    assert!(IkModel::new(&on_base(id, nalgebra::Vector3::new(0.0, 0.0, 0.3)), &cfg).is_ok());
+    assert!(IkModel::new(&on_base(id, nalgebra::Vector3::new(0.2, 0.0, 0.0)), &cfg).is_err());
+    assert!(IkModel::new(&ur5, &cfg).is_ok());
+}

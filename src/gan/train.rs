@@ -7,7 +7,7 @@ use super::batch::{Batch, Fake, Work};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::losses;
-use super::model::{cond_frame, encode_q, fill_row, pose_cond, write_cond, History, IkModel};
+use super::model::{cond_frame, encode_q, fill_row, pose_cond, turn_joint1, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
@@ -121,7 +121,7 @@ pub fn train_from(
     let d = robot.dof();
     let g = cfg.rows_per_sample();
     let cdim = cfg.cond_dim();
-    let (nin_g, nin_d) = (cdim + cfg.codes + cfg.noise_dim, cdim + 2 * d);
+    let (nin_g, nin_d) = (cfg.gen_cond_dim() + cfg.codes + cfg.noise_dim, cdim + 2 * d);
     let (cond, val_cond) = (conditioning(&robot, &train, &cfg), conditioning(&robot, &val, &cfg));
     let n = train.len();
     let bs = cfg.batch_size.min(n);
@@ -276,12 +276,25 @@ fn fill_real(b: &Batch, w: &mut Work) {
 }
 
 /// Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
-fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) {
-    for r in 0..b.m() {
+/// Returns each real sample's azimuth φ (0 without `canonical_yaw`).
+fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) -> Vec<f64> {
+    let mut phi = vec![0.0; b.m()];
+    for (r, p) in phi.iter_mut().enumerate() {
         let noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
         for c in 0..b.g {
             let row = &mut gin[(r * b.g + c) * b.nin_g..(r * b.g + c + 1) * b.nin_g];
-            fill_row(row, b.cond(r), b.scale, b.cfg.codes, c, &mut noise.clone());
+            *p = fill_row(row, b.cond(r), b.scale, b.cfg, c, &mut noise.clone());
+        }
+    }
+    phi
+}
+
+/// Turns joint 1 of every generator row r·g + c by `sign`·φ of its sample (the network's
+/// canonical frame → the robot's with +1; a gradient back with −1).
+fn turn_rows(b: &Batch, rows: &mut [Float], phi: &[f64], sign: f64) {
+    if b.cfg.canonical_yaw {
+        for (k, row) in rows.chunks_exact_mut(b.nout).enumerate() {
+            turn_joint1(row, sign * phi[k / b.g]);
         }
     }
 }
@@ -289,8 +302,9 @@ fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) {
 /// The generator forward pass of the batch (caching activations for the backward pass).
 fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
     let (mg, d, nout) = (b.mg(), b.d, b.nout);
-    fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
-    let raw: Vec<Float> = model.generator.forward(&w.gin[..mg * b.nin_g], mg, &mut w.gcache).to_vec();
+    let phi = fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
+    let mut raw: Vec<Float> = model.generator.forward(&w.gin[..mg * b.nin_g], mg, &mut w.gcache).to_vec();
+    turn_rows(b, &mut raw, &phi, 1.0);
     let mut q = vec![0.0f64; mg * d];
     let mut unit = vec![0.0 as Float; mg * nout];
     for r in 0..mg {
@@ -302,7 +316,7 @@ fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
             q[r * d + j] = s.atan2(c);
         }
     }
-    Fake { raw, unit, q }
+    Fake { raw, unit, q, phi }
 }
 
 /// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples); pose
@@ -376,9 +390,10 @@ fn discriminator_steps(
         let fake_unit: Vec<Float> = if k == 0 {
             fake.unit.clone()
         } else {
-            fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
+            let phi = fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
             let mut buf = vec![0.0 as Float; mg * nout];
             model.generator.predict_batch(&w.gin[..mg * b.nin_g], mg, &mut buf);
+            turn_rows(b, &mut buf, &phi, 1.0);
             for p in buf.chunks_exact_mut(2) {
                 let n = ((p[0] as f64).hypot(p[1] as f64)).max(1e-6) as Float;
                 p[0] /= n;
@@ -441,6 +456,7 @@ fn generator_step(
     finite_after(b, "collision", g_loss)?;
     losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
     finite_after(b, "unit_norm", g_loss)?;
+    turn_rows(b, &mut w.graw[..mg * b.nout], &fake.phi, -1.0);
     w.gg.zero();
     model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg, None);
     if b.cfg.grad_clip > 0.0 {

@@ -118,7 +118,10 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// Gauss–Newton step on each row's own FK residual), d_sees_refined, refine_fraction, refine
 /// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip, target
 /// ("position" | "pose"), rot_weight (pose: orientation part of the FK term), rot_columns
-/// (pose: 2 or 3 columns of R in the generator's input), lr_decay,
+/// (pose: 2 or 3 columns of R in the generator's input), canonical_yaw (the generator sees
+/// the target turned about the base z axis into the half-plane y = 0 and predicts joint 1
+/// relative to the target's azimuth; needs joint 1 to turn about that axis) / azimuth_input
+/// (with it, (cos φ, sin φ) as inputs too: joint-1 limits narrower than a turn), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
 /// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight (the last
 /// epochs train on accuracy:

@@ -1,7 +1,7 @@
 //! The solver: generator samples → swarm refinement W(G(z)) + polish → collision filter →
 //! distinct solutions sorted by error. Parallel over targets; deterministic per seed.
 
-use crate::gan::{decode_q, IkModel};
+use crate::gan::{decode_turned, IkModel};
 
 use crate::kinematics::check_batch;
 use crate::nn::{Float, Workspace1};
@@ -262,8 +262,13 @@ impl<'a> Sampler<'a> {
     #[inline]
     pub(crate) fn sample(&mut self, x: &[f64], i: usize, s: usize, q: &mut [f64]) {
         let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
-        self.model.fill_input(x, s, &mut r, &mut self.input);
-        decode_q(self.model.generator.forward_one(&self.input, &mut self.ws), self.model.robot.limits(), q);
+        let phi = self.model.fill_input(x, s, &mut r, &mut self.input);
+        decode_turned(
+            self.model.generator.forward_one(&self.input, &mut self.ws),
+            phi,
+            self.model.robot.limits(),
+            q,
+        );
     }
 }
 

@@ -158,3 +158,33 @@ def test_pose_path_trajectory_and_many_solutions_with_the_shipped_panda():
     diff = np.abs((q[:, None, :] - q[None, :, :] + np.pi) % (2 * np.pi) - np.pi).max(axis=2)
     np.fill_diagonal(diff, np.inf)
     assert diff.min() >= 0.01
+
+
+def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_path):
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 600, seed=2)
+    # No azimuth input: the generator then sees exactly the same input for a turned target.
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=4, epochs=1, hidden=[32, 32], canonical_yaw=True, azimuth_input=False)
+    m = gp.train(ur5, data, cfg, progress=False)
+    assert m.config.canonical_yaw and not m.config.azimuth_input
+    T = ur5.fk(data.q[:50])
+    a = 0.8
+    Rz = np.array([[np.cos(a), -np.sin(a), 0, 0], [np.sin(a), np.cos(a), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    qa = m.predict(T, n_samples=2, seed=4).reshape(-1, 6)
+    qb = m.predict(Rz @ T, n_samples=2, seed=4).reshape(-1, 6)
+    # The UR5's joint 1 covers ±2π: nothing is clamped, joint 1 turns by a, the rest stays.
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, 0] - qa[:, 0] - a))), 0.0, atol=1e-4)
+    np.testing.assert_allclose(qb[:, 1:], qa[:, 1:], atol=1e-4)
+    m.save(tmp_path / "yaw.safetensors")
+    back = gp.IkModel.load(tmp_path / "yaw.safetensors")
+    assert back.config.canonical_yaw
+    np.testing.assert_array_equal(back.predict(T, n_samples=2, seed=4).reshape(-1, 6), qa)
+    # An arm whose joint 1 turns about the base x axis cannot be canonicalised about z.
+    xml = """<robot name="tilt"><link name="a"/><link name="b"/><link name="c"/>
+      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>
+        <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><origin xyz="0 0 0.3"/>
+        <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint></robot>"""
+    tilt = gp.Robot.from_urdf(xml)
+    with pytest.raises(gp.ConfigError, match="canonical_yaw"):
+        gp.train(tilt, gp.generate_dataset(tilt, 100, seed=0), gp.TrainConfig(epochs=1, canonical_yaw=True), progress=False)
