@@ -598,7 +598,7 @@ fn canonical_yaw_needs_joint_1_about_the_base_z_axis() {
             dh,
             lim,
             Some(Frame { rot, pos }),
-            Some(c.tool().clone()),
+            Some(*c.tool()),
         );
         crate::robot::Robot::from_chain(chain.unwrap())
     };
