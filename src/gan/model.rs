@@ -165,12 +165,26 @@ pub fn encode_q(q: &[f64], out: &mut [Float]) {
     }
 }
 
-/// Joint angles from raw (cos, sin) pairs, clamped into the joint limits.
+/// An angle `a` in (−π, π] put into the limits `l`: a + 2π or a − 2π when that one is inside
+/// (a joint whose range reaches past ±π, like the Panda's joint 6 up to 3.75 rad: its values
+/// above π come out of atan2 as a − 2π), else clamped.
+#[inline]
+fn angle_into(a: f64, l: [f64; 2]) -> f64 {
+    const TAU: f64 = std::f64::consts::TAU;
+    if a < l[0] && a + TAU <= l[1] {
+        a + TAU
+    } else if a > l[1] && a - TAU >= l[0] {
+        a - TAU
+    } else {
+        a.clamp(l[0], l[1])
+    }
+}
+
+/// Joint angles from raw (cos, sin) pairs, put into the joint limits ([`angle_into`]).
 #[inline]
 pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
     for (j, l) in limits.iter().enumerate() {
-        let a = (raw[2 * j + 1] as f64).atan2(raw[2 * j] as f64);
-        out[j] = a.clamp(l[0], l[1]);
+        out[j] = angle_into((raw[2 * j + 1] as f64).atan2(raw[2 * j] as f64), *l);
     }
 }
 
@@ -182,7 +196,7 @@ pub(crate) fn decode_turned(raw: &[Float], phi: f64, limits: &[[f64; 2]], out: &
     if phi != 0.0 {
         let mut p = [raw[0], raw[1]];
         turn_joint1(&mut p, phi);
-        out[0] = (p[1] as f64).atan2(p[0] as f64).clamp(limits[0][0], limits[0][1]);
+        out[0] = angle_into((p[1] as f64).atan2(p[0] as f64), limits[0]);
     }
 }
 

@@ -617,3 +617,30 @@ fn canonical_yaw_needs_joint_1_about_the_base_z_axis() {
     assert!(IkModel::new(&on_base(id, nalgebra::Vector3::new(0.2, 0.0, 0.0)), &cfg).is_err());
     assert!(IkModel::new(&ur5, &cfg).is_ok());
 }
+
+#[test]
+fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
+    // The Panda's joint 6 runs to 3.7525 rad: 3.5 rad is the pair (cos 3.5, sin 3.5), which
+    // atan2 reads as 3.5 − 2π; clamping that gave the lower limit, a wrist turned over.
+    let panda = preset("panda").unwrap();
+    let lim = panda.limits();
+    let q = [0.3, -0.5, 0.2, -2.0, 0.4, 3.5, 0.1];
+    let mut raw = vec![0.0 as crate::nn::Float; 14];
+    encode_q(&q, &mut raw);
+    let mut out = [0.0; 7];
+    decode_q(&raw, lim, &mut out);
+    for (a, b) in out.iter().zip(&q) {
+        assert!((a - b).abs() < 1e-6, "{out:?} vs {q:?}");
+    }
+    // Outside the range either way round: the nearer limit, as before (joint 1: ±2.8973).
+    encode_q(&[3.0, -0.5, 0.2, -2.0, 0.4, 1.0, 0.1], &mut raw);
+    decode_q(&raw, lim, &mut out);
+    assert_eq!(out[0], lim[0][1]);
+    // And through the canonical-yaw decode of joint 1 on the UR5 (±2π: never clamped).
+    let ur5 = preset("ur5").unwrap();
+    let mut raw6 = vec![0.0 as crate::nn::Float; 12];
+    encode_q(&[-3.0, 0.1, 0.2, 0.3, 0.4, 0.5], &mut raw6);
+    let mut o6 = [0.0; 6];
+    super::model::decode_turned(&raw6, 0.5, ur5.limits(), &mut o6);
+    assert!((crate::kinematics::wrap_angle(o6[0] - (-2.5))).abs() < 1e-6, "{o6:?}");
+}
