@@ -69,11 +69,11 @@ pub(crate) fn fill_row(
     r: &mut Rng,
 ) -> f64 {
     let phi = azimuth(cfg, x);
+    let (s, co) = phi.sin_cos();
     let mut c = x.len();
     if phi == 0.0 {
         write_cond(row, x, scale);
     } else {
-        let (s, co) = phi.sin_cos();
         let mut t = [0.0; 12];
         for k in (0..c).step_by(3) {
             t[k] = co * x[k] + s * x[k + 1];
@@ -83,7 +83,6 @@ pub(crate) fn fill_row(
         write_cond(row, &t[..c], scale);
     }
     if cfg.canonical_yaw && cfg.azimuth_input {
-        let (s, co) = phi.sin_cos();
         row[c] = co as Float;
         row[c + 1] = s as Float;
         c += 2;
@@ -183,20 +182,18 @@ fn angle_into(a: f64, l: [f64; 2]) -> f64 {
 /// Joint angles from raw (cos, sin) pairs, put into the joint limits ([`angle_into`]).
 #[inline]
 pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
-    for (j, l) in limits.iter().enumerate() {
-        out[j] = angle_into((raw[2 * j + 1] as f64).atan2(raw[2 * j] as f64), *l);
-    }
+    decode_turned(raw, 0.0, limits, out);
 }
 
 /// [`decode_q`] of a generator row whose joint-1 pair is in the frame turned by `phi`
-/// ([`turn_joint1`] first).
+/// (turned by [`turn_joint1`] before it is read).
 #[inline]
 pub(crate) fn decode_turned(raw: &[Float], phi: f64, limits: &[[f64; 2]], out: &mut [f64]) {
-    decode_q(raw, limits, out);
-    if phi != 0.0 {
-        let mut p = [raw[0], raw[1]];
-        turn_joint1(&mut p, phi);
-        out[0] = angle_into((p[1] as f64).atan2(p[0] as f64), limits[0]);
+    let mut first = [raw[0], raw[1]];
+    turn_joint1(&mut first, phi);
+    for (j, l) in limits.iter().enumerate() {
+        let (c, s) = if j == 0 { (first[0], first[1]) } else { (raw[2 * j], raw[2 * j + 1]) };
+        out[j] = angle_into((s as f64).atan2(c as f64), *l);
     }
 }
 
