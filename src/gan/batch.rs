@@ -1,6 +1,7 @@
 //! One minibatch's data, shared by the training loop and the loss terms: the batch's fixed
 //! facts, the generator's output, and the reusable buffers.
 
+use super::canon::{Canon, Turn};
 use super::config::TrainConfig;
 use crate::dataset::Dataset;
 use crate::nn::{Cache, Float, Grads};
@@ -25,6 +26,8 @@ pub(super) struct Work {
 pub(super) struct Batch<'a> {
     pub cfg: &'a TrainConfig,
     pub robot: &'a Robot,
+    /// The turns of the generator's input and output.
+    pub canon: &'a Canon,
     pub train: &'a Dataset,
     /// Conditioning vectors of the training samples (N × cdim).
     pub cond: &'a [f64],
@@ -75,6 +78,6 @@ pub(super) struct Fake {
     pub raw: Vec<Float>,
     pub unit: Vec<Float>,
     pub q: Vec<f64>,
-    /// Each real sample's azimuth φ (`canonical_yaw`; 0 otherwise).
-    pub phi: Vec<f64>,
+    /// Each real sample's turn (`canonical_yaw` / `canonical_roll`; none otherwise).
+    pub turns: Vec<Turn>,
 }

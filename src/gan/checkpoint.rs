@@ -201,7 +201,7 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
         &read_tensors(&st, "discriminator", path)?,
     )
     .map_err(wrap)?;
-    let model = IkModel { robot, config, generator, discriminator, history };
+    let model = IkModel { robot, config, generator, discriminator, history, canon: template.canon };
     let state = match meta.get("epoch") {
         None => None,
         Some(e) => {

@@ -116,6 +116,15 @@ pub struct TrainConfig {
     /// With `canonical_yaw`: (cos φ, sin φ) are generator inputs too — for an arm whose
     /// joint 1 covers less than a turn, which configurations are in limits depends on φ.
     pub azimuth_input: bool,
+    /// Pose targets: the generator works in the hand's own roll frame — the target's
+    /// rotation is turned about the last joint's axis onto a reference that depends only on
+    /// where that axis points, and the last joint comes out relative to the target's roll β
+    /// (q solves T ⇔ q + β·eₙ solves T·S(β); the robot must have its last joint turn the hand
+    /// about one axis of the hand's frame). False for older models.
+    pub canonical_roll: bool,
+    /// With `canonical_roll`: (cos β, sin β) are generator inputs too (last-joint limits
+    /// narrower than a turn).
+    pub roll_input: bool,
 }
 
 impl Default for TrainConfig {
@@ -156,6 +165,8 @@ impl Default for TrainConfig {
             rot_columns: 2,
             canonical_yaw: false,
             azimuth_input: true,
+            canonical_roll: false,
+            roll_input: true,
         }
     }
 }
@@ -186,9 +197,12 @@ impl TrainConfig {
     }
 
     /// Length of the generator's conditioning input: the conditioning vector, plus
-    /// (cos φ, sin φ) of the target's azimuth with `canonical_yaw` and `azimuth_input`.
+    /// (cos φ, sin φ) of the target's azimuth with `canonical_yaw` and `azimuth_input`, and
+    /// (cos β, sin β) of its roll with `canonical_roll` and `roll_input`.
     pub fn gen_cond_dim(&self) -> usize {
-        self.cond_dim() + if self.canonical_yaw && self.azimuth_input { 2 } else { 0 }
+        self.cond_dim()
+            + if self.canonical_yaw && self.azimuth_input { 2 } else { 0 }
+            + if self.canonical_roll && self.roll_input { 2 } else { 0 }
     }
 
     /// Whether epoch `e` (0-based) is in the fine-tuning phase.
@@ -300,6 +314,9 @@ impl TrainConfig {
         nonneg("rot_weight", self.rot_weight)?;
         nonneg("collision_weight", self.collision_weight)?;
         nonneg("collision_margin", self.collision_margin)?;
+        if self.canonical_roll && self.target != Target::Pose {
+            return bad("canonical_roll", "turns the hand's rotation: needs target = \"pose\"".into());
+        }
         if !(2..=3).contains(&self.rot_columns) {
             return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));
         }

@@ -2,6 +2,7 @@
 //! the training loop (Algorithm 1 and the GAN-PSO variant), metrics and model files.
 
 mod batch;
+mod canon;
 mod checkpoint;
 mod config;
 mod losses;

@@ -1,6 +1,7 @@
 //! The trained IK model: conditional generator G(x, z) → q (and its discriminator), the
 //! robot it belongs to, its config and training history.
 
+use super::canon::{turned_pair, Canon, Turn};
 use super::config::{Target, TrainConfig};
 use crate::kinematics::Frame;
 use crate::nn::{Activation, Float, Init, Mlp};
@@ -44,50 +45,31 @@ mod nan_as_null {
     }
 }
 
-/// The azimuth φ a generator input is turned by: with `canonical_yaw`, the angle of the
-/// target position `x[..2]` about the base z axis (0 on the axis); 0 otherwise.
-#[inline]
-pub(crate) fn azimuth(cfg: &TrainConfig, x: &[f64]) -> f64 {
-    if cfg.canonical_yaw && (x[0] != 0.0 || x[1] != 0.0) {
-        x[1].atan2(x[0])
-    } else {
-        0.0
-    }
-}
-
-/// Writes a generator input row: the conditioning vector `x` (position × `scale`; with
-/// `canonical_yaw` every (x, y) part turned by −φ about the base z axis, so the target lies
-/// in the half-plane y = 0, x ≥ 0), (cos φ, sin φ) with `azimuth_input`, one-hot(code %
-/// codes), standard-normal noise. Returns φ ([`azimuth`]).
+/// Writes a generator input row: the conditioning vector `x` (position × `scale`), turned
+/// into the canonical frame of `canon` ([`Canon::canonical`]), the (cos, sin) inputs of its
+/// turn, one-hot(code % codes), standard-normal noise. Returns the turn that takes the
+/// generator's output back to the robot's frame.
 #[inline]
 pub(crate) fn fill_row(
     row: &mut [Float],
     x: &[f64],
     scale: f64,
-    cfg: &TrainConfig,
+    canon: &Canon,
+    codes: usize,
     code: usize,
     r: &mut Rng,
-) -> f64 {
-    let phi = azimuth(cfg, x);
-    let (s, co) = phi.sin_cos();
+) -> Turn {
     let mut c = x.len();
-    if phi == 0.0 {
-        write_cond(row, x, scale);
-    } else {
+    let turn = if canon.active() {
         let mut t = [0.0; 12];
-        for k in (0..c).step_by(3) {
-            t[k] = co * x[k] + s * x[k + 1];
-            t[k + 1] = co * x[k + 1] - s * x[k];
-            t[k + 2] = x[k + 2];
-        }
+        let turn = canon.canonical(x, &mut t);
         write_cond(row, &t[..c], scale);
-    }
-    if cfg.canonical_yaw && cfg.azimuth_input {
-        row[c] = co as Float;
-        row[c + 1] = s as Float;
-        c += 2;
-    }
-    let codes = cfg.codes;
+        c += canon.write_extra(turn, &mut row[c..]);
+        turn
+    } else {
+        write_cond(row, x, scale);
+        Turn::default()
+    };
     if codes > 0 {
         let oh = &mut row[c..c + codes];
         oh.fill(0.0);
@@ -96,20 +78,7 @@ pub(crate) fn fill_row(
     for v in row[c + codes..].iter_mut() {
         *v = normal(r) as Float;
     }
-    phi
-}
-
-/// Turns the first (cos, sin) pair of a generator output row — joint 1 — by `phi`: from the
-/// canonical frame of [`fill_row`] to the robot's. A gradient goes back by −φ.
-#[inline]
-pub(crate) fn turn_joint1(row: &mut [Float], phi: f64) {
-    if phi == 0.0 {
-        return;
-    }
-    let (s, c) = phi.sin_cos();
-    let (a, b) = (row[0] as f64, row[1] as f64);
-    row[0] = (c * a - s * b) as Float;
-    row[1] = (s * a + c * b) as Float;
+    turn
 }
 
 /// Writes a conditioning vector into the first `x.len()` entries of `row`: the position
@@ -182,17 +151,22 @@ fn angle_into(a: f64, l: [f64; 2]) -> f64 {
 /// Joint angles from raw (cos, sin) pairs, put into the joint limits ([`angle_into`]).
 #[inline]
 pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
-    decode_turned(raw, 0.0, limits, out);
+    decode_turned(raw, Turn::default(), limits, out);
 }
 
-/// [`decode_q`] of a generator row whose joint-1 pair is in the frame turned by `phi`
-/// (turned by [`turn_joint1`] before it is read).
+/// [`decode_q`] of a generator row in the canonical frame of `turn` (its pairs turned as by
+/// [`turn_output`] before they are read).
 #[inline]
-pub(crate) fn decode_turned(raw: &[Float], phi: f64, limits: &[[f64; 2]], out: &mut [f64]) {
-    let mut first = [raw[0], raw[1]];
-    turn_joint1(&mut first, phi);
+pub(crate) fn decode_turned(raw: &[Float], turn: Turn, limits: &[[f64; 2]], out: &mut [f64]) {
+    let last = limits.len() - 1;
     for (j, l) in limits.iter().enumerate() {
-        let (c, s) = if j == 0 { (first[0], first[1]) } else { (raw[2 * j], raw[2 * j + 1]) };
+        let (mut c, mut s) = (raw[2 * j], raw[2 * j + 1]);
+        if j == 0 {
+            (c, s) = turned_pair(c, s, turn.yaw);
+        }
+        if j == last {
+            (c, s) = turned_pair(c, s, turn.roll);
+        }
         out[j] = angle_into((s as f64).atan2(c as f64), *l);
     }
 }
@@ -205,6 +179,8 @@ pub struct IkModel {
     pub generator: Mlp<Float>,
     pub discriminator: Mlp<Float>,
     pub history: History,
+    /// The turns of the generator's input and output (from the config and the robot).
+    pub(crate) canon: Canon,
 }
 
 impl IkModel {
@@ -214,9 +190,7 @@ impl IkModel {
         config.validate()?;
         let d = robot.dof();
         let act = Activation::LeakyRelu(config.leaky_slope);
-        if config.canonical_yaw {
-            check_yaw_symmetry(robot)?;
-        }
+        let canon = Canon::new(robot, config)?;
         let c = config.cond_dim();
         let mut gs = vec![config.gen_cond_dim() + config.codes + config.noise_dim];
         gs.extend(&config.hidden);
@@ -232,6 +206,7 @@ impl IkModel {
             generator: Mlp::new(&gs, act, Activation::Identity, Init::He, &mut rg)?,
             discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
             history: History::default(),
+            canon,
         })
     }
 
@@ -253,11 +228,11 @@ impl IkModel {
         self.config.codes
     }
 
-    /// Fills one generator input row: normalised target (turned into its azimuth frame with
-    /// `canonical_yaw`), one-hot of code `sample % codes` (if the model has codes), then noise
-    /// from `r`. Returns the azimuth φ the output's joint 1 is to be turned by.
-    pub fn fill_input(&self, x: &[f64], sample: usize, r: &mut Rng, row: &mut [Float]) -> f64 {
-        fill_row(row, x, self.x_scale(), &self.config, sample, r)
+    /// Fills one generator input row: normalised target (turned into its canonical frame
+    /// with `canonical_yaw` / `canonical_roll`), one-hot of code `sample % codes` (if the model
+    /// has codes), then noise from `r`. Returns the turn the output is to be turned back by.
+    pub(crate) fn fill_input(&self, x: &[f64], sample: usize, r: &mut Rng, row: &mut [Float]) -> Turn {
+        fill_row(row, x, self.x_scale(), &self.canon, self.config.codes, sample, r)
     }
 
     /// Raw generator samples: `n_samples` per target of `x` (N×3) → N×n_samples×dof, sample
@@ -346,45 +321,11 @@ impl IkModel {
             |(c, (oc, rc))| {
                 for (k, (o, r)) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)).enumerate() {
                     let i = (c * chunk + k) / n_samples;
-                    decode_turned(r, azimuth(&self.config, &x[cd * i..cd * (i + 1)]), lim, o);
+                    decode_turned(r, self.canon.turn(&x[cd * i..cd * (i + 1)]), lim, o);
                 }
             },
         );
     }
-}
-
-/// `canonical_yaw` needs joint 1 to turn the whole arm about the base z axis: FK(q + α·e₁) =
-/// Rz(α)·FK(q), checked at a few configurations (to 1e-9 m / rad).
-fn check_yaw_symmetry(robot: &Robot) -> Result<()> {
-    let lim = robot.limits();
-    let ok = robot.joint_types().first().is_some_and(|t| t.is_angle())
-        && [0.2, 0.5, 0.8].iter().all(|&u| {
-            let q: Vec<f64> = lim
-                .iter()
-                .enumerate()
-                .map(|(j, l)| {
-                    let (lo, hi) = (l[0].max(-3.0), l[1].min(3.0));
-                    lo + (hi - lo) * ((u + 0.13 * j as f64) % 1.0)
-                })
-                .collect();
-            let (a, alpha) = (robot.fk(&q), 0.7);
-            let mut q2 = q.clone();
-            q2[0] += alpha;
-            let b = robot.fk(&q2);
-            let rz = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), alpha);
-            (rz * a.pos - b.pos).norm() < 1e-9 && (rz.matrix() * a.rot - b.rot).norm() < 1e-9
-        });
-    if ok {
-        return Ok(());
-    }
-    Err(Error::Config {
-        key: "canonical_yaw".into(),
-        reason: format!(
-            "needs joint 1 of robot {:?} to be revolute about the base z axis through the origin \
-             (FK(q + a*e1) = Rz(a)*FK(q)); it is not",
-            robot.name()
-        ),
-    })
 }
 
 /// Multiply-adds per block of [`IkModel::predict`] (between cancellation checks).

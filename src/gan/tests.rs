@@ -532,6 +532,7 @@ fn canonical_yaw_generator_is_equivariant_about_joint_1() {
                 m.fill_input(&super::model::pose_cond(f)[..cd], 1, &mut crate::rng::stream(1, 2, 3), &mut ra);
             let pb =
                 m.fill_input(&super::model::pose_cond(g)[..cd], 1, &mut crate::rng::stream(1, 2, 3), &mut rb);
+            let (pa, pb) = (pa.yaw, pb.yaw);
             assert!((wrap_angle(pb - pa) - alpha).abs() < 1e-9);
             assert_eq!(
                 (ra[cd] as f64, ra[cd + 1] as f64),
@@ -618,6 +619,153 @@ fn canonical_yaw_needs_joint_1_about_the_base_z_axis() {
     assert!(IkModel::new(&ur5, &cfg).is_ok());
 }
 
+/// `yaw_cfg` with `canonical_roll` (and `roll_input`).
+fn roll_cfg(epochs: usize, yaw: bool, roll_input: bool) -> TrainConfig {
+    TrainConfig { canonical_roll: true, roll_input, ..yaw_cfg(epochs, yaw, false) }
+}
+
+/// The UR5 with a tool offset off its last joint's axis (the hand's origin 5 cm beside it).
+fn ur5_offset_tool() -> crate::robot::Robot {
+    use crate::kinematics::Frame;
+    let c = preset("ur5").unwrap().chain().clone();
+    let tool = Frame { rot: nalgebra::Matrix3::identity(), pos: nalgebra::Vector3::new(0.05, 0.02, 0.1) };
+    let chain = crate::kinematics::Chain::new(
+        "ur5-offset",
+        c.convention().unwrap(),
+        c.dh().to_vec(),
+        Some(c.limits().to_vec()),
+        Some(*c.base()),
+        Some(c.tool().mul(&tool)),
+    );
+    crate::robot::Robot::from_chain(chain.unwrap())
+}
+
+#[test]
+fn canonical_roll_generator_is_equivariant_about_the_last_joint() {
+    use crate::kinematics::wrap_angle;
+    // Turning the hand about the last joint's axis by α (the target FK(q + α·eₙ) for the
+    // target FK(q)) turns every sample's last joint by α and leaves the others alone — with
+    // and without the yaw turn, on an axis through the hand's origin (UR5, Panda) and off it.
+    for (name, robot) in
+        [("ur5", preset("ur5").unwrap()), ("panda", preset("panda").unwrap()), ("offset", ur5_offset_tool())]
+    {
+        for yaw in [false, true] {
+            let m = IkModel::new(&robot, &roll_cfg(1, yaw, false)).unwrap();
+            let d = robot.dof();
+            let ds = Dataset::generate(&robot, 40, 5, false).unwrap();
+            let alpha = -1.1;
+            let targets: Vec<_> = ds.q.chunks_exact(d).map(|q| robot.fk(q)).collect();
+            let turned: Vec<_> =
+                ds.q.chunks_exact(d)
+                    .map(|q| {
+                        let mut q2 = q.to_vec();
+                        q2[d - 1] += alpha;
+                        robot.fk(&q2)
+                    })
+                    .collect();
+            let (a, b) = (m.predict_poses(&targets, 4, 7).unwrap(), m.predict_poses(&turned, 4, 7).unwrap());
+            let lim = robot.limits()[d - 1];
+            let mut compared = 0;
+            for (qa, qb) in a.chunks_exact(d).zip(b.chunks_exact(d)) {
+                for j in 0..d - 1 {
+                    let diff = if j == 0 { wrap_angle(qa[j] - qb[j]) } else { qa[j] - qb[j] };
+                    assert!(diff.abs() < 1e-4, "{name} yaw {yaw} joint {}: {} vs {}", j + 1, qa[j], qb[j]);
+                }
+                let want = wrap_angle(qa[d - 1] + alpha);
+                if qa[d - 1] > lim[0] && qa[d - 1] < lim[1] && want > lim[0] && want < lim[1] {
+                    let e = wrap_angle(qb[d - 1] - want);
+                    assert!(e.abs() < 1e-4, "{name} yaw {yaw} last joint: {} vs {want}", qb[d - 1]);
+                    compared += 1;
+                }
+            }
+            assert!(compared > 80, "{name}: only {compared} rows compared");
+        }
+        // Without the roll the generator sees another input.
+        let plain = IkModel::new(&robot, &yaw_cfg(1, true, false)).unwrap();
+        let q0: Vec<f64> = Dataset::generate(&robot, 1, 5, false).unwrap().q;
+        let mut q1 = q0.clone();
+        q1[robot.dof() - 1] += 0.7;
+        let (a, b) = (
+            plain.predict_poses(&[robot.fk(&q0)], 1, 7).unwrap(),
+            plain.predict_poses(&[robot.fk(&q1)], 1, 7).unwrap(),
+        );
+        assert!(a[..robot.dof() - 1].iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-3), "{name}");
+    }
+    // With the roll input, the rows differ in (cos β, sin β) only, and β moves by α.
+    let robot = preset("panda").unwrap();
+    let m = IkModel::new(&robot, &TrainConfig { azimuth_input: true, ..roll_cfg(1, true, true) }).unwrap();
+    let (cd, din) = (m.config.cond_dim(), m.generator.input_dim());
+    assert_eq!(din, cd + 4 + m.config.codes + m.config.noise_dim);
+    for q in Dataset::generate(&robot, 20, 8, false).unwrap().q.chunks_exact(7) {
+        let mut q2 = q.to_vec();
+        q2[6] += 0.6;
+        let (mut ra, mut rb) = (vec![0.0; din], vec![0.0; din]);
+        let fill = |q: &[f64], row: &mut [crate::nn::Float]| {
+            let x = super::model::pose_cond(&robot.fk(q));
+            m.fill_input(&x[..cd], 2, &mut crate::rng::stream(1, 2, 3), row)
+        };
+        let (ta, tb) = (fill(q, &mut ra), fill(&q2, &mut rb));
+        assert!((wrap_angle(tb.roll - ta.roll) - 0.6).abs() < 1e-9, "{ta:?} {tb:?}");
+        assert!((ta.yaw - tb.yaw).abs() < 1e-12);
+        assert_eq!(
+            (ra[cd + 2] as f64, ra[cd + 3] as f64),
+            ((ta.roll.cos() as f32) as f64, (ta.roll.sin() as f32) as f64)
+        );
+        for k in (0..din).filter(|&k| k != cd + 2 && k != cd + 3) {
+            assert!((ra[k] - rb[k]).abs() < 1e-5, "input {k}: {} vs {}", ra[k], rb[k]);
+        }
+    }
+}
+
+#[test]
+fn canonical_roll_training_equals_training_on_targets_turned_into_the_roll_frame() {
+    use crate::kinematics::wrap_angle;
+    // As the yaw test: the UR5 (±2π, nothing clamped) trained with canonical_roll on D, and
+    // without it on D turned into each sample's roll frame (qₙ − β, target T·S(−β)), from the
+    // same initial weights: the same losses and predictions — the output's turn and its
+    // gradient's are wired right.
+    let robot = preset("ur5").unwrap();
+    let ds = Dataset::generate(&robot, 640, 6, true).unwrap();
+    let d = robot.dof();
+    let m = IkModel::new(&robot, &roll_cfg(1, false, false)).unwrap();
+    let roll = |q: &[f64]| m.canon.turn(&super::model::pose_cond(&robot.fk(q))[..9]).roll;
+    let mut q2 = ds.q.clone();
+    for q in q2.chunks_exact_mut(d) {
+        q[d - 1] = wrap_angle(q[d - 1] - roll(q));
+    }
+    let x2: Vec<f64> =
+        q2.chunks_exact(d).flat_map(|q| robot.position(q).iter().copied().collect::<Vec<_>>()).collect();
+    let ds2 = Dataset::from_arrays(&robot, q2, x2).unwrap();
+    // Every turned target is its own canonical form: roll 0.
+    assert!(ds2.q.chunks_exact(d).all(|q| roll(q).abs() < 1e-9));
+    let a = train(&robot, &ds, &roll_cfg(2, false, false), &mut |_| true).unwrap();
+    let no_roll = TrainConfig { canonical_roll: false, ..roll_cfg(2, false, false) };
+    let b = train(&robot, &ds2, &no_roll, &mut |_| true).unwrap();
+    for (la, lb) in a.history.g_loss.iter().zip(&b.history.g_loss) {
+        assert!((la - lb).abs() < 1e-4 * lb.abs(), "G loss {la} vs {lb}");
+    }
+    let targets: Vec<_> = ds.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
+    let canon: Vec<_> = ds2.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
+    let (pa, pb) = (a.predict_poses(&targets, 2, 3).unwrap(), b.predict_poses(&canon, 2, 3).unwrap());
+    for (i, (qa, qb)) in pa.chunks_exact(d).zip(pb.chunks_exact(d)).enumerate() {
+        let beta = roll(&ds.q[(i / 2) * d..(i / 2 + 1) * d]);
+        let e = wrap_angle(qa[d - 1] - qb[d - 1] - beta);
+        assert!(e.abs() < 1e-3, "row {i} last joint: {} vs {} + {beta}", qa[d - 1], qb[d - 1]);
+        for j in 0..d - 1 {
+            assert!((qa[j] - qb[j]).abs() < 1e-3, "row {i} joint {}: {} vs {}", j + 1, qa[j], qb[j]);
+        }
+    }
+}
+
+#[test]
+fn canonical_roll_needs_pose_targets() {
+    let cfg = TrainConfig { canonical_roll: true, ..TrainConfig::default() };
+    match cfg.validate() {
+        Err(Error::Config { key, .. }) => assert_eq!(key, "canonical_roll"),
+        other => panic!("expected a config error, got {other:?}"),
+    }
+}
+
 #[test]
 fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     // The Panda's joint 6 runs to 3.7525 rad: 3.5 rad is the pair (cos 3.5, sin 3.5), which
@@ -641,6 +789,10 @@ fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     let mut raw6 = vec![0.0 as crate::nn::Float; 12];
     encode_q(&[-3.0, 0.1, 0.2, 0.3, 0.4, 0.5], &mut raw6);
     let mut o6 = [0.0; 6];
-    super::model::decode_turned(&raw6, 0.5, ur5.limits(), &mut o6);
+    let turn = super::canon::Turn { yaw: 0.5, roll: -1.0 };
+    super::model::decode_turned(&raw6, turn, ur5.limits(), &mut o6);
     assert!((crate::kinematics::wrap_angle(o6[0] - (-2.5))).abs() < 1e-6, "{o6:?}");
+    // The roll turns the last joint: 0.5 − 1.0.
+    assert!((crate::kinematics::wrap_angle(o6[5] - (-0.5))).abs() < 1e-6, "{o6:?}");
+    assert!(o6[1..5].iter().zip([0.1, 0.2, 0.3, 0.4]).all(|(a, b)| (a - b).abs() < 1e-6), "{o6:?}");
 }

@@ -4,10 +4,11 @@
 //! per-row independent.
 
 use super::batch::{Batch, Fake, Work};
+use super::canon::{turn_output, Turn};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::losses;
-use super::model::{cond_frame, encode_q, fill_row, pose_cond, turn_joint1, write_cond, History, IkModel};
+use super::model::{cond_frame, encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
@@ -117,6 +118,7 @@ pub fn train_from(
     cfg.validate()?;
     data.check_robot(&model.robot)?;
     let robot = model.robot.clone();
+    let canon = model.canon.clone();
     let (train, val) = split_for_training(data, &cfg)?;
     let d = robot.dof();
     let g = cfg.rows_per_sample();
@@ -146,6 +148,7 @@ pub fn train_from(
     let tmpl = Batch {
         cfg: &cfg,
         robot: &robot,
+        canon: &canon,
         train: &train,
         cond: &cond,
         cdim,
@@ -276,25 +279,25 @@ fn fill_real(b: &Batch, w: &mut Work) {
 }
 
 /// Generator rows r·g + c: target idx[r], code c, noise shared by the codes of a row.
-/// Returns each real sample's azimuth φ (0 without `canonical_yaw`).
-fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) -> Vec<f64> {
-    let mut phi = vec![0.0; b.m()];
-    for (r, p) in phi.iter_mut().enumerate() {
+/// Returns each real sample's turn (none without `canonical_yaw` / `canonical_roll`).
+fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) -> Vec<Turn> {
+    let mut turns = vec![Turn::default(); b.m()];
+    for (r, t) in turns.iter_mut().enumerate() {
         let noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
         for c in 0..b.g {
             let row = &mut gin[(r * b.g + c) * b.nin_g..(r * b.g + c + 1) * b.nin_g];
-            *p = fill_row(row, b.cond(r), b.scale, b.cfg, c, &mut noise.clone());
+            *t = fill_row(row, b.cond(r), b.scale, b.canon, b.cfg.codes, c, &mut noise.clone());
         }
     }
-    phi
+    turns
 }
 
-/// Turns joint 1 of every generator row r·g + c by `sign`·φ of its sample (the network's
+/// Turns every generator row r·g + c by `sign` times its sample's turn (the network's
 /// canonical frame → the robot's with +1; a gradient back with −1).
-fn turn_rows(b: &Batch, rows: &mut [Float], phi: &[f64], sign: f64) {
-    if b.cfg.canonical_yaw {
+fn turn_rows(b: &Batch, rows: &mut [Float], turns: &[Turn], sign: f64) {
+    if b.canon.active() {
         for (k, row) in rows.chunks_exact_mut(b.nout).enumerate() {
-            turn_joint1(row, sign * phi[k / b.g]);
+            turn_output(row, turns[k / b.g].scaled(sign));
         }
     }
 }
@@ -316,7 +319,7 @@ fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
             q[r * d + j] = s.atan2(c);
         }
     }
-    Fake { raw, unit, q, phi }
+    Fake { raw, unit, q, turns: phi }
 }
 
 /// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples); pose
@@ -456,7 +459,7 @@ fn generator_step(
     finite_after(b, "collision", g_loss)?;
     losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
     finite_after(b, "unit_norm", g_loss)?;
-    turn_rows(b, &mut w.graw[..mg * b.nout], &fake.phi, -1.0);
+    turn_rows(b, &mut w.graw[..mg * b.nout], &fake.turns, -1.0);
     w.gg.zero();
     model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg, None);
     if b.cfg.grad_clip > 0.0 {

@@ -121,7 +121,10 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// (pose: 2 or 3 columns of R in the generator's input), canonical_yaw (the generator sees
 /// the target turned about the base z axis into the half-plane y = 0 and predicts joint 1
 /// relative to the target's azimuth; needs joint 1 to turn about that axis) / azimuth_input
-/// (with it, (cos φ, sin φ) as inputs too: joint-1 limits narrower than a turn), lr_decay,
+/// (with it, (cos φ, sin φ) as inputs too: joint-1 limits narrower than a turn),
+/// canonical_roll (pose: the hand's rotation turned about the last joint's axis onto a
+/// reference fixed by where that axis points, the last joint predicted relative to the
+/// target's roll) / roll_input (with it, (cos β, sin β) as inputs too), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
 /// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight (the last
 /// epochs train on accuracy:

@@ -262,10 +262,10 @@ impl<'a> Sampler<'a> {
     #[inline]
     pub(crate) fn sample(&mut self, x: &[f64], i: usize, s: usize, q: &mut [f64]) {
         let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
-        let phi = self.model.fill_input(x, s, &mut r, &mut self.input);
+        let turn = self.model.fill_input(x, s, &mut r, &mut self.input);
         decode_turned(
             self.model.generator.forward_one(&self.input, &mut self.ws),
-            phi,
+            turn,
             self.model.robot.limits(),
             q,
         );

@@ -188,3 +188,38 @@ def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_pa
     tilt = gp.Robot.from_urdf(xml)
     with pytest.raises(gp.ConfigError, match="canonical_yaw"):
         gp.train(tilt, gp.generate_dataset(tilt, 100, seed=0), gp.TrainConfig(epochs=1, canonical_yaw=True), progress=False)
+
+
+def test_canonical_roll_turns_the_last_joint_with_the_hand_and_checks_the_robot(tmp_path):
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 600, seed=3)
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=4, epochs=1, hidden=[32, 32],
+                         canonical_yaw=True, canonical_roll=True, roll_input=False, azimuth_input=False)
+    m = gp.train(ur5, data, cfg, progress=False)
+    assert m.config.canonical_roll and not m.config.roll_input
+    q = data.q[:50]
+    # The hand turned about the last joint's axis by b: the same targets as FK(q + b e6).
+    b = -0.9
+    q2 = q.copy()
+    q2[:, 5] += b
+    qa = m.predict(ur5.fk(q), n_samples=2, seed=4).reshape(-1, 6)
+    qb = m.predict(ur5.fk(q2), n_samples=2, seed=4).reshape(-1, 6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, 5] - qa[:, 5] - b))), 0.0, atol=1e-4)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, :5] - qa[:, :5]))), 0.0, atol=1e-4)
+    m.save(tmp_path / "roll.safetensors")
+    back = gp.IkModel.load(tmp_path / "roll.safetensors")
+    assert back.config.canonical_roll
+    np.testing.assert_array_equal(back.predict(ur5.fk(q), n_samples=2, seed=4).reshape(-1, 6), qa)
+    # Position targets have no hand to turn.
+    with pytest.raises(gp.ConfigError, match="canonical_roll"):
+        gp.TrainConfig(canonical_roll=True)
+    # A prismatic last joint does not turn the hand.
+    xml = """<robot name="slide"><link name="a"/><link name="b"/><link name="c"/>
+      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+        <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/><origin xyz="0.3 0 0"/>
+        <axis xyz="1 0 0"/><limit lower="0" upper="0.2" effort="1" velocity="1"/></joint></robot>"""
+    slide = gp.Robot.from_urdf(xml)
+    with pytest.raises(gp.ConfigError, match="canonical_roll"):
+        gp.train(slide, gp.generate_dataset(slide, 100, seed=0),
+                 gp.TrainConfig(epochs=1, target="pose", mode="gan", canonical_roll=True), progress=False)

@@ -1,0 +1,293 @@
+//! The generator's canonical frames: two exact symmetries of IK that a network need not learn.
+//!
+//! - **Yaw** (`canonical_yaw`): joint 1 turns the whole arm about the base z axis, so
+//!   q solves T ⇔ q + φ·e₁ solves Rz(φ)·T. The target is turned by −φ (its azimuth) into the
+//!   half-plane y = 0, and joint 1's output pair is turned back by φ.
+//! - **Roll** (`canonical_roll`, pose targets): the last joint turns the hand about a fixed
+//!   axis of the hand's frame, so q solves T ⇔ q + β·eₙ solves T·S(β), S(β) the turn by β
+//!   about that axis. The target's rotation is turned by −β about it onto a reference that
+//!   depends only on where the axis points (a = R·u), and joint n's output pair is turned back
+//!   by β. The reference is the smallest rotation taking the straight-down direction −z to a
+//!   (after a fixed R₀ taking u to −z): one direction (a = +z, the axis pointing straight up)
+//!   is singular — a tangent field on the sphere must vanish somewhere — and there the
+//!   canonical target jumps; each canonical target is still exact.
+//!
+//! Both turns compose (the yaw acts on the left of T, the roll on the right): the roll's
+//! reference is taken after the yaw turn, and with the roll the azimuth is that of a point on
+//! the last joint's axis (which the roll leaves in place), so that the canonical target is the
+//! same for every target the two turns relate. Everything outside the generator — losses, limits,
+//! the discriminator, the solver — sees the robot's own frame.
+
+use super::config::{Target, TrainConfig};
+use crate::nn::Float;
+use crate::robot::Robot;
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+/// The angles a generator row is turned by: joint 1 by `yaw`, the last joint by `roll`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Turn {
+    pub yaw: f64,
+    pub roll: f64,
+}
+
+impl Turn {
+    /// The turn by `sign` times these angles (−1: a gradient going back).
+    pub fn scaled(self, sign: f64) -> Turn {
+        Turn { yaw: sign * self.yaw, roll: sign * self.roll }
+    }
+}
+
+/// The last joint's axis in the hand's frame: FK(q + β·eₙ) = FK(q)·S(β), S(β) the rotation
+/// by β about the line through `p` along `u`.
+#[derive(Clone, Debug)]
+pub(crate) struct RollAxis {
+    u: Vector3<f64>,
+    p: Vector3<f64>,
+    /// A fixed rotation with r0·u = −z: the reference of a hand whose axis points down.
+    r0: Matrix3<f64>,
+    /// A unit vector normal to `u` (the roll angle is measured on it).
+    v: Vector3<f64>,
+}
+
+/// What a model's generator input is turned by, derived from its config and robot.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Canon {
+    yaw: bool,
+    azimuth_input: bool,
+    roll: Option<RollAxis>,
+    roll_input: bool,
+}
+
+/// The smallest rotation taking unit `a` to unit `b`; for opposite vectors the half-turn
+/// about a fixed normal of `a`.
+fn swing(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
+    let (w, c) = (a.cross(b), a.dot(b));
+    if 1.0 + c < 1e-12 {
+        let k = normal_of(a);
+        return 2.0 * k * k.transpose() - Matrix3::identity();
+    }
+    let k = w.cross_matrix();
+    Matrix3::identity() + k + k * k / (1.0 + c)
+}
+
+/// The rotation of a pose conditioning vector: its first two columns and their cross product.
+fn rot_of(x: &[f64]) -> Matrix3<f64> {
+    let (c1, c2) = (Vector3::new(x[3], x[4], x[5]), Vector3::new(x[6], x[7], x[8]));
+    Matrix3::from_columns(&[c1, c2, c1.cross(&c2)])
+}
+
+/// A fixed unit vector normal to unit `u`.
+fn normal_of(u: &Vector3<f64>) -> Vector3<f64> {
+    let t = u.cross(&Vector3::x());
+    if t.norm() > 0.5 {
+        t.normalize()
+    } else {
+        u.cross(&Vector3::y()).normalize()
+    }
+}
+
+impl RollAxis {
+    /// The last joint's axis of `robot`, or `None` when the last joint is not revolute or does
+    /// not turn the hand about one fixed axis of the hand's frame (checked on the FK at a few
+    /// configurations, to 1e-9).
+    fn of(robot: &Robot) -> Option<RollAxis> {
+        let n = robot.dof();
+        if n < 2 || !robot.joint_types().last().is_some_and(|t| t.is_angle()) {
+            return None;
+        }
+        let qs = probe_configs(robot);
+        let turned = |q: &[f64], b: f64| {
+            let mut q2 = q.to_vec();
+            q2[n - 1] += b;
+            robot.fk(&q2)
+        };
+        let (a, b) = (robot.fk(&qs[0]), turned(&qs[0], std::f64::consts::FRAC_PI_2));
+        let rs = a.rot.transpose() * b.rot;
+        let ts = a.rot.transpose() * (b.pos - a.pos);
+        let skew = (rs - rs.transpose()) * 0.5;
+        let u = Vector3::new(skew[(2, 1)], skew[(0, 2)], skew[(1, 0)]);
+        if (u.norm() - 1.0).abs() > 1e-6 || ts.dot(&u).abs() > 1e-9 {
+            return None;
+        }
+        let u = u.normalize();
+        // (I − Rot(u, π/2)) p = ts for p ⊥ u: p = (ts + u × ts) / 2.
+        let p = (ts + u.cross(&ts)) * 0.5;
+        // An axis through the hand's origin (rounding aside): no translation in S.
+        let p = if p.norm() < 1e-12 { Vector3::zeros() } else { p };
+        let axis = RollAxis { u, p, r0: swing(&u, &-Vector3::z()), v: normal_of(&u) };
+        let ok = qs.iter().all(|q| {
+            let (f, g, beta) = (robot.fk(q), turned(q, 0.7), 0.7);
+            let (rot, t) = axis.s(beta);
+            (f.rot * rot - g.rot).norm() < 1e-9 && (f.pos + f.rot * t - g.pos).norm() < 1e-9
+        });
+        ok.then_some(axis)
+    }
+
+    /// S(β): its rotation and translation in the hand's frame.
+    fn s(&self, beta: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let r = *Rotation3::from_axis_angle(&Unit::new_unchecked(self.u), beta).matrix();
+        (r, self.p - r * self.p)
+    }
+
+    /// The roll β of a hand rotation `rot`: `rot` = reference(rot·u)·Rot(u, β).
+    fn roll_of(&self, rot: &Matrix3<f64>) -> f64 {
+        let a = rot * self.u;
+        let reference = swing(&-Vector3::z(), &a.normalize()) * self.r0;
+        let w = reference.transpose() * rot * self.v;
+        self.u.dot(&self.v.cross(&w)).atan2(self.v.dot(&w))
+    }
+}
+
+/// Three spread configurations inside the limits (the symmetry checks' probes).
+fn probe_configs(robot: &Robot) -> Vec<Vec<f64>> {
+    [0.2, 0.5, 0.8]
+        .iter()
+        .map(|&u| {
+            robot
+                .limits()
+                .iter()
+                .enumerate()
+                .map(|(j, l)| {
+                    let (lo, hi) = (l[0].max(-3.0), l[1].min(3.0));
+                    lo + (hi - lo) * ((u + 0.13 * j as f64) % 1.0)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Whether joint 1 turns the whole arm about the base z axis: FK(q + α·e₁) = Rz(α)·FK(q) at
+/// a few configurations (to 1e-9 m / rad).
+fn yaw_symmetric(robot: &Robot) -> bool {
+    robot.joint_types().first().is_some_and(|t| t.is_angle())
+        && probe_configs(robot).iter().all(|q| {
+            let (a, alpha) = (robot.fk(q), 0.7);
+            let mut q2 = q.clone();
+            q2[0] += alpha;
+            let b = robot.fk(&q2);
+            let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), alpha);
+            (rz * a.pos - b.pos).norm() < 1e-9 && (rz.matrix() * a.rot - b.rot).norm() < 1e-9
+        })
+}
+
+impl Canon {
+    /// The turns `cfg` asks for on `robot`; a `ConfigError` naming `canonical_yaw` or
+    /// `canonical_roll` when the robot lacks that symmetry.
+    pub fn new(robot: &Robot, cfg: &TrainConfig) -> Result<Canon> {
+        if cfg.canonical_yaw && !yaw_symmetric(robot) {
+            return Err(Error::Config {
+                key: "canonical_yaw".into(),
+                reason: format!(
+                    "needs joint 1 of robot {:?} to be revolute about the base z axis through the \
+                     origin (FK(q + a*e1) = Rz(a)*FK(q)); it is not",
+                    robot.name()
+                ),
+            });
+        }
+        let roll = if cfg.canonical_roll && cfg.target == Target::Pose {
+            Some(RollAxis::of(robot).ok_or_else(|| Error::Config {
+                key: "canonical_roll".into(),
+                reason: format!(
+                    "needs the last joint of robot {:?} to be revolute about one fixed axis of the \
+                     hand's frame (FK(q + b*en) = FK(q)*S(b)); it is not",
+                    robot.name()
+                ),
+            })?)
+        } else {
+            None
+        };
+        Ok(Canon {
+            yaw: cfg.canonical_yaw,
+            azimuth_input: cfg.azimuth_input,
+            roll,
+            roll_input: cfg.roll_input,
+        })
+    }
+
+    /// Whether the input is turned at all.
+    pub fn active(&self) -> bool {
+        self.yaw || self.roll.is_some()
+    }
+
+    /// Writes the canonical conditioning vector of `x` (position, then rotation columns) into
+    /// `t[..x.len()]` and returns the turn that takes the generator's output back.
+    pub fn canonical(&self, x: &[f64], t: &mut [f64; 12]) -> Turn {
+        let c = x.len();
+        t[..c].copy_from_slice(x);
+        let mut turn = Turn::default();
+        // The azimuth of a point the roll leaves in place: the target's position, or with the
+        // roll a point of the last joint's axis (the same when the axis passes through it), so
+        // that turning the hand about that axis leaves φ and the canonical target alone.
+        let (ax, ay) = match &self.roll {
+            Some(r) if self.yaw && r.p != Vector3::zeros() => {
+                let a = Vector3::new(x[0], x[1], x[2]) + rot_of(x) * r.p;
+                (a[0], a[1])
+            }
+            _ => (x[0], x[1]),
+        };
+        if self.yaw && (ax != 0.0 || ay != 0.0) {
+            turn.yaw = ay.atan2(ax);
+            let (s, co) = turn.yaw.sin_cos();
+            for k in (0..c).step_by(3) {
+                t[k] = co * x[k] + s * x[k + 1];
+                t[k + 1] = co * x[k + 1] - s * x[k];
+            }
+        }
+        if let Some(ax) = &self.roll {
+            let rot = rot_of(&t[..c]);
+            turn.roll = ax.roll_of(&rot);
+            let (sr, tr) = ax.s(-turn.roll);
+            let (rc, pc) = (rot * sr, Vector3::new(t[0], t[1], t[2]) + rot * tr);
+            t[..3].copy_from_slice(pc.as_slice());
+            for k in 3..c {
+                t[k] = rc[((k - 3) % 3, (k - 3) / 3)];
+            }
+        }
+        turn
+    }
+
+    /// The turn of `x` alone ([`Canon::canonical`] without the vector).
+    pub fn turn(&self, x: &[f64]) -> Turn {
+        if !self.active() {
+            return Turn::default();
+        }
+        self.canonical(x, &mut [0.0; 12])
+    }
+
+    /// Writes the extra inputs of [`Canon::extra_inputs`] for `turn` into `row`.
+    pub fn write_extra(&self, turn: Turn, row: &mut [Float]) -> usize {
+        let mut k = 0;
+        for (on, a) in
+            [(self.yaw && self.azimuth_input, turn.yaw), (self.roll.is_some() && self.roll_input, turn.roll)]
+        {
+            if on {
+                let (s, c) = a.sin_cos();
+                row[k] = c as Float;
+                row[k + 1] = s as Float;
+                k += 2;
+            }
+        }
+        k
+    }
+}
+
+/// Turns a generator output row from the canonical frame to the robot's: joint 1's
+/// (cos, sin) pair by `turn.yaw`, the last joint's by `turn.roll`.
+#[inline]
+pub(crate) fn turn_output(row: &mut [Float], turn: Turn) {
+    let n = row.len();
+    (row[0], row[1]) = turned_pair(row[0], row[1], turn.yaw);
+    (row[n - 2], row[n - 1]) = turned_pair(row[n - 2], row[n - 1], turn.roll);
+}
+
+/// The (cos, sin) pair (c, s) turned by `a` (itself when `a` is 0).
+#[inline]
+pub(crate) fn turned_pair(c: Float, s: Float, a: f64) -> (Float, Float) {
+    if a == 0.0 {
+        return (c, s);
+    }
+    let (sa, ca) = a.sin_cos();
+    let (x, y) = (c as f64, s as f64);
+    ((ca * x - sa * y) as Float, (sa * x + ca * y) as Float)
+}
