@@ -282,11 +282,17 @@ fn fill_real(b: &Batch, w: &mut Work) {
 /// Returns each real sample's turn (none without `canonical_yaw` / `canonical_roll`).
 fn fill_noise(b: &Batch, gin: &mut [Float], sub: u64) -> Vec<Turn> {
     let mut turns = vec![Turn::default(); b.m()];
+    let onehot = b.cfg.gen_cond_dim();
     for (r, t) in turns.iter_mut().enumerate() {
-        let noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
-        for c in 0..b.g {
-            let row = &mut gin[(r * b.g + c) * b.nin_g..(r * b.g + c + 1) * b.nin_g];
-            *t = fill_row(row, b.cond(r), b.scale, b.canon, b.cfg.codes, c, &mut noise.clone());
+        let mut noise = stream(b.cfg.seed ^ tag::TRAIN_NOISE, b.step, sub * 1_000_003 + r as u64);
+        // The g rows of a sample share its target and noise and differ in the code only:
+        // the first is filled, the others copy it and move the one-hot.
+        let (first, rest) = gin[r * b.g * b.nin_g..(r + 1) * b.g * b.nin_g].split_at_mut(b.nin_g);
+        *t = fill_row(first, b.cond(r), b.scale, b.canon, b.cfg.codes, 0, &mut noise);
+        for (c, row) in rest.chunks_exact_mut(b.nin_g).enumerate() {
+            row.copy_from_slice(first);
+            row[onehot] = 0.0;
+            row[onehot + c + 1] = 1.0;
         }
     }
     turns

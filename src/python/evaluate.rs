@@ -14,6 +14,13 @@ use pyo3::prelude::*;
 /// n_solutions, raw and refined (mean_mm, median_mm, p95_mm, max_mm, grmse_percent,
 /// collision_rate, centroid_gap_mm, coverage — None unless paper-arm-structured),
 /// reachable_fraction, mean_solutions, unflagged_collisions, solve_seconds (wall clock).
+/// A pose model's dict (held-out poses: FK of the samples) has instead: targets,
+/// n_solutions, raw (median_mm, mean_mm, median_deg, mean_deg, outside_limits, colliding),
+/// generator and uniform (the solver seeded by the generator / by uniform draws: success,
+/// mean_solutions, first_median_us, first_p99_us, batch_per_s, unflagged_invalid),
+/// diversity (targets, samples, kernel_sigma, mmd2_raw, mmd2_floor: PAIK's MMD against a
+/// reference set of IK solutions) and, for UR-structured arms, branch_coverage,
+/// branch_coverage_at_distinct, branch_coverage_generator (None otherwise).
 #[pyfunction]
 #[pyo3(signature = (model, n=1000, seed=999, n_solutions=8, explore=8, x=None))]
 pub fn evaluate<'py>(
