@@ -468,6 +468,29 @@ fn newton_term_pulls_each_row_to_a_gauss_newton_step_of_its_pose() {
     assert!(err(&moved).0 < 0.05 * e0, "position step: {} m from {e0}", err(&moved).0);
 }
 
+/// Two generator input rows that differ only in the (cos, sin) input pair at `k`, the first
+/// row's being that of `angle`.
+fn assert_rows_differ_in_the_angle_input(
+    ra: &[crate::nn::Float],
+    rb: &[crate::nn::Float],
+    k: usize,
+    angle: f64,
+) {
+    use crate::nn::Float;
+    assert_eq!((ra[k], ra[k + 1]), (angle.cos() as Float, angle.sin() as Float));
+    for i in (0..ra.len()).filter(|&i| i != k && i != k + 1) {
+        assert!((ra[i] - rb[i]).abs() < 1e-5, "input {i}: {} vs {}", ra[i], rb[i]);
+    }
+}
+
+/// Two trainings with the same G losses (to 1e-4 relative), epoch by epoch.
+fn assert_same_g_losses(a: &IkModel, b: &IkModel) {
+    assert_eq!(a.history.g_loss.len(), b.history.g_loss.len());
+    for (la, lb) in a.history.g_loss.iter().zip(&b.history.g_loss) {
+        assert!((la - lb).abs() < 1e-4 * lb.abs(), "G loss {la} vs {lb}");
+    }
+}
+
 /// A pose model of `robot` with `canonical_yaw`, trained (or not) on `ds` for `epochs`.
 fn yaw_cfg(epochs: usize, canonical: bool, azimuth_input: bool) -> TrainConfig {
     TrainConfig {
@@ -534,13 +557,7 @@ fn canonical_yaw_generator_is_equivariant_about_joint_1() {
                 m.fill_input(&super::model::pose_cond(g)[..cd], 1, &mut crate::rng::stream(1, 2, 3), &mut rb);
             let (pa, pb) = (pa.yaw, pb.yaw);
             assert!((wrap_angle(pb - pa) - alpha).abs() < 1e-9);
-            assert_eq!(
-                (ra[cd] as f64, ra[cd + 1] as f64),
-                ((pa.cos() as crate::nn::Float) as f64, (pa.sin() as crate::nn::Float) as f64)
-            );
-            for k in (0..din).filter(|&k| k != cd && k != cd + 1) {
-                assert!((ra[k] - rb[k]).abs() < 1e-5, "{name} input {k}: {} vs {}", ra[k], rb[k]);
-            }
+            assert_rows_differ_in_the_angle_input(&ra, &rb, cd, pa);
         }
     }
 }
@@ -565,9 +582,7 @@ fn canonical_yaw_training_equals_training_on_targets_turned_into_the_canonical_f
     let ds2 = Dataset::from_arrays(&robot, q2, x2).unwrap();
     let a = train(&robot, &ds, &yaw_cfg(2, true, false), &mut |_| true).unwrap();
     let b = train(&robot, &ds2, &yaw_cfg(2, false, false), &mut |_| true).unwrap();
-    for (la, lb) in a.history.g_loss.iter().zip(&b.history.g_loss) {
-        assert!((la - lb).abs() < 1e-4 * lb.abs(), "G loss {la} vs {lb}");
-    }
+    assert_same_g_losses(&a, &b);
     let targets: Vec<_> = ds.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
     let canon: Vec<_> = ds2.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
     let (pa, pb) = (a.predict_poses(&targets, 2, 3).unwrap(), b.predict_poses(&canon, 2, 3).unwrap());
@@ -707,13 +722,7 @@ fn canonical_roll_generator_is_equivariant_about_the_last_joint() {
         let (ta, tb) = (fill(q, &mut ra), fill(&q2, &mut rb));
         assert!((wrap_angle(tb.roll - ta.roll) - 0.6).abs() < 1e-9, "{ta:?} {tb:?}");
         assert!((ta.yaw - tb.yaw).abs() < 1e-12);
-        assert_eq!(
-            (ra[cd + 2] as f64, ra[cd + 3] as f64),
-            ((ta.roll.cos() as f32) as f64, (ta.roll.sin() as f32) as f64)
-        );
-        for k in (0..din).filter(|&k| k != cd + 2 && k != cd + 3) {
-            assert!((ra[k] - rb[k]).abs() < 1e-5, "input {k}: {} vs {}", ra[k], rb[k]);
-        }
+        assert_rows_differ_in_the_angle_input(&ra, &rb, cd + 2, ta.roll);
     }
 }
 
@@ -741,9 +750,7 @@ fn canonical_roll_training_equals_training_on_targets_turned_into_the_roll_frame
     let a = train(&robot, &ds, &roll_cfg(2, false, false), &mut |_| true).unwrap();
     let no_roll = TrainConfig { canonical_roll: false, ..roll_cfg(2, false, false) };
     let b = train(&robot, &ds2, &no_roll, &mut |_| true).unwrap();
-    for (la, lb) in a.history.g_loss.iter().zip(&b.history.g_loss) {
-        assert!((la - lb).abs() < 1e-4 * lb.abs(), "G loss {la} vs {lb}");
-    }
+    assert_same_g_losses(&a, &b);
     let targets: Vec<_> = ds.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
     let canon: Vec<_> = ds2.q.chunks_exact(d).take(60).map(|q| robot.fk(q)).collect();
     let (pa, pb) = (a.predict_poses(&targets, 2, 3).unwrap(), b.predict_poses(&canon, 2, 3).unwrap());

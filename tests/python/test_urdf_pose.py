@@ -160,6 +160,15 @@ def test_pose_path_trajectory_and_many_solutions_with_the_shipped_panda():
     assert diff.min() >= 0.01
 
 
+def _two_joint_urdf(name, axis1, type2, origin2, axis2, limits2):
+    """A two-joint URDF arm: joint 1 revolute about `axis1`, joint 2 of `type2`."""
+    return f"""<robot name="{name}"><link name="a"/><link name="b"/><link name="c"/>
+      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="{axis1}"/>
+        <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="{type2}"><parent link="b"/><child link="c"/><origin xyz="{origin2}"/>
+        <axis xyz="{axis2}"/><limit lower="{limits2[0]}" upper="{limits2[1]}" effort="1" velocity="1"/></joint></robot>"""
+
+
 def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_path):
     ur5 = gp.Robot.preset("ur5")
     data = gp.generate_dataset(ur5, 600, seed=2)
@@ -180,12 +189,7 @@ def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_pa
     assert back.config.canonical_yaw
     np.testing.assert_array_equal(back.predict(T, n_samples=2, seed=4).reshape(-1, 6), qa)
     # An arm whose joint 1 turns about the base x axis cannot be canonicalised about z.
-    xml = """<robot name="tilt"><link name="a"/><link name="b"/><link name="c"/>
-      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>
-        <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-      <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><origin xyz="0 0 0.3"/>
-        <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint></robot>"""
-    tilt = gp.Robot.from_urdf(xml)
+    tilt = gp.Robot.from_urdf(_two_joint_urdf("tilt", "1 0 0", "revolute", "0 0 0.3", "0 1 0", (-2, 2)))
     with pytest.raises(gp.ConfigError, match="canonical_yaw"):
         gp.train(tilt, gp.generate_dataset(tilt, 100, seed=0), gp.TrainConfig(epochs=1, canonical_yaw=True), progress=False)
 
@@ -214,12 +218,7 @@ def test_canonical_roll_turns_the_last_joint_with_the_hand_and_checks_the_robot(
     with pytest.raises(gp.ConfigError, match="canonical_roll"):
         gp.TrainConfig(canonical_roll=True)
     # A prismatic last joint does not turn the hand.
-    xml = """<robot name="slide"><link name="a"/><link name="b"/><link name="c"/>
-      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
-        <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-      <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/><origin xyz="0.3 0 0"/>
-        <axis xyz="1 0 0"/><limit lower="0" upper="0.2" effort="1" velocity="1"/></joint></robot>"""
-    slide = gp.Robot.from_urdf(xml)
+    slide = gp.Robot.from_urdf(_two_joint_urdf("slide", "0 0 1", "prismatic", "0.3 0 0", "1 0 0", (0, 0.2)))
     with pytest.raises(gp.ConfigError, match="canonical_roll"):
         gp.train(slide, gp.generate_dataset(slide, 100, seed=0),
                  gp.TrainConfig(epochs=1, target="pose", mode="gan", canonical_roll=True), progress=False)
