@@ -18,7 +18,8 @@
 //! same for every target the two turns relate. Everything outside the generator — losses, limits,
 //! the discriminator, the solver — sees the robot's own frame.
 
-use super::config::{Target, TrainConfig};
+use super::config::TrainConfig;
+use crate::kinematics::Frame;
 use crate::nn::Float;
 use crate::robot::Robot;
 use crate::{Error, Result};
@@ -71,10 +72,11 @@ fn swing(a: &Vector3<f64>, b: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + k + k * k / (1.0 + c)
 }
 
-/// The rotation of a pose conditioning vector: its first two columns and their cross product.
-fn rot_of(x: &[f64]) -> Matrix3<f64> {
-    let (c1, c2) = (Vector3::new(x[3], x[4], x[5]), Vector3::new(x[6], x[7], x[8]));
-    Matrix3::from_columns(&[c1, c2, c1.cross(&c2)])
+/// The pose a pose conditioning vector encodes: position, then the rotation's first two
+/// columns (the third is their cross product, whether or not the vector carries it).
+pub(crate) fn cond_frame(c: &[f64]) -> Frame {
+    let (c1, c2) = (Vector3::new(c[3], c[4], c[5]), Vector3::new(c[6], c[7], c[8]));
+    Frame { rot: Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]), pos: Vector3::new(c[0], c[1], c[2]) }
 }
 
 /// A fixed unit vector normal to unit `u`.
@@ -185,7 +187,7 @@ impl Canon {
                 ),
             });
         }
-        let roll = if cfg.canonical_roll && cfg.target == Target::Pose {
+        let roll = if cfg.canonical_roll {
             Some(RollAxis::of(robot).ok_or_else(|| Error::Config {
                 key: "canonical_roll".into(),
                 reason: format!(
@@ -221,7 +223,8 @@ impl Canon {
         // that turning the hand about that axis leaves φ and the canonical target alone.
         let (ax, ay) = match &self.roll {
             Some(r) if self.yaw && r.p != Vector3::zeros() => {
-                let a = Vector3::new(x[0], x[1], x[2]) + rot_of(x) * r.p;
+                let f = cond_frame(x);
+                let a = f.pos + f.rot * r.p;
                 (a[0], a[1])
             }
             _ => (x[0], x[1]),
@@ -235,7 +238,7 @@ impl Canon {
             }
         }
         if let Some(ax) = &self.roll {
-            let rot = rot_of(&t[..c]);
+            let rot = cond_frame(&t[..c]).rot;
             turn.roll = ax.roll_of(&rot);
             let (sr, tr) = ax.s(-turn.roll);
             let (rc, pc) = (rot * sr, Vector3::new(t[0], t[1], t[2]) + rot * tr);
@@ -248,6 +251,7 @@ impl Canon {
     }
 
     /// The turn of `x` alone ([`Canon::canonical`] without the vector).
+    #[cfg(test)]
     pub fn turn(&self, x: &[f64]) -> Turn {
         if !self.active() {
             return Turn::default();
@@ -255,7 +259,8 @@ impl Canon {
         self.canonical(x, &mut [0.0; 12])
     }
 
-    /// Writes the extra inputs of [`Canon::extra_inputs`] for `turn` into `row`.
+    /// Writes the (cos, sin) inputs of `turn` that the config asks for into `row`; returns how
+    /// many (0, 2 or 4).
     pub fn write_extra(&self, turn: Turn, row: &mut [Float]) -> usize {
         let mut k = 0;
         for (on, a) in

@@ -226,7 +226,7 @@ fn pose_residual(
     jac: &mut [f64],
 ) -> (Vector3<f64>, Vector3<f64>) {
     let pose = robot.jacobian(q, jac);
-    let t = super::model::cond_frame(c);
+    let t = super::canon::cond_frame(c);
     (pose.pos - t.pos, rotation_vector(&(t.rot * pose.rot.transpose())))
 }
 

@@ -113,16 +113,6 @@ pub fn pose_cond(f: &Frame) -> [f64; 12] {
     ]
 }
 
-/// The pose a pose conditioning vector encodes: position, then the rotation's first two
-/// columns (the third is their cross product, whether or not the vector carries it).
-pub(crate) fn cond_frame(c: &[f64]) -> Frame {
-    let (c1, c2) = (nalgebra::Vector3::new(c[3], c[4], c[5]), nalgebra::Vector3::new(c[6], c[7], c[8]));
-    Frame {
-        rot: nalgebra::Matrix3::from_columns(&[c1, c2, c1.cross(&c2)]),
-        pos: nalgebra::Vector3::new(c[0], c[1], c[2]),
-    }
-}
-
 /// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
 #[inline]
 pub fn encode_q(q: &[f64], out: &mut [Float]) {
@@ -306,25 +296,30 @@ impl IkModel {
         // Inputs, network and decoding all run in fixed chunks of targets (each row's noise
         // depends only on (seed, target, sample)), so the result is thread-count independent.
         let mut input = vec![0.0 as Float; rows * din];
+        let mut turns = vec![Turn::default(); rows];
         let chunk = 512;
-        input.par_chunks_mut(chunk * n_samples * din).enumerate().for_each(|(c, block)| {
-            for (k, row) in block.chunks_exact_mut(din).enumerate() {
-                let (i, s) = (c * chunk + k / n_samples, k % n_samples);
-                let mut r = stream(seed ^ tag::PREDICT, (i0 + i) as u64, s as u64);
-                self.fill_input(&x[cd * i..cd * (i + 1)], s, &mut r, row);
-            }
-        });
+        input
+            .par_chunks_mut(chunk * n_samples * din)
+            .zip(turns.par_chunks_mut(chunk * n_samples))
+            .enumerate()
+            .for_each(|(c, (block, tb))| {
+                for (k, (row, t)) in block.chunks_exact_mut(din).zip(tb.iter_mut()).enumerate() {
+                    let (i, s) = (c * chunk + k / n_samples, k % n_samples);
+                    let mut r = stream(seed ^ tag::PREDICT, (i0 + i) as u64, s as u64);
+                    *t = self.fill_input(&x[cd * i..cd * (i + 1)], s, &mut r, row);
+                }
+            });
         let mut raw = vec![0.0 as Float; rows * dout];
         self.generator.predict_batch(&input, rows, &mut raw);
         let lim = self.robot.limits();
-        out.par_chunks_mut(chunk * d).zip(raw.par_chunks(chunk * dout)).enumerate().for_each(
-            |(c, (oc, rc))| {
-                for (k, (o, r)) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)).enumerate() {
-                    let i = (c * chunk + k) / n_samples;
-                    decode_turned(r, self.canon.turn(&x[cd * i..cd * (i + 1)]), lim, o);
+        out.par_chunks_mut(chunk * d)
+            .zip(raw.par_chunks(chunk * dout))
+            .zip(turns.par_chunks(chunk))
+            .for_each(|((oc, rc), tc)| {
+                for ((o, r), t) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)).zip(tc) {
+                    decode_turned(r, *t, lim, o);
                 }
-            },
-        );
+            });
     }
 }
 

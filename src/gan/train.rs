@@ -4,11 +4,11 @@
 //! per-row independent.
 
 use super::batch::{Batch, Fake, Work};
-use super::canon::{turn_output, Turn};
+use super::canon::{cond_frame, turn_output, Turn};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::losses;
-use super::model::{cond_frame, encode_q, fill_row, pose_cond, write_cond, History, IkModel};
+use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
@@ -311,9 +311,9 @@ fn turn_rows(b: &Batch, rows: &mut [Float], turns: &[Turn], sign: f64) {
 /// The generator forward pass of the batch (caching activations for the backward pass).
 fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
     let (mg, d, nout) = (b.mg(), b.d, b.nout);
-    let phi = fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
+    let turns = fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
     let mut raw: Vec<Float> = model.generator.forward(&w.gin[..mg * b.nin_g], mg, &mut w.gcache).to_vec();
-    turn_rows(b, &mut raw, &phi, 1.0);
+    turn_rows(b, &mut raw, &turns, 1.0);
     let mut q = vec![0.0f64; mg * d];
     let mut unit = vec![0.0 as Float; mg * nout];
     for r in 0..mg {
@@ -325,7 +325,7 @@ fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
             q[r * d + j] = s.atan2(c);
         }
     }
-    Fake { raw, unit, q, turns: phi }
+    Fake { raw, unit, q, turns }
 }
 
 /// W(G(z)) on a deterministic subset of the batch (all codes of the first k samples); pose
@@ -399,10 +399,10 @@ fn discriminator_steps(
         let fake_unit: Vec<Float> = if k == 0 {
             fake.unit.clone()
         } else {
-            let phi = fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
+            let turns = fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
             let mut buf = vec![0.0 as Float; mg * nout];
             model.generator.predict_batch(&w.gin[..mg * b.nin_g], mg, &mut buf);
-            turn_rows(b, &mut buf, &phi, 1.0);
+            turn_rows(b, &mut buf, &turns, 1.0);
             for p in buf.chunks_exact_mut(2) {
                 let n = ((p[0] as f64).hypot(p[1] as f64)).max(1e-6) as Float;
                 p[0] /= n;
