@@ -206,18 +206,20 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
         None => None,
         Some(e) => {
             let epoch: usize = e.parse().map_err(|_| Error::file(path, "bad epoch"))?;
-            let opt = |tag: &str, lr: f64| -> Result<Adam<Float>> {
+            let opt = |tag: &str, lr: f64, beta1: f64| -> Result<Adam<Float>> {
                 let steps: u64 =
                     get(&format!("{tag}.steps"))?.parse().map_err(|_| Error::file(path, "bad steps"))?;
                 let m = st.tensor(&format!("{tag}.m")).map_err(|e| Error::file(path, e.to_string()))?;
                 let v = st.tensor(&format!("{tag}.v")).map_err(|e| Error::file(path, e.to_string()))?;
-                let mut a = Adam::with_params(lr, model.config.beta1, 0.999, 1e-8);
+                let mut a = Adam::with_params(lr, beta1, 0.999, 1e-8);
                 a.set_state(steps, &f32_of(&m, tag, path)?, &f32_of(&v, tag, path)?).map_err(wrap)?;
                 Ok(a)
             };
             let lr = model.config.lr;
-            let opt_g = opt("opt_g", lr)?;
-            let opt_d = opt("opt_d", model.config.lr_d.unwrap_or(lr))?;
+            // A run stopped in its fine-tuning phase resumes with that phase's generator β1
+            // (`schedule` sets it only on the phase's first epoch).
+            let opt_g = opt("opt_g", lr, model.config.beta1_g(epoch.saturating_sub(1)))?;
+            let opt_d = opt("opt_d", model.config.lr_d.unwrap_or(lr), model.config.beta1)?;
             let data = match meta.get("dataset_crc32") {
                 None => None,
                 Some(c) => Some(c.parse().map_err(|_| Error::file(path, "bad dataset_crc32"))?),

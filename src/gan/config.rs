@@ -101,6 +101,10 @@ pub struct TrainConfig {
     pub finetune_lr: f64,
     /// Winner-takes-all weight in the fine-tuning phase (a little keeps the codes spread).
     pub finetune_wta_weight: f64,
+    /// Adam β1 of the generator in the fine-tuning phase (None = `beta1`; older models:
+    /// None). The GAN phase's 0.5 damps momentum against the moving discriminator; a plain
+    /// regression usually converges better at 0.9.
+    pub finetune_beta1: Option<f64>,
     /// `newton_weight` in the fine-tuning phase (older models: 0).
     pub finetune_newton_weight: f64,
     /// Pose targets: columns of the rotation matrix in the conditioning vector, 2 (the
@@ -161,6 +165,7 @@ impl Default for TrainConfig {
             finetune_epochs: 0,
             finetune_lr: 1e-3,
             finetune_wta_weight: 0.0,
+            finetune_beta1: None,
             finetune_newton_weight: 0.0,
             rot_columns: 2,
             canonical_yaw: false,
@@ -221,6 +226,15 @@ impl TrainConfig {
             wta_weight: self.finetune_wta_weight,
             newton_weight: self.finetune_newton_weight,
             ..self.clone()
+        }
+    }
+
+    /// The generator's Adam β1 in epoch `e`: `finetune_beta1` (else `beta1`) in the
+    /// fine-tuning phase, `beta1` before it.
+    pub fn beta1_g(&self, e: usize) -> f64 {
+        match self.finetune_beta1 {
+            Some(b) if self.in_finetune(e) => b,
+            _ => self.beta1,
         }
     }
 
@@ -296,8 +310,13 @@ impl TrainConfig {
             // A slope > 1 grows activations layer by layer (1e100 gave NaN predictions).
             return bad("leaky_slope", format!("must be in [0, 1], got {}", self.leaky_slope));
         }
-        if !(0.0..1.0).contains(&self.beta1) {
-            return bad("beta1", format!("must be in [0, 1), got {}", self.beta1));
+        for (key, b) in [("beta1", Some(self.beta1)), ("finetune_beta1", self.finetune_beta1)] {
+            match b {
+                Some(b) if !(0.0..1.0).contains(&b) => {
+                    return bad(key, format!("must be in [0, 1), got {b}"))
+                }
+                _ => {}
+            }
         }
         nonneg("adv_weight", self.adv_weight)?;
         nonneg("fk_weight", self.fk_weight)?;

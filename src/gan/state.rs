@@ -27,13 +27,14 @@ impl TrainState {
 
     /// Sets both learning rates for epoch `e`: the config's rates times `lr_decay^e`; in the
     /// fine-tuning phase `finetune_lr` times `lr_decay^(e − its first epoch)`, the generator's
-    /// Adam moments restarted on its first epoch (the discriminator does not train then).
+    /// Adam moments restarted on its first epoch with β1 = `cfg.beta1_g(e)` (the
+    /// discriminator does not train then).
     pub fn schedule(&mut self, cfg: &TrainConfig, e: usize) {
         let decay = |k: usize| cfg.lr_decay.powi(k.min(i32::MAX as usize) as i32);
         if cfg.in_finetune(e) {
             let first = cfg.epochs - cfg.finetune_epochs;
             if e == first {
-                self.opt_g = Adam::with_params(cfg.finetune_lr, cfg.beta1, 0.999, 1e-8);
+                self.opt_g = Adam::with_params(cfg.finetune_lr, cfg.beta1_g(e), 0.999, 1e-8);
             }
             self.opt_g.lr = cfg.finetune_lr * decay(e - first);
             return;

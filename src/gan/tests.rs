@@ -102,6 +102,34 @@ fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
 }
 
 #[test]
+fn finetune_beta1_drives_the_phase_and_resumes_inside_it() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let base = TrainConfig { finetune_epochs: 3, finetune_wta_weight: 0.5, ..quick_cfg(4, Mode::Gan) };
+    let cfg = TrainConfig { finetune_beta1: Some(0.9), ..base.clone() };
+    assert_eq!((cfg.beta1_g(0), cfg.beta1_g(1), base.beta1_g(1)), (cfg.beta1, 0.9, base.beta1));
+    let full = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    let plain = train(&robot, &small, &base, &mut |_| true).unwrap();
+    assert_ne!(full.generator.params(), plain.generator.params(), "β1 reaches the optimiser");
+    // Stopped after the phase's first epoch, resumed from the file: the same weights.
+    let mut model = IkModel::new(&robot, &cfg).unwrap();
+    let mut state = TrainState::new(&cfg);
+    train_from(&mut model, &mut state, &small, 2, &mut |_| true).unwrap();
+    assert_eq!(state.opt_g.beta1, 0.9);
+    let p = tmp("ckpt-finetune-beta1.safetensors");
+    save(&model, Some(&state), &p).unwrap();
+    let (mut back, st) = load(&p).unwrap();
+    let mut st = st.unwrap();
+    assert_eq!((st.opt_g.beta1, st.opt_d.beta1), (0.9, cfg.beta1));
+    train_from(&mut back, &mut st, &small, 4, &mut |_| true).unwrap();
+    assert_eq!(back.generator.params(), full.generator.params());
+    match (TrainConfig { finetune_beta1: Some(1.0), ..cfg }).validate() {
+        Err(Error::Config { key, .. }) => assert_eq!(key, "finetune_beta1"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
 fn model_files_round_trip_bit_exactly_and_reject_garbage() {
     let m = trained();
     let p = tmp("model.safetensors");

@@ -126,9 +126,9 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// reference fixed by where that axis points, the last joint predicted relative to the
 /// target's roll) / roll_input (with it, (cos β, sin β) as inputs too), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
-/// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight (the last
-/// epochs train on accuracy:
-/// no adversarial term, Adam restarted) — and
+/// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight /
+/// finetune_beta1 (the last epochs train on accuracy: no adversarial term, Adam restarted,
+/// with β1 = finetune_beta1 if given) — and
 /// `pso` (PsoConfig or dict), short for `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]

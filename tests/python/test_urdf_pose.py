@@ -47,8 +47,8 @@ def test_panda_urdf_equals_preset_and_pickles():
 def pose_model():
     ur5 = gp.Robot.preset("ur5")
     data = gp.generate_dataset(ur5, 3000, seed=1)
-    # All three rotation columns in the input, a one-epoch fine-tuning phase at the end, and
-    # the Gauss-Newton pull in both phases.
+    # All three rotation columns in the input, a one-epoch fine-tuning phase at the end (Adam
+    # beta1 0.9 there), and the Gauss-Newton pull in both phases.
     cfg = gp.TrainConfig(
         target="pose",
         mode="gan",
@@ -59,6 +59,7 @@ def pose_model():
         finetune_epochs=1,
         newton_weight=1.0,
         finetune_newton_weight=0.5,
+        finetune_beta1=0.9,
     )
     return gp.train(ur5, data, cfg, progress=False)
 
@@ -66,6 +67,8 @@ def pose_model():
 def test_pose_model_options_reach_the_model(pose_model):
     assert pose_model.config.rot_columns == 3 and pose_model.config.finetune_epochs == 1
     assert pose_model.config.newton_weight == 1.0 and pose_model.config.finetune_newton_weight == 0.5
+    assert pose_model.config.finetune_beta1 == 0.9
+    assert gp.TrainConfig().finetune_beta1 is None
     assert np.isfinite(pose_model.history["g_loss"]).all()
     d = pose_model.history["d_loss"]
     # The discriminator rests in the fine-tuning phase: its loss is recorded as NaN there.
@@ -77,6 +80,8 @@ def test_pose_model_options_reach_the_model(pose_model):
     for key in ("newton_weight", "finetune_newton_weight"):
         with pytest.raises(gp.ConfigError, match=key):
             gp.TrainConfig(**{key: -1.0})
+    with pytest.raises(gp.ConfigError, match="finetune_beta1"):
+        gp.TrainConfig(finetune_beta1=1.0)
 
 
 def _quat_xyzw(R):
