@@ -167,15 +167,67 @@ pub struct Witness {
     pub points: [Option<AxisPoint>; 2],
 }
 
+/// Segments a walk holds in world space on the stack; a model with more is walked without
+/// the distance bound (every pair's distance computed, as before).
+const WALK_SEGS: usize = 32;
+
+/// Slack (m) of the bound test: a pair is skipped only when its lower bound beats the
+/// threshold by more than this, far above the rounding of the bound and of parry's distance.
+const BOUND_SLACK: f64 = 1e-9;
+
+/// One capsule segment in world space: its ends, midpoint and half length.
+#[derive(Clone, Copy)]
+struct WorldSeg {
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    mid: Vector3<f64>,
+    half: f64,
+}
+
+impl WorldSeg {
+    const ZERO: WorldSeg = WorldSeg {
+        a: Vector3::new(0.0, 0.0, 0.0),
+        b: Vector3::new(0.0, 0.0, 0.0),
+        mid: Vector3::new(0.0, 0.0, 0.0),
+        half: 0.0,
+    };
+}
+
 impl CollisionModel {
-    /// Walks every checked pair at `frames`; `visit` gets (clearance, pair) and returns
-    /// `true` to stop early.
-    fn walk(&self, frames: &[Frame], mut visit: impl FnMut(f64, Site) -> bool) {
+    /// Walks the checked pairs at `frames`. `visit` gets (clearance, pair) and returns the
+    /// threshold that matters from then on (`NEG_INFINITY` stops the walk): a segment pair
+    /// whose clearance provably is at least the threshold — the distance of the midpoints
+    /// less both half lengths and radii, a lower bound by the triangle inequality — is
+    /// skipped without computing its distance. `start` is the threshold before the first
+    /// visit. Every pair that could come below the threshold is visited, in the same order
+    /// and with the same clearance as without the bound, so a minimum or a first
+    /// penetration found this way is the one found by visiting them all.
+    fn walk(&self, frames: &[Frame], start: f64, mut visit: impl FnMut(f64, Site) -> f64) {
         let d = &self.derived;
-        for &(a, b) in &d.seg_pairs {
-            let c = seg_pair_clearance(&d.segs[a], &d.segs[b], frames);
-            if visit(c, Site::Segments(a, b)) {
-                return;
+        let mut cut = start;
+        if d.segs.len() <= WALK_SEGS {
+            let mut ws = [WorldSeg::ZERO; WALK_SEGS];
+            for (w, seg) in ws.iter_mut().zip(&d.segs) {
+                let (a, b) = (world(frames, &seg.1), world(frames, &seg.2));
+                *w = WorldSeg { a, b, mid: (a + b) * 0.5, half: (b - a).norm() * 0.5 };
+            }
+            for &(i, j) in &d.seg_pairs {
+                let (p, q) = (&ws[i], &ws[j]);
+                let (rp, rq) = (d.segs[i].3, d.segs[j].3);
+                if (p.mid - q.mid).norm() - p.half - q.half - rp - rq - BOUND_SLACK >= cut {
+                    continue;
+                }
+                cut = visit(segment_distance(&p.a, &p.b, &q.a, &q.b) - rp - rq, Site::Segments(i, j));
+                if cut == f64::NEG_INFINITY {
+                    return;
+                }
+            }
+        } else {
+            for &(a, b) in &d.seg_pairs {
+                cut = visit(seg_pair_clearance(&d.segs[a], &d.segs[b], frames), Site::Segments(a, b));
+                if cut == f64::NEG_INFINITY {
+                    return;
+                }
             }
         }
         if let Some(z0) = self.ground {
@@ -183,7 +235,7 @@ impl CollisionModel {
                 let seg = &d.segs[s];
                 let za = world(frames, &seg.1)[2];
                 let zb = world(frames, &seg.2)[2];
-                if visit(za.min(zb) - seg.3 - z0, Site::Ground(s)) {
+                if visit(za.min(zb) - seg.3 - z0, Site::Ground(s)) == f64::NEG_INFINITY {
                     return;
                 }
             }
@@ -192,7 +244,7 @@ impl CollisionModel {
             for (s, seg) in d.segs.iter().enumerate() {
                 let c =
                     obstacle_contact(self, k, &world(frames, &seg.1), &world(frames, &seg.2), seg.3, false).0;
-                if visit(c, Site::Obstacle(s, k)) {
+                if visit(c, Site::Obstacle(s, k)) == f64::NEG_INFINITY {
                     return;
                 }
             }
@@ -214,11 +266,11 @@ impl CollisionModel {
 
     fn closest_site(&self, frames: &[Frame]) -> (f64, Option<Site>) {
         let mut best = (f64::INFINITY, None);
-        self.walk(frames, |c, site| {
+        self.walk(frames, f64::INFINITY, |c, site| {
             if c < best.0 {
                 best = (c, Some(site));
             }
-            false
+            best.0
         });
         best
     }
@@ -263,9 +315,13 @@ impl CollisionModel {
     /// Whether any checked pair penetrates (clearance < 0), stopping at the first.
     pub fn collides_at(&self, frames: &[Frame]) -> bool {
         let mut hit = false;
-        self.walk(frames, |c, _| {
+        self.walk(frames, 0.0, |c, _| {
             hit = c < 0.0;
-            hit
+            if hit {
+                f64::NEG_INFINITY
+            } else {
+                0.0
+            }
         });
         hit
     }

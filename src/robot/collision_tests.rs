@@ -417,3 +417,56 @@ fn clearance_gradient_matches_central_differences_for_every_pair_kind() {
         );
     }
 }
+
+/// Every checked pair's clearance at `q`, in the walk's order (segment pairs, ground,
+/// obstacles), from the segments' own ends — no bound, nothing skipped.
+fn all_clearances(robot: &Robot, q: &[f64]) -> Vec<(f64, ClosestPair)> {
+    robot.with_frames(q, |f| {
+        let m = robot.collision();
+        let d = &m.derived;
+        let ends = |s: usize| (d.segs[s].1.at(f), d.segs[s].2.at(f));
+        let mut out = Vec::new();
+        for &(i, j) in &d.seg_pairs {
+            let ((a0, a1), (b0, b1)) = (ends(i), ends(j));
+            let c = segment_distance(&a0, &a1, &b0, &b1) - d.segs[i].3 - d.segs[j].3;
+            out.push((c, ClosestPair::Bodies(d.segs[i].0, d.segs[j].0)));
+        }
+        if let Some(z0) = m.ground {
+            for &s in &d.ground_segs {
+                let (a, b) = ends(s);
+                out.push((a[2].min(b[2]) - d.segs[s].3 - z0, ClosestPair::Ground(d.segs[s].0)));
+            }
+        }
+        assert!(m.obstacles.is_empty(), "obstacles are walked as before: not listed here");
+        out
+    })
+}
+
+#[test]
+fn the_bounded_walk_finds_the_same_closest_pair_as_visiting_every_pair() {
+    // The walk skips pairs whose midpoint bound cannot beat the threshold; the minimum, its
+    // pair and the first penetration must be exactly those of the full list, on random
+    // configurations of every preset (many of them colliding), and near contact.
+    let mut compared = (0usize, 0usize);
+    for name in ["paper-arm", "puma560", "ur5", "panda"] {
+        let robot = preset(name).unwrap();
+        assert!(robot.collision().derived.segs.len() <= 32, "{name} takes the bounded path");
+        for i in 0..4000u64 {
+            let mut r = stream(31, i, 0);
+            let q: Vec<f64> = robot.limits().iter().map(|l| uniform(&mut r, l[0], l[1])).collect();
+            let all = all_clearances(&robot, &q);
+            let mut best = (f64::INFINITY, ClosestPair::None);
+            for &(c, p) in &all {
+                if c < best.0 {
+                    best = (c, p);
+                }
+            }
+            let got = robot.contact(&q);
+            assert_eq!((got.clearance.to_bits(), got.pair), (best.0.to_bits(), best.1), "{name} {q:?}");
+            assert_eq!(robot.in_collision(&q), all.iter().any(|(c, _)| *c < 0.0), "{name} {q:?}");
+            compared.0 += 1;
+            compared.1 += usize::from(best.0 < 0.0);
+        }
+    }
+    assert!(compared.1 > 100 && compared.1 < compared.0, "colliding cases {compared:?}");
+}
