@@ -253,7 +253,7 @@ impl CollisionModel {
 
     /// Smallest signed clearance at the given frames and which pair it is on.
     pub fn contact_at(&self, frames: &[Frame]) -> Contact {
-        let (clearance, site) = self.closest_site(frames);
+        let (clearance, site) = self.closest_site(frames, f64::INFINITY);
         let segs = &self.derived.segs;
         let pair = match site {
             None => ClosestPair::None,
@@ -264,9 +264,11 @@ impl CollisionModel {
         Contact { clearance, pair }
     }
 
-    fn closest_site(&self, frames: &[Frame]) -> (f64, Option<Site>) {
-        let mut best = (f64::INFINITY, None);
-        self.walk(frames, f64::INFINITY, |c, site| {
+    /// The smallest clearance below `below` and its pair, or `(below, None)` when no pair
+    /// comes below it (`below = +inf`: the smallest of all).
+    fn closest_site(&self, frames: &[Frame], below: f64) -> (f64, Option<Site>) {
+        let mut best = (below, None);
+        self.walk(frames, below, |c, site| {
             if c < best.0 {
                 best = (c, Some(site));
             }
@@ -278,7 +280,15 @@ impl CollisionModel {
     /// The closest pair at `frames` with the witness points and normal its clearance
     /// changes along (see [`Witness`]): what a clearance gradient needs.
     pub fn witness_at(&self, frames: &[Frame]) -> Witness {
-        let (clearance, site) = self.closest_site(frames);
+        self.witness_below(frames, f64::INFINITY)
+    }
+
+    /// [`CollisionModel::witness_at`] for a pair whose clearance is below `below`: when none
+    /// is, the clearance `below` with no points and a zero normal — at the cost of the
+    /// distance bounds only, as most pairs are far (a collision term with a margin needs no
+    /// more).
+    pub fn witness_below(&self, frames: &[Frame], below: f64) -> Witness {
+        let (clearance, site) = self.closest_site(frames, below);
         let segs = &self.derived.segs;
         let ends = |s: usize| (world(frames, &segs[s].1), world(frames, &segs[s].2));
         let point = |s: usize, t: f64| Some(AxisPoint { a: segs[s].1, b: segs[s].2, t });

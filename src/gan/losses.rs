@@ -255,7 +255,8 @@ pub(super) fn collision_row(
 ) -> f64 {
     let d = q.len();
     let mut grad = [0.0; MAX_DOF];
-    let gap = margin - robot.clearance_gradient(q, &mut grad[..d]);
+    // Only a clearance below the margin counts: nothing to find above it.
+    let gap = margin - robot.clearance_gradient_below(q, margin, &mut grad[..d]);
     if gap.is_nan() || gap <= 0.0 {
         return 0.0;
     }

@@ -446,7 +446,8 @@ fn all_clearances(robot: &Robot, q: &[f64]) -> Vec<(f64, ClosestPair)> {
 fn the_bounded_walk_finds_the_same_closest_pair_as_visiting_every_pair() {
     // The walk skips pairs whose midpoint bound cannot beat the threshold; the minimum, its
     // pair and the first penetration must be exactly those of the full list, on random
-    // configurations of every preset (many of them colliding), and near contact.
+    // configurations of every preset (many of them colliding), and near contact; so must
+    // the clearance gradient below a margin (the training's collision term).
     let mut compared = (0usize, 0usize);
     for name in ["paper-arm", "puma560", "ur5", "panda"] {
         let robot = preset(name).unwrap();
@@ -464,6 +465,16 @@ fn the_bounded_walk_finds_the_same_closest_pair_as_visiting_every_pair() {
             let got = robot.contact(&q);
             assert_eq!((got.clearance.to_bits(), got.pair), (best.0.to_bits(), best.1), "{name} {q:?}");
             assert_eq!(robot.in_collision(&q), all.iter().any(|(c, _)| *c < 0.0), "{name} {q:?}");
+            // Below a margin: the same clearance and gradient when the clearance is under
+            // it, else the margin and a zero gradient.
+            let (mut g_all, mut g_below) = (vec![0.0; q.len()], vec![1.0; q.len()]);
+            let c_all = robot.clearance_gradient(&q, &mut g_all);
+            let c_below = robot.clearance_gradient_below(&q, 0.02, &mut g_below);
+            if c_all < 0.02 {
+                assert_eq!((c_below.to_bits(), &g_below), (c_all.to_bits(), &g_all), "{name} {q:?}");
+            } else {
+                assert!(c_below == 0.02 && g_below.iter().all(|g| *g == 0.0), "{name} {q:?}");
+            }
             compared.0 += 1;
             compared.1 += usize::from(best.0 < 0.0);
         }

@@ -124,9 +124,16 @@ impl Robot {
     /// capsule axes cross, this is one of the one-sided gradients (zero for crossing axes);
     /// `+inf` with a zero gradient when nothing is checked.
     pub fn clearance_gradient(&self, q: &[f64], grad: &mut [f64]) -> f64 {
+        self.clearance_gradient_below(q, f64::INFINITY, grad)
+    }
+
+    /// [`Robot::clearance_gradient`] where only a clearance below `below` matters: the
+    /// same clearance and gradient when it is below, else `below` with a zero gradient.
+    /// Most configurations are far from contact, so this skips nearly every distance.
+    pub fn clearance_gradient_below(&self, q: &[f64], below: f64, grad: &mut [f64]) -> f64 {
         debug_assert_eq!(grad.len(), self.dof());
         self.with_frames(q, |f| {
-            let w = self.collision.witness_at(f);
+            let w = self.collision.witness_below(f, below);
             grad.fill(0.0);
             // The witness points' segment ends, in world space once: (frame, point, weight
             // (1 − t or t) × side sign), the second side's motion counting negatively.
