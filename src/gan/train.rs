@@ -168,8 +168,12 @@ pub fn train_from(
         state.schedule(&cfg, e);
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
         let ecfg = cfg.for_epoch(e);
+        // The epoch runs on a thread of rayon's pool, so that the network products split
+        // inside it (`rayon::join`: the other thread takes a half when it is free) instead
+        // of each being sent to the pool from outside and waited for.
+        let batch = Batch { epoch: e, cfg: &ecfg, ..tmpl };
         let (sum_d, sum_g, sum_ref, n_ref) =
-            epoch_or_rollback(model, state, &Batch { epoch: e, cfg: &ecfg, ..tmpl }, &mut w, &perm, bs)?;
+            rayon::scope(|_| epoch_or_rollback(model, state, &batch, &mut w, &perm, bs))?;
         state.epoch += 1;
         let errs = raw_errors(model, &val_x, cfg.seed)?;
         let val_mean = errs.iter().sum::<f64>() / errs.len() as f64;

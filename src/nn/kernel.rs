@@ -11,11 +11,13 @@
 
 use super::scalar::Scalar;
 
-/// Smallest product (multiply-adds) that [`MatMul::run_with`] splits over threads: ~0.3 ms
-/// on one core, far above rayon's wake-up cost.
-const SPLIT_MIN_MACS: usize = 1 << 20;
+/// Smallest product (multiply-adds) that [`MatMul::run_with`] splits over threads: ~11 µs
+/// on one core here (~42 µs per million), well above a `rayon::join` (~1 µs).
+pub(crate) const SPLIT_MIN_MACS: usize = 1 << 18;
 /// Fewest rows of C in one thread's part of a split product.
 const SPLIT_MIN_ROWS: usize = 16;
+/// Fewest columns of C in one thread's part of a column split (a multiple of 8).
+const SPLIT_MIN_COLS: usize = 32;
 
 /// Initial value of C before the products are added.
 #[derive(Clone, Copy, Debug)]
@@ -100,40 +102,25 @@ impl<T: Scalar> MatMul<'_, T> {
         }
     }
 
-    /// Runs the product into `c` (row-major, leading dimension `ldc`). A large product
-    /// called outside rayon's pool (a training step) is split by rows of C over the pool:
-    /// each element's sum does not depend on the row blocking, so the result is the same
-    /// bit for bit on any number of threads. Inside the pool (batch prediction, which is
-    /// parallel over its rows already) it runs on the calling thread.
+    /// Runs the product into `c` (row-major, leading dimension `ldc`). A large product is
+    /// split in halves with `rayon::join` down to about one part per thread of the current
+    /// pool: by rows of C when it has enough of them, else by columns at multiples of 8 (the
+    /// narrow tail stays with the last part). Each element's sum depends only on whether
+    /// its column lies below `n` rounded down to 8, never on the blocking, so the result is
+    /// the same bit for bit on any number of threads. Inside a pool thread a split costs a
+    /// push to its own deque when no other thread is free to take the half (batch
+    /// prediction, already parallel over its rows); called from outside the pool the whole
+    /// product is sent to the pool, so a training step runs inside it (see `gan::train`).
     pub(crate) fn run_with(&self, path: Path, c: &mut [T], ldc: usize) {
+        self.run_parts(path, c, ldc, rayon::current_num_threads());
+    }
+
+    /// [`MatMul::run_with`] cut into at most `parts` parts (1: not split).
+    pub(crate) fn run_parts(&self, path: Path, c: &mut [T], ldc: usize, parts: usize) {
         self.check(c, ldc);
         if self.m == 0 || self.n == 0 {
             return;
         }
-        let threads = rayon::current_num_threads();
-        if path == Path::Auto
-            && threads > 1
-            && self.k > 0
-            && self.m >= 2 * SPLIT_MIN_ROWS
-            && self.m * self.k * self.n >= SPLIT_MIN_MACS
-            && rayon::current_thread_index().is_none()
-        {
-            use rayon::prelude::*;
-            let rows = self.m.div_ceil(threads).max(SPLIT_MIN_ROWS);
-            let m = self.m;
-            c.par_chunks_mut(rows * ldc).enumerate().for_each(|(i, ci)| {
-                let i0 = i * rows;
-                if i0 < m {
-                    let part = MatMul { m: rows.min(m - i0), a: &self.a[i0 * self.rsa..], ..*self };
-                    part.run_on_thread(path, ci, ldc);
-                }
-            });
-            return;
-        }
-        self.run_on_thread(path, c, ldc);
-    }
-
-    fn run_on_thread(&self, path: Path, c: &mut [T], ldc: usize) {
         if path == Path::Gemm {
             return self.run_gemm(c, ldc);
         }
@@ -155,14 +142,9 @@ impl<T: Scalar> MatMul<'_, T> {
             ldc,
             act: self.act,
         };
-        // SAFETY: `check` proved every index the kernels touch is in bounds.
-        unsafe {
-            #[cfg(target_arch = "x86_64")]
-            if path == Path::Auto && has_avx2_fma() {
-                return run_avx2(&raw);
-            }
-            run_portable(&raw)
-        }
+        // SAFETY: `check` proved every index the kernels touch is in bounds; the parts of
+        // a split write disjoint elements of C.
+        unsafe { run_split(path, raw, parts) }
     }
 
     fn run_gemm(&self, c: &mut [T], ldc: usize) {
@@ -216,7 +198,57 @@ fn has_avx2_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
+/// Runs a bounds-checked product, split into up to `parts` parts over the current pool.
+///
+/// # Safety
+/// Every index the product touches must be in bounds of its buffers, and no other thread
+/// may touch its part of C meanwhile.
+unsafe fn run_split<T: Scalar>(path: Path, r: Raw<T>, parts: usize) {
+    if parts > 1 && r.k > 0 && r.m * r.k * r.n >= SPLIT_MIN_MACS {
+        let first = parts / 2;
+        let halves = if r.m >= 2 * SPLIT_MIN_ROWS {
+            Some(r.split_rows((r.m * first / parts).clamp(SPLIT_MIN_ROWS, r.m - SPLIT_MIN_ROWS)))
+        } else {
+            let n8 = r.n / 8 * 8;
+            (n8 >= 2 * SPLIT_MIN_COLS).then(|| {
+                let j = (n8 * first / parts).next_multiple_of(8).clamp(SPLIT_MIN_COLS, n8 - SPLIT_MIN_COLS);
+                r.split_cols(j)
+            })
+        };
+        if let Some((lo, hi)) = halves {
+            let (lo, hi) = (Part(lo), Part(hi));
+            // SAFETY: the halves are in bounds and write disjoint parts of C.
+            rayon::join(
+                move || unsafe { run_split(path, lo.into_inner(), first) },
+                move || unsafe { run_split(path, hi.into_inner(), parts - first) },
+            );
+            return;
+        }
+    }
+    unsafe {
+        #[cfg(target_arch = "x86_64")]
+        if path == Path::Auto && has_avx2_fma() {
+            return run_avx2(&r);
+        }
+        run_portable(&r)
+    }
+}
+
+/// One half of a split product, sent to the thread that runs it.
+struct Part<T>(Raw<T>);
+
+impl<T> Part<T> {
+    fn into_inner(self) -> Raw<T> {
+        self.0
+    }
+}
+
+// SAFETY: a part's C elements are written by the one thread that runs it; A, B and the
+// bias are only read.
+unsafe impl<T: Send + Sync> Send for Part<T> {}
+
 /// Bounds-checked product as raw pointers.
+#[derive(Clone, Copy)]
 struct Raw<T> {
     m: usize,
     k: usize,
@@ -231,6 +263,32 @@ struct Raw<T> {
     c: *mut T,
     ldc: usize,
     act: Act<T>,
+}
+
+impl<T: Copy> Raw<T> {
+    /// Rows `[0, i)` and `[i, m)`.
+    fn split_rows(self, i: usize) -> (Raw<T>, Raw<T>) {
+        let hi = Raw {
+            m: self.m - i,
+            a: self.a.wrapping_add(i * self.rsa),
+            c: self.c.wrapping_add(i * self.ldc),
+            ..self
+        };
+        (Raw { m: i, ..self }, hi)
+    }
+
+    /// Columns `[0, j)` and `[j, n)` (`j` a multiple of 8, so every column keeps its
+    /// summation scheme).
+    fn split_cols(self, j: usize) -> (Raw<T>, Raw<T>) {
+        let hi = Raw {
+            n: self.n - j,
+            b: self.b.wrapping_add(j),
+            bias: if self.bias.is_null() { self.bias } else { self.bias.wrapping_add(j) },
+            c: self.c.wrapping_add(j),
+            ..self
+        };
+        (Raw { n: j, ..self }, hi)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -1,6 +1,6 @@
 //! Tests of the nn module.
 
-use super::kernel::{Act, MatMul, Path, Start};
+use super::kernel::{Act, MatMul, Path, Start, SPLIT_MIN_MACS};
 use super::*;
 use crate::error::Error;
 use crate::rng::{stream, uniform, Rng};
@@ -248,6 +248,74 @@ fn kernel_paths_agree_with_naive() {
                 for (x, y) in c.iter().zip(&want) {
                     assert!((*x as f64 - y).abs() <= 1e-4 * (1.0 + k as f64).sqrt());
                 }
+            }
+        }
+    }
+}
+
+/// A product split over threads (by rows, or by columns at multiples of 8 with the narrow
+/// tail last) equals the unsplit product bit for bit, for every start and activation, in f32
+/// and f64, on 2..5 threads' worth of parts.
+#[test]
+fn split_products_are_bit_identical_to_one_thread() {
+    // (m, k, n): column splits (m < 32 rows; n with and without a narrow tail), row splits
+    // (the narrow output layer's products of the Panda recipe), and a tall-narrow product
+    // that splits by rows only.
+    let shapes = [
+        (27, 512, 128),
+        (27, 512, 126),
+        (5, 1100, 200),
+        (512, 128, 14),
+        (128, 512, 14),
+        (512, 14, 128),
+        (40, 1000, 9),
+        (31, 2000, 71),
+    ];
+    let mut rng = stream(13, 0, 0);
+    for (case, &(m, k, n)) in shapes.iter().enumerate() {
+        assert!(m * k * n >= SPLIT_MIN_MACS, "{m}x{k}x{n} would not be split");
+        let transposed = case % 2 == 0;
+        let (rsa, csa) = if transposed { (1, m + 1) } else { (k + 3, 1) };
+        let a = rand_vec(&mut rng, m * rsa + k * csa, -1.0, 1.0);
+        let ldb = n + case % 3;
+        let b = rand_vec(&mut rng, k * ldb, -1.0, 1.0);
+        let bias = rand_vec(&mut rng, n, -1.0, 1.0);
+        let ldc = n + case % 2;
+        let c0 = rand_vec(&mut rng, m * ldc, -1.0, 1.0);
+        let (a32, b32, bias32, c32) =
+            (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias), to_t::<f32>(&c0));
+        for (si, act) in [Act::Identity, Act::Leaky(0.3), Act::Tanh].into_iter().enumerate() {
+            let start = [Start::Zero, Start::Bias(&bias), Start::Accumulate][(si + case) % 3];
+            let g = MatMul { m, k, n, a: &a, rsa, csa, b: &b, ldb, start, act };
+            let start32 = match start {
+                Start::Zero => Start::Zero,
+                Start::Bias(_) => Start::Bias(&bias32),
+                Start::Accumulate => Start::Accumulate,
+            };
+            let act32 = match act {
+                Act::Identity => Act::Identity,
+                Act::Leaky(s) => Act::Leaky(s as f32),
+                Act::Tanh => Act::Tanh,
+            };
+            let g32 = MatMul { m, k, n, a: &a32, rsa, csa, b: &b32, ldb, start: start32, act: act32 };
+            let run64 = |t: usize| {
+                let mut c = c0.clone();
+                g.run_parts(Path::Auto, &mut c, ldc, t);
+                c
+            };
+            let run32 = |t: usize| {
+                let mut c = c32.clone();
+                g32.run_parts(Path::Auto, &mut c, ldc, t);
+                c
+            };
+            let (one64, one32) = (run64(1), run32(1));
+            let want = naive_matmul(&g, &c0, ldc);
+            for (x, y) in one64.iter().zip(&want) {
+                assert!((x - y).abs() <= 1e-11, "{m}x{k}x{n}: {x} vs {y}");
+            }
+            for t in 2..=5 {
+                assert_eq!(bits(&one64), bits(&run64(t)), "f64 {m}x{k}x{n} {t} threads");
+                assert_eq!(bits(&one32), bits(&run32(t)), "f32 {m}x{k}x{n} {t} threads");
             }
         }
     }
