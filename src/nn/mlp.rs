@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use super::kernel::{Act, MatMul, Path, Start};
+use super::kernel::{Act, MatMul, Path, Start, SPLIT_MIN_MACS};
 use super::scalar::Scalar;
 use super::{Activation, Float, Init};
 use crate::error::{Error, Result};
@@ -498,59 +498,75 @@ impl<T: Scalar> Mlp<T> {
             let (din, dout) = (self.sizes[l], self.sizes[l + 1]);
             let a_prev = &cache.acts[l][..n * din];
             let dzl = &dz[..n * dout];
-            if want_params {
+            let target: Option<&mut [T]> =
+                if l > 0 { Some(&mut da[..n * din]) } else { grad_input.as_deref_mut() };
+            let last = target.is_none();
+            let params = want_params.then(|| {
                 let off = self.offsets[l];
-                let (gw, gb) = grads.params[off..off + din * dout + dout].split_at_mut(din * dout);
-                // dWᵀ[in×out] += Xᵀ·dZ: A = Xᵀ read in place (row stride 1, col stride din).
-                MatMul {
-                    m: din,
-                    k: n,
-                    n: dout,
-                    a: a_prev,
-                    rsa: 1,
-                    csa: din,
-                    b: dzl,
-                    ldb: dout,
-                    start: Start::Accumulate,
-                    act: Act::Identity,
-                }
-                .run_with(PATH, gw, dout);
-                for row in dzl.chunks_exact(dout) {
-                    for (g, &d) in gb.iter_mut().zip(row) {
-                        *g += d;
+                grads.params[off..off + din * dout + dout].split_at_mut(din * dout)
+            });
+            let wl = &mut grads.w[..din * dout];
+            // dW, db and dX of a layer are independent: on a pool with a free thread, the
+            // two run side by side (each element is summed as on one thread either way).
+            let param_grads = move || {
+                if let Some((gw, gb)) = params {
+                    // dWᵀ[in×out] += Xᵀ·dZ: A = Xᵀ read in place (row stride 1, col stride din).
+                    MatMul {
+                        m: din,
+                        k: n,
+                        n: dout,
+                        a: a_prev,
+                        rsa: 1,
+                        csa: din,
+                        b: dzl,
+                        ldb: dout,
+                        start: Start::Accumulate,
+                        act: Act::Identity,
+                    }
+                    .run_with(PATH, gw, dout);
+                    for row in dzl.chunks_exact(dout) {
+                        for (g, &d) in gb.iter_mut().zip(row) {
+                            *g += d;
+                        }
                     }
                 }
-            }
-            let target: &mut [T] = if l > 0 {
-                &mut da[..n * din]
-            } else if let Some(gi) = grad_input.as_deref_mut() {
-                gi
-            } else {
-                break;
             };
-            // dX[n×in] = dZ·W with W = (Wᵀ)ᵀ laid out [out][in].
-            let (wt, _) = self.layer(l);
-            let wl = &mut grads.w[..din * dout];
-            for (i, row) in wt.chunks_exact(dout).enumerate() {
-                for (o, &v) in row.iter().enumerate() {
-                    wl[o * din + i] = v;
+            let input_grads = move || {
+                let Some(target) = target else { return };
+                // dX[n×in] = dZ·W with W = (Wᵀ)ᵀ laid out [out][in].
+                let (wt, _) = self.layer(l);
+                for (i, row) in wt.chunks_exact(dout).enumerate() {
+                    for (o, &v) in row.iter().enumerate() {
+                        wl[o * din + i] = v;
+                    }
                 }
+                MatMul {
+                    m: n,
+                    k: dout,
+                    n: din,
+                    a: dzl,
+                    rsa: dout,
+                    csa: 1,
+                    b: wl,
+                    ldb: din,
+                    start: Start::Zero,
+                    act: Act::Identity,
+                }
+                .run_with(PATH, target, din);
+                if l > 0 {
+                    act_backward(self.act(l - 1), a_prev, target);
+                }
+            };
+            if want_params && !last && rayon::current_num_threads() > 1 && n * din * dout >= SPLIT_MIN_MACS {
+                rayon::join(param_grads, input_grads);
+            } else {
+                param_grads();
+                input_grads();
             }
-            MatMul {
-                m: n,
-                k: dout,
-                n: din,
-                a: dzl,
-                rsa: dout,
-                csa: 1,
-                b: wl,
-                ldb: din,
-                start: Start::Zero,
-                act: Act::Identity,
+            if last {
+                break;
             }
-            .run_with(PATH, target, din);
             if l > 0 {
-                act_backward(self.act(l - 1), a_prev, &mut da[..n * din]);
                 std::mem::swap(&mut dz, &mut da);
             }
         }
