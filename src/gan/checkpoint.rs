@@ -11,7 +11,7 @@ use crate::nn::{Activation, Adam, Float, Mlp, Tensor};
 use crate::robot::{Robot, RobotSpec};
 use crate::{Error, Result};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// Written into every file; loading checks it.
@@ -124,14 +124,32 @@ fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> R
             t.push((format!("{tag}.v"), vec![v.len()], f32_bytes(v)));
         }
     }
-    let sums: HashMap<&str, u32> = t.iter().map(|(n, _, d)| (n.as_str(), crc32(d))).collect();
+    let sums: BTreeMap<&str, u32> = t.iter().map(|(n, _, d)| (n.as_str(), crc32(d))).collect();
     meta.insert(CHECKSUM_KEY.to_string(), js(serde_json::to_string(&sums))?);
     let views: Vec<(String, TensorView<'_>)> = t
         .iter()
         .map(|(n, s, d)| TensorView::new(Dtype::F32, s.clone(), d).map(|v| (n.clone(), v)))
         .collect::<std::result::Result<_, _>>()
         .map_err(|e| Error::file(path, format!("cannot build tensor: {e}")))?;
-    safetensors::serialize(views, Some(meta)).map_err(|e| Error::file(path, format!("cannot serialise: {e}")))
+    let bytes = safetensors::serialize(views, Some(meta))
+        .map_err(|e| Error::file(path, format!("cannot serialise: {e}")))?;
+    sorted_header(bytes).map_err(|e| Error::file(path, format!("cannot serialise: {e}")))
+}
+
+/// The file with its header's JSON keys in sorted order (the metadata comes out of a
+/// `HashMap`, in an order that changes from run to run), so that the same model is the same
+/// bytes. The keys, values and so the header's length are unchanged.
+fn sorted_header(mut bytes: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
+    let n = bytes.get(..8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()) as usize);
+    let n = n.filter(|&n| 8 + n <= bytes.len()).ok_or("header length out of range")?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
+    let mut h = serde_json::to_vec(&v).map_err(|e| e.to_string())?;
+    if h.len() > n {
+        return Err(format!("sorted header is {} bytes, not {n}", h.len()));
+    }
+    h.resize(n, b' ');
+    bytes[8..8 + n].copy_from_slice(&h);
+    Ok(bytes)
 }
 
 fn read_tensors(st: &SafeTensors<'_>, prefix: &str, path: &Path) -> Result<Vec<Tensor<Float>>> {

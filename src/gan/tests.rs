@@ -130,6 +130,26 @@ fn finetune_beta1_drives_the_phase_and_resumes_inside_it() {
 }
 
 #[test]
+fn the_same_model_is_the_same_bytes() {
+    // The metadata is built in a HashMap, whose order differs between instances.
+    let m = trained();
+    let first = to_bytes(m).unwrap();
+    for _ in 0..8 {
+        assert_eq!(to_bytes(m).unwrap(), first);
+    }
+    let n = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&first[8..8 + n]).unwrap();
+    let meta = header["__metadata__"].as_object().unwrap();
+    let mut keys: Vec<&String> = meta.keys().collect();
+    keys.sort();
+    let text = std::str::from_utf8(&first[8..8 + n]).unwrap();
+    let at: Vec<usize> = keys.iter().map(|k| text.find(&format!("\"{k}\":")).unwrap()).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "metadata keys not in sorted order: {keys:?}");
+    let back = from_bytes(&first).unwrap();
+    assert_eq!(back.generator.params(), m.generator.params());
+}
+
+#[test]
 fn model_files_round_trip_bit_exactly_and_reject_garbage() {
     let m = trained();
     let p = tmp("model.safetensors");
