@@ -13,6 +13,36 @@ fn to_t<T: Scalar>(v: &[f64]) -> Vec<T> {
     v.iter().map(|&x| T::from_f64(x)).collect()
 }
 
+/// Random A (`a_len` values), B (k × ldb), bias (n) and C (m × ldc), drawn in that order.
+fn operands(rng: &mut Rng, [m, k, n]: [usize; 3], a_len: usize, ldb: usize, ldc: usize) -> [Vec<f64>; 4] {
+    let mut draw = |len: usize| rand_vec(rng, len, -1.0, 1.0);
+    [draw(a_len), draw(k * ldb), draw(n), draw(m * ldc)]
+}
+
+/// `g` in f32 over the given f32 copies of its A, B and bias.
+fn product_f32<'a>(g: &MatMul<'_, f64>, a: &'a [f32], b: &'a [f32], bias: &'a [f32]) -> MatMul<'a, f32> {
+    MatMul {
+        m: g.m,
+        k: g.k,
+        n: g.n,
+        a,
+        rsa: g.rsa,
+        csa: g.csa,
+        b,
+        ldb: g.ldb,
+        start: match g.start {
+            Start::Zero => Start::Zero,
+            Start::Bias(_) => Start::Bias(bias),
+            Start::Accumulate => Start::Accumulate,
+        },
+        act: match g.act {
+            Act::Identity => Act::Identity,
+            Act::Leaky(s) => Act::Leaky(s as f32),
+            Act::Tanh => Act::Tanh,
+        },
+    }
+}
+
 fn bits<T: Scalar>(v: &[T]) -> Vec<u64> {
     // f32 → f64 is exact and injective, so this compares bit patterns of either type.
     v.iter().map(|x| x.to_f64().to_bits()).collect()
@@ -192,12 +222,8 @@ fn kernel_paths_agree_with_naive() {
             case += 1;
             let transposed = case % 2 == 0;
             let (rsa, csa) = if transposed { (1, k + 1) } else { (k + 2, 1) };
-            let a = rand_vec(&mut rng, m * rsa + k * csa, -1.0, 1.0);
-            let ldb = n + case % 3;
-            let b = rand_vec(&mut rng, k * ldb, -1.0, 1.0);
-            let bias = rand_vec(&mut rng, n, -1.0, 1.0);
-            let ldc = n + case % 2;
-            let c0 = rand_vec(&mut rng, m * ldc, -1.0, 1.0);
+            let (ldb, ldc) = (n + case % 3, n + case % 2);
+            let [a, b, bias, c0] = operands(&mut rng, [m, k, n], m * rsa + k * csa, ldb, ldc);
             let starts = [Start::Zero, Start::Bias(&bias), Start::Accumulate];
             let acts = [Act::Identity, Act::Leaky(0.3), Act::Tanh];
             let g = MatMul {
@@ -222,26 +248,7 @@ fn kernel_paths_agree_with_naive() {
             }
             // f32 through the same paths.
             let (a32, b32, bias32) = (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias));
-            let g32 = MatMul {
-                m,
-                k,
-                n,
-                a: &a32,
-                rsa,
-                csa,
-                b: &b32,
-                ldb,
-                start: match g.start {
-                    Start::Zero => Start::Zero,
-                    Start::Bias(_) => Start::Bias(&bias32),
-                    Start::Accumulate => Start::Accumulate,
-                },
-                act: match g.act {
-                    Act::Identity => Act::Identity,
-                    Act::Leaky(s) => Act::Leaky(s as f32),
-                    Act::Tanh => Act::Tanh,
-                },
-            };
+            let g32 = product_f32(&g, &a32, &b32, &bias32);
             for path in [Path::Auto, Path::Portable, Path::Gemm] {
                 let mut c = to_t::<f32>(&c0);
                 g32.run_with(path, &mut c, ldc);
@@ -276,28 +283,14 @@ fn split_products_are_bit_identical_to_one_thread() {
         assert!(m * k * n >= SPLIT_MIN_MACS, "{m}x{k}x{n} would not be split");
         let transposed = case % 2 == 0;
         let (rsa, csa) = if transposed { (1, m + 1) } else { (k + 3, 1) };
-        let a = rand_vec(&mut rng, m * rsa + k * csa, -1.0, 1.0);
-        let ldb = n + case % 3;
-        let b = rand_vec(&mut rng, k * ldb, -1.0, 1.0);
-        let bias = rand_vec(&mut rng, n, -1.0, 1.0);
-        let ldc = n + case % 2;
-        let c0 = rand_vec(&mut rng, m * ldc, -1.0, 1.0);
+        let (ldb, ldc) = (n + case % 3, n + case % 2);
+        let [a, b, bias, c0] = operands(&mut rng, [m, k, n], m * rsa + k * csa, ldb, ldc);
         let (a32, b32, bias32, c32) =
             (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias), to_t::<f32>(&c0));
         for (si, act) in [Act::Identity, Act::Leaky(0.3), Act::Tanh].into_iter().enumerate() {
             let start = [Start::Zero, Start::Bias(&bias), Start::Accumulate][(si + case) % 3];
             let g = MatMul { m, k, n, a: &a, rsa, csa, b: &b, ldb, start, act };
-            let start32 = match start {
-                Start::Zero => Start::Zero,
-                Start::Bias(_) => Start::Bias(&bias32),
-                Start::Accumulate => Start::Accumulate,
-            };
-            let act32 = match act {
-                Act::Identity => Act::Identity,
-                Act::Leaky(s) => Act::Leaky(s as f32),
-                Act::Tanh => Act::Tanh,
-            };
-            let g32 = MatMul { m, k, n, a: &a32, rsa, csa, b: &b32, ldb, start: start32, act: act32 };
+            let g32 = product_f32(&g, &a32, &b32, &bias32);
             let run64 = |t: usize| {
                 let mut c = c0.clone();
                 g.run_parts(Path::Auto, &mut c, ldc, t);
