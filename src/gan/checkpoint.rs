@@ -140,7 +140,7 @@ fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> R
 /// `HashMap`, in an order that changes from run to run), so that the same model is the same
 /// bytes. The keys, values and so the header's length are unchanged.
 fn sorted_header(mut bytes: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
-    let n = bytes.get(..8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()) as usize);
+    let n = bytes.get(..8).and_then(|b| b.try_into().ok()).map(|b| u64::from_le_bytes(b) as usize);
     let n = n.filter(|&n| 8 + n <= bytes.len()).ok_or("header length out of range")?;
     let v: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
     let mut h = serde_json::to_vec(&v).map_err(|e| e.to_string())?;

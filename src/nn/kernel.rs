@@ -238,6 +238,8 @@ unsafe fn run_split<T: Scalar>(path: Path, r: Raw<T>, parts: usize) {
 struct Part<T>(Raw<T>);
 
 impl<T> Part<T> {
+    /// A method, not `.0`: a closure naming `part.0` would capture the bare (non-`Send`)
+    /// field instead of the wrapper.
     fn into_inner(self) -> Raw<T> {
         self.0
     }

@@ -500,7 +500,7 @@ impl<T: Scalar> Mlp<T> {
             let dzl = &dz[..n * dout];
             let target: Option<&mut [T]> =
                 if l > 0 { Some(&mut da[..n * din]) } else { grad_input.as_deref_mut() };
-            let last = target.is_none();
+            let has_dx = target.is_some();
             let params = want_params.then(|| {
                 let off = self.offsets[l];
                 grads.params[off..off + din * dout + dout].split_at_mut(din * dout)
@@ -557,14 +557,11 @@ impl<T: Scalar> Mlp<T> {
                     act_backward(self.act(l - 1), a_prev, target);
                 }
             };
-            if want_params && !last && rayon::current_num_threads() > 1 && n * din * dout >= SPLIT_MIN_MACS {
+            if want_params && has_dx && rayon::current_num_threads() > 1 && n * din * dout >= SPLIT_MIN_MACS {
                 rayon::join(param_grads, input_grads);
             } else {
                 param_grads();
                 input_grads();
-            }
-            if last {
-                break;
             }
             if l > 0 {
                 std::mem::swap(&mut dz, &mut da);
