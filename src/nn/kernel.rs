@@ -7,7 +7,10 @@
 //! layer is not latency-bound), never on the row blocking. So a row's result depends neither
 //! on the batch size nor on its position in it: forward_one, forward and predict_batch agree
 //! bit for bit. On x86-64 with AVX2+FMA (detected at run time) every multiply-add is fused;
-//! elsewhere it is a separate multiply and add (results then differ in the last bits).
+//! elsewhere it is a separate multiply and add (results then differ in the last bits). Where
+//! the CPU also has AVX-512 the same arithmetic runs on zmm registers, in 4 × 64 (f32) blocks:
+//! the same bits as the AVX2 kernel, 1.6-1.8x faster on the Panda recipe's generator
+//! products (Skylake-SP; 8 × 32, 6 × 64 and 2 × 128 blocks were slower than AVX2 there).
 
 use super::scalar::Scalar;
 
@@ -76,8 +79,12 @@ pub(crate) struct MatMul<'a, T> {
 /// Which implementation runs a product.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Path {
-    /// Hand kernel, AVX2+FMA when the CPU has it.
+    /// Hand kernel: AVX-512 when the CPU has it, else AVX2+FMA, else portable.
     Auto,
+    /// Hand kernel on AVX2+FMA even where AVX-512 is there (tests and benches: the two
+    /// give the same bits).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx2,
     /// Hand kernel without SIMD target features (unfused multiply-add); tests only here.
     #[cfg_attr(not(test), allow(dead_code))]
     Portable,
@@ -198,6 +205,30 @@ fn has_avx2_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
+/// Environment variable that keeps [`Path::Auto`] on the AVX2 kernel where AVX-512 is
+/// available (set to anything but `0`): for a CPU that clocks down on 512-bit work, and for
+/// A/B timing. The results are the same bits either way.
+pub const NO_AVX512_ENV: &str = "GANPSO_NO_AVX512";
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn has_avx512() -> bool {
+    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE.get_or_init(|| {
+        let off = std::env::var_os(NO_AVX512_ENV).is_some_and(|v| v != "0");
+        !off && has_avx2_fma() && std::arch::is_x86_feature_detected!("avx512f")
+    })
+}
+
+/// Whether [`Path::Auto`] runs the AVX-512 kernel here (the CPU has it and
+/// [`NO_AVX512_ENV`] is not set).
+pub fn uses_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return has_avx512();
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
 /// Runs a bounds-checked product, split into up to `parts` parts over the current pool.
 ///
 /// # Safety
@@ -227,8 +258,13 @@ unsafe fn run_split<T: Scalar>(path: Path, r: Raw<T>, parts: usize) {
     }
     unsafe {
         #[cfg(target_arch = "x86_64")]
-        if path == Path::Auto && has_avx2_fma() {
-            return run_avx2(&r);
+        {
+            if path == Path::Auto && has_avx512() {
+                return run_avx512(&r);
+            }
+            if matches!(path, Path::Auto | Path::Avx2) && has_avx2_fma() {
+                return run_avx2(&r);
+            }
         }
         run_portable(&r)
     }
@@ -307,6 +343,24 @@ unsafe fn run_avx2<T: Scalar>(r: &Raw<T>) {
     }
 }
 
+/// The AVX2 kernel's arithmetic (the same fused multiply-add chain per element, the same
+/// narrow-column partial sums) on 32 zmm registers: 4 rows × 4 zmm = 16 accumulators.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn run_avx512<T: Scalar>(r: &Raw<T>) {
+    unsafe {
+        if T::IS_F32 {
+            run::<T, true, AVX512_ROWS, AVX512_COLS_F32, 128>(r)
+        } else {
+            run::<T, true, AVX512_ROWS, AVX512_COLS_F64, 64>(r)
+        }
+    }
+}
+
+const AVX512_ROWS: usize = 4;
+const AVX512_COLS_F32: usize = 64;
+const AVX512_COLS_F64: usize = 32;
+
 unsafe fn run_portable<T: Scalar>(r: &Raw<T>) {
     // Sized for 16 SSE registers.
     unsafe {
@@ -335,7 +389,7 @@ unsafe fn run<T: Scalar, const FMA: bool, const RB: usize, const CB: usize, cons
 }
 
 /// Columns `[0, n8)` (`n8 = n` rounded down to a multiple of 8) in wide blocks (CW, then one
-/// each of 32, 16, 8), all R rows together; the last `n - n8` columns row by row in narrow
+/// each of 64, 32, 16, 8), all R rows together; the last `n - n8` columns row by row in narrow
 /// split-k blocks of 4, 2, 1. Whatever R and CW are, a column is summed by the wide scheme iff
 /// it lies below n8, so results do not depend on the row blocking.
 #[inline(always)]
@@ -346,6 +400,10 @@ unsafe fn row_block<T: Scalar, const R: usize, const CW: usize, const FMA: bool>
         while j + CW <= n8 {
             block::<T, R, CW, FMA>(r, i0, j);
             j += CW;
+        }
+        if CW > 64 && j + 64 <= n8 {
+            block::<T, R, 64, FMA>(r, i0, j);
+            j += 64;
         }
         if CW > 32 && j + 32 <= n8 {
             block::<T, R, 32, FMA>(r, i0, j);

@@ -22,6 +22,7 @@ mod scalar;
 #[cfg(test)]
 mod tests;
 
+pub use kernel::{uses_avx512, NO_AVX512_ENV};
 pub use loss::{bce_with_logits, bce_with_logits_label, mse};
 pub use mlp::{Cache, Grads, Mlp, Tensor, Workspace1, PAR_MIN_ROWS, PREDICT_CHUNK};
 pub use optim::{Adam, Sgd};
