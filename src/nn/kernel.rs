@@ -17,6 +17,11 @@ use super::scalar::Scalar;
 /// Smallest product (multiply-adds) that [`MatMul::run_with`] splits over threads: ~11 µs
 /// on one core here (~42 µs per million), well above a `rayon::join` (~1 µs).
 pub(crate) const SPLIT_MIN_MACS: usize = 1 << 18;
+/// Smallest product (multiply-adds, after any split) that runs on the AVX-512 kernel: the
+/// training's 512-row products (their halves: 256 × 128 × 128) are ~1.7x faster there, but
+/// the solver's small products are not, and the clock drop that 512-bit work brings on
+/// (Skylake-SP) made a one-pose solve 45 % slower with every product on it.
+pub(crate) const AVX512_MIN_MACS: usize = 1 << 21;
 /// Fewest rows of C in one thread's part of a split product.
 const SPLIT_MIN_ROWS: usize = 16;
 /// Fewest columns of C in one thread's part of a column split (a multiple of 8).
@@ -79,8 +84,12 @@ pub(crate) struct MatMul<'a, T> {
 /// Which implementation runs a product.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Path {
-    /// Hand kernel: AVX-512 when the CPU has it, else AVX2+FMA, else portable.
+    /// Hand kernel: AVX-512 for products of [`AVX512_MIN_MACS`] or more when the CPU has
+    /// it, else AVX2+FMA, else portable.
     Auto,
+    /// Hand kernel on AVX-512 at every size where the CPU has it (tests: the same bits).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx512,
     /// Hand kernel on AVX2+FMA even where AVX-512 is there (tests and benches: the two
     /// give the same bits).
     #[cfg_attr(not(test), allow(dead_code))]
@@ -259,10 +268,14 @@ unsafe fn run_split<T: Scalar>(path: Path, r: Raw<T>, parts: usize) {
     unsafe {
         #[cfg(target_arch = "x86_64")]
         {
-            if path == Path::Auto && has_avx512() {
+            let wide = match path {
+                Path::Auto => r.m * r.k * r.n >= AVX512_MIN_MACS,
+                p => p == Path::Avx512,
+            };
+            if wide && has_avx512() {
                 return run_avx512(&r);
             }
-            if matches!(path, Path::Auto | Path::Avx2) && has_avx2_fma() {
+            if matches!(path, Path::Auto | Path::Avx2 | Path::Avx512) && has_avx2_fma() {
                 return run_avx2(&r);
             }
         }

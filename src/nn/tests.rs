@@ -239,7 +239,7 @@ fn kernel_paths_agree_with_naive() {
                 act: acts[(case / 3) % 3],
             };
             let want = naive_matmul(&g, &c0, ldc);
-            for path in [Path::Auto, Path::Avx2, Path::Portable, Path::Gemm] {
+            for path in [Path::Auto, Path::Avx2, Path::Avx512, Path::Portable, Path::Gemm] {
                 let mut c = c0.clone();
                 g.run_with(path, &mut c, ldc);
                 for (idx, (x, y)) in c.iter().zip(&want).enumerate() {
@@ -249,7 +249,7 @@ fn kernel_paths_agree_with_naive() {
             // f32 through the same paths.
             let (a32, b32, bias32) = (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias));
             let g32 = product_f32(&g, &a32, &b32, &bias32);
-            for path in [Path::Auto, Path::Avx2, Path::Portable, Path::Gemm] {
+            for path in [Path::Auto, Path::Avx2, Path::Avx512, Path::Portable, Path::Gemm] {
                 let mut c = to_t::<f32>(&c0);
                 g32.run_with(path, &mut c, ldc);
                 for (x, y) in c.iter().zip(&want) {
@@ -314,14 +314,15 @@ fn split_products_are_bit_identical_to_one_thread() {
     }
 }
 
-/// The AVX-512 kernel (what `Path::Auto` runs where the CPU has it) gives the AVX2 kernel's
+/// The AVX-512 kernel (what `Path::Auto` runs for large products where the CPU has it),
+/// forced at every size here, gives the AVX2 kernel's
 /// bits for every shape class: row blocks of 8 and 4 and single rows, column blocks of 64,
 /// 32, 16 and 8 and the narrow tail, every start and activation, f32 and f64. (Where the CPU
 /// lacks AVX-512 both paths are the AVX2 kernel and the test says so.)
 #[test]
 fn avx512_kernel_gives_the_avx2_bits() {
     if !super::kernel::uses_avx512() {
-        eprintln!("no AVX-512 on this CPU: Path::Auto is the AVX2 kernel");
+        eprintln!("no AVX-512 here: both paths are the AVX2 kernel");
     }
     let dims = [1, 3, 4, 7, 8, 9, 13, 16, 17, 24, 31, 33, 56, 64, 65, 100, 120, 128, 131, 200];
     let mut rng = stream(14, 0, 0);
@@ -340,14 +341,14 @@ fn avx512_kernel_gives_the_avx2_bits() {
             let act = [Act::Identity, Act::Leaky(0.1), Act::Tanh][(case / 3) % 3];
             let g = MatMul { m, k, n, a: &a, rsa, csa, b: &b, ldb, start, act };
             let g32 = product_f32(&g, &a32, &b32, &bias32);
-            let (mut auto64, mut avx64) = (c0.clone(), c0.clone());
-            g.run_parts(Path::Auto, &mut auto64, ldc, 1);
+            let (mut wide64, mut avx64) = (c0.clone(), c0.clone());
+            g.run_parts(Path::Avx512, &mut wide64, ldc, 1);
             g.run_parts(Path::Avx2, &mut avx64, ldc, 1);
-            assert_eq!(bits(&auto64), bits(&avx64), "f64 {m}x{k}x{n}");
-            let (mut auto32, mut avx32) = (c32.clone(), c32.clone());
-            g32.run_parts(Path::Auto, &mut auto32, ldc, 1);
+            assert_eq!(bits(&wide64), bits(&avx64), "f64 {m}x{k}x{n}");
+            let (mut wide32, mut avx32) = (c32.clone(), c32.clone());
+            g32.run_parts(Path::Avx512, &mut wide32, ldc, 1);
             g32.run_parts(Path::Avx2, &mut avx32, ldc, 1);
-            assert_eq!(bits(&auto32), bits(&avx32), "f32 {m}x{k}x{n}");
+            assert_eq!(bits(&wide32), bits(&avx32), "f32 {m}x{k}x{n}");
         }
     }
 }
