@@ -25,6 +25,14 @@ fn forward_backward(net: &Mlp<Float>, x: &[Float], grad_out: &[Float], cache: &m
 }
 
 fn bench(c: &mut Criterion) {
+    eprintln!(
+        "network kernel: {} (GANPSO_NO_AVX512=1 keeps AVX2)",
+        if ganpso_rs::nn::uses_avx512() {
+            "AVX-512 for the large products, AVX2 below"
+        } else {
+            "AVX2 or portable"
+        }
+    );
     let act = Activation::LeakyRelu(0.1);
     let mlp: Mlp<Float> =
         Mlp::new(&SIZES, act, Activation::Identity, Init::He, &mut stream(1, 0, 0)).unwrap();

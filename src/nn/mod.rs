@@ -6,7 +6,8 @@
 //! operands row-major and the batch-1 product is a sequence of contiguous axpys. Checkpoint
 //! tensors ([`Mlp::tensors`]) use the PyTorch `nn.Linear` layout `[out, in]`.
 //!
-//! Products run on a hand register-blocked kernel (`kernel.rs`, AVX2+FMA picked at run time).
+//! Products run on a hand register-blocked kernel (`kernel.rs`, AVX2+FMA picked at run time;
+//! large products on an AVX-512 version of it where the CPU has one, with the same bits).
 //! Measured against `matrixmultiply` (bias + 64×64 weights, f32, min of 200 runs, Zen 4):
 //! 64 rows 4.9 µs vs sgemm 6.9 µs, 1 row 0.15 vs 1.7 µs, 64×9→64 0.8 vs 1.4 µs; so the hand
 //! kernel is used everywhere (in f64, used only for gradient checks, dgemm is ~15% faster at
