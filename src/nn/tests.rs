@@ -19,6 +19,26 @@ fn operands(rng: &mut Rng, [m, k, n]: [usize; 3], a_len: usize, ldb: usize, ldc:
     [draw(a_len), draw(k * ldb), draw(n), draw(m * ldc)]
 }
 
+/// The operands of test product number `case` (m × k × n): A transposed in place on even
+/// cases (its row stride 1) or row-major with `pad` spare columns, B and C with 0-2 and 0-1
+/// spare columns; the f64 values of [`operands`] and their f32 copies.
+struct CaseOperands {
+    rsa: usize,
+    csa: usize,
+    ldb: usize,
+    ldc: usize,
+    f64s: [Vec<f64>; 4],
+    f32s: [Vec<f32>; 4],
+}
+
+fn case_operands(rng: &mut Rng, case: usize, [m, k, n]: [usize; 3], pad: usize) -> CaseOperands {
+    let (rsa, csa) = if case.is_multiple_of(2) { (1, m + 1) } else { (k + pad, 1) };
+    let (ldb, ldc) = (n + case % 3, n + case % 2);
+    let f64s = operands(rng, [m, k, n], m * rsa + k * csa, ldb, ldc);
+    let f32s = [0, 1, 2, 3].map(|i| to_t::<f32>(&f64s[i]));
+    CaseOperands { rsa, csa, ldb, ldc, f64s, f32s }
+}
+
 /// `g` in f32 over the given f32 copies of its A, B and bias.
 fn product_f32<'a>(g: &MatMul<'_, f64>, a: &'a [f32], b: &'a [f32], bias: &'a [f32]) -> MatMul<'a, f32> {
     MatMul {
@@ -281,12 +301,8 @@ fn split_products_are_bit_identical_to_one_thread() {
     let mut rng = stream(13, 0, 0);
     for (case, &(m, k, n)) in shapes.iter().enumerate() {
         assert!(m * k * n >= SPLIT_MIN_MACS, "{m}x{k}x{n} would not be split");
-        let transposed = case % 2 == 0;
-        let (rsa, csa) = if transposed { (1, m + 1) } else { (k + 3, 1) };
-        let (ldb, ldc) = (n + case % 3, n + case % 2);
-        let [a, b, bias, c0] = operands(&mut rng, [m, k, n], m * rsa + k * csa, ldb, ldc);
-        let (a32, b32, bias32, c32) =
-            (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias), to_t::<f32>(&c0));
+        let CaseOperands { rsa, csa, ldb, ldc, f64s: [a, b, bias, c0], f32s: [a32, b32, bias32, c32] } =
+            case_operands(&mut rng, case, [m, k, n], 3);
         for (si, act) in [Act::Identity, Act::Leaky(0.3), Act::Tanh].into_iter().enumerate() {
             let start = [Start::Zero, Start::Bias(&bias), Start::Accumulate][(si + case) % 3];
             let g = MatMul { m, k, n, a: &a, rsa, csa, b: &b, ldb, start, act };
@@ -331,12 +347,8 @@ fn avx512_kernel_gives_the_avx2_bits() {
         for &n in &dims {
             let k = dims[(case * 7) % dims.len()];
             case += 1;
-            let transposed = case % 2 == 0;
-            let (rsa, csa) = if transposed { (1, m + 1) } else { (k + 1, 1) };
-            let (ldb, ldc) = (n + case % 3, n + case % 2);
-            let [a, b, bias, c0] = operands(&mut rng, [m, k, n], m * rsa + k * csa, ldb, ldc);
-            let (a32, b32, bias32, c32) =
-                (to_t::<f32>(&a), to_t::<f32>(&b), to_t::<f32>(&bias), to_t::<f32>(&c0));
+            let CaseOperands { rsa, csa, ldb, ldc, f64s: [a, b, bias, c0], f32s: [a32, b32, bias32, c32] } =
+                case_operands(&mut rng, case, [m, k, n], 1);
             let start = [Start::Zero, Start::Bias(&bias), Start::Accumulate][case % 3];
             let act = [Act::Identity, Act::Leaky(0.1), Act::Tanh][(case / 3) % 3];
             let g = MatMul { m, k, n, a: &a, rsa, csa, b: &b, ldb, start, act };
