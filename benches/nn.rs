@@ -26,12 +26,13 @@ fn forward_backward(net: &Mlp<Float>, x: &[Float], grad_out: &[Float], cache: &m
 
 fn bench(c: &mut Criterion) {
     eprintln!(
-        "network kernel: {} (GANPSO_NO_AVX512=1 keeps AVX2)",
+        "network kernel: {} ({}=1 keeps AVX2)",
         if ganpso_rs::nn::uses_avx512() {
             "AVX-512 for the large products, AVX2 below"
         } else {
             "AVX2 or portable"
-        }
+        },
+        ganpso_rs::nn::NO_AVX512_ENV
     );
     let act = Activation::LeakyRelu(0.1);
     let mlp: Mlp<Float> =

@@ -9,7 +9,7 @@
 //! bit for bit. On x86-64 with AVX2+FMA (detected at run time) every multiply-add is fused;
 //! elsewhere it is a separate multiply and add (results then differ in the last bits). Where
 //! the CPU also has AVX-512 the same arithmetic runs on zmm registers, in 4 × 64 (f32) blocks:
-//! the same bits as the AVX2 kernel, 1.6-1.8x faster on the Panda recipe's generator
+//! the same bits as the AVX2 kernel, 1.6-1.9x faster on the Panda recipe's generator
 //! products (Skylake-SP; 8 × 32, 6 × 64 and 2 × 128 blocks were slower than AVX2 there).
 
 use super::scalar::Scalar;
@@ -275,7 +275,7 @@ unsafe fn run_split<T: Scalar>(path: Path, r: Raw<T>, parts: usize) {
             if wide && has_avx512() {
                 return run_avx512(&r);
             }
-            if matches!(path, Path::Auto | Path::Avx2 | Path::Avx512) && has_avx2_fma() {
+            if path != Path::Portable && has_avx2_fma() {
                 return run_avx2(&r);
             }
         }

@@ -331,10 +331,10 @@ fn split_products_are_bit_identical_to_one_thread() {
 }
 
 /// The AVX-512 kernel (what `Path::Auto` runs for large products where the CPU has it),
-/// forced at every size here, gives the AVX2 kernel's
-/// bits for every shape class: row blocks of 8 and 4 and single rows, column blocks of 64,
-/// 32, 16 and 8 and the narrow tail, every start and activation, f32 and f64. (Where the CPU
-/// lacks AVX-512 both paths are the AVX2 kernel and the test says so.)
+/// forced at every size here, gives the AVX2 kernel's bits for every shape class: row blocks
+/// of 4 and single rows, column blocks of 128 (single rows), 64, 32, 16 and 8 and the narrow
+/// tail, every start and activation, f32 and f64. (Where the CPU lacks AVX-512 both paths are
+/// the AVX2 kernel and the test says so.)
 #[test]
 fn avx512_kernel_gives_the_avx2_bits() {
     if !super::kernel::uses_avx512() {
