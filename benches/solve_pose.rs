@@ -19,7 +19,7 @@ fn bench(c: &mut Criterion) {
     let data = Dataset::generate(robot, 2000, 12345, true).unwrap();
     let poses: Vec<Frame> = data.q.chunks_exact(robot.dof()).map(|q| robot.fk(q)).collect();
     let one = SolveConfig { n_solutions: 1, explore: 0, ..SolveConfig::default() };
-    let many = SolveConfig { n_solutions: 1000, distinct: 0.005, ..SolveConfig::default() };
+    let many = SolveConfig { n_solutions: 1000, distinct: Some(0.005), ..SolveConfig::default() };
     let s = solve_poses(&model, &poses, &one).unwrap();
     eprintln!(
         "solve_pose bench: {}: {}/{} poses solved (1e-6 m, 1e-6 rad, collision-free)",

@@ -278,7 +278,11 @@ pub fn evaluate_poses(
                 poses,
                 &SolveConfig { seeds: Seeds::Generator, explore: 0, ..sc.clone() },
             )?;
-            (Some(cover(&sol.q, 0.0)?), Some(cover(&sol.q, sc.distinct)?), Some(cover(&seeds_only.q, 0.0)?))
+            (
+                Some(cover(&sol.q, 0.0)?),
+                Some(cover(&sol.q, sc.distinct_for(model.dof(), true))?),
+                Some(cover(&seeds_only.q, 0.0)?),
+            )
         } else {
             (None, None, None)
         };

@@ -190,7 +190,7 @@ class IkModel:
         seed: int = 0,
         candidates: int = 0,
         tol: float = 1e-6,
-        distinct: float = 0.1,
+        distinct: Optional[float] = None,
         explore: int = 8,
         tol_rot: float = 1e-6,
         seeds: str = "generator",

@@ -310,7 +310,7 @@ def pose_table(report: Mapping[str, Any]) -> str:
     if ev.get("branch_coverage") is not None:
         rows.append((f"UR branch coverage vs the closed-form branches ({k} solutions)", f"{ev['branch_coverage']:.3f}", "—"))
     if ev.get("branch_coverage_at_distinct") is not None:
-        rows.append(("… counting branches closer than `distinct` (0.1 rad) as one", f"{ev['branch_coverage_at_distinct']:.3f}", "—"))
+        rows.append(("… counting branches closer than the solve's `distinct` as one", f"{ev['branch_coverage_at_distinct']:.3f}", "—"))
     if ev.get("branch_coverage_generator") is not None:
         rows.append(("… by the generator's seeds alone (no exploration)", f"{ev['branch_coverage_generator']:.3f}", "—"))
     rows.append(("returned rows flagged valid that are not (generator / uniform; must be 0)",

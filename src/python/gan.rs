@@ -253,9 +253,11 @@ impl PyIkModel {
     /// refine="pso" refines generator samples by the swarm + polish and returns only valid
     /// solutions; "none" returns raw samples, flagged. Pose targets: a Levenberg–Marquardt
     /// polish seeded by `seeds` ("generator", or the ablations "uniform" / "zero"), valid
-    /// within `tol` m and `tol_rot` rad. An unreachable target is reported by `reachable`,
+    /// within `tol` m and `tol_rot` rad. `distinct` (rad, largest wrapped joint difference):
+    /// None = 0.1, or 1e-3 for pose targets of an arm of at most 6 joints (isolated roots).
+    /// An unreachable target is reported by `reachable`,
     /// not raised; NaN targets raise.
-    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=0.1, explore=8, tol_rot=1e-6, seeds="generator"))]
+    #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=None, explore=8, tol_rot=1e-6, seeds="generator"))]
     #[allow(clippy::too_many_arguments)] // the keyword arguments are the Python API
     fn solve(
         &self,
@@ -266,7 +268,7 @@ impl PyIkModel {
         #[pyo3(from_py_with = super::conv::seed)] seed: u64,
         #[pyo3(from_py_with = super::conv::count)] candidates: usize,
         tol: f64,
-        distinct: f64,
+        distinct: Option<f64>,
         #[pyo3(from_py_with = super::conv::count)] explore: usize,
         tol_rot: f64,
         seeds: &str,

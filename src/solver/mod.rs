@@ -35,8 +35,9 @@ pub struct SolveConfig {
     pub seed: u64,
     /// Largest position error (m) of a valid solution.
     pub tol: f64,
-    /// Two solutions closer than this (largest wrapped joint difference, rad) are one.
-    pub distinct: f64,
+    /// Two solutions closer than this (largest wrapped joint difference, rad) are one; `None`
+    /// (the default) is [`SolveConfig::distinct_for`]'s choice for the arm and target kind.
+    pub distinct: Option<f64>,
     /// Refinement settings (None = the model's training refinement).
     pub refine_config: Option<RefineConfig>,
     /// Local exploration (refine = pso): seeds drawn around every solution found, polished;
@@ -76,7 +77,7 @@ impl Default for SolveConfig {
             candidates: 0,
             seed: 0,
             tol: 1e-6,
-            distinct: 0.1,
+            distinct: None,
             refine_config: None,
             explore: 8,
             explore_spread: 0.5,
@@ -110,6 +111,11 @@ pub struct Solutions {
     pub evaluations: usize,
 }
 
+/// The default `distinct` where exact solutions form a continuum (see [`SolveConfig::distinct_for`]).
+pub const DISTINCT_CONTINUUM: f64 = 0.1;
+/// The default `distinct` between the isolated roots of a non-redundant arm's pose IK.
+pub const DISTINCT_ISOLATED: f64 = 1e-3;
+
 /// Wide-swarm restarts tried when no generator sample refined to a valid solution.
 const FALLBACK_TRIES: usize = 4;
 
@@ -136,10 +142,11 @@ impl SolveConfig {
                 format!("must be finite and >= 0, got {}", self.explore_spread),
             ));
         }
-        if !(self.tol.is_finite() && self.tol > 0.0 && self.distinct.is_finite() && self.distinct >= 0.0) {
+        let distinct_ok = self.distinct.is_none_or(|d| d.is_finite() && d >= 0.0);
+        if !(self.tol.is_finite() && self.tol > 0.0 && distinct_ok) {
             return Err(Error::invalid(
                 "solve",
-                format!("tol {} must be > 0 and distinct {} >= 0", self.tol, self.distinct),
+                format!("tol {} must be > 0 and distinct {:?} >= 0", self.tol, self.distinct),
             ));
         }
         Ok(())
@@ -163,7 +170,22 @@ impl SolveConfig {
         Ok(())
     }
 
-    /// Generator samples tried per target.
+    /// The `distinct` threshold (rad) a solve of a `dof`-joint arm uses: the one set, or
+    /// - [`DISTINCT_CONTINUUM`] (0.1) for position targets, for raw samples (`refine = none`)
+    ///   and for a pose target of a redundant arm (more than 6 joints): there the exact
+    ///   solutions form a continuum, and the threshold sets how far apart those returned are;
+    /// - [`DISTINCT_ISOLATED`] (1e-3) for a pose target of an arm of 6 joints or fewer: its
+    ///   exact solutions are isolated roots (up to 8 on a 6R arm), seeds polished onto one
+    ///   root agree to far less, and two roots of a pose near a singularity can be 0.01 rad
+    ///   apart — 0.1 would return one of them as both.
+    pub fn distinct_for(&self, dof: usize, pose: bool) -> f64 {
+        self.distinct.unwrap_or(if pose && dof <= 6 && self.refine == Refine::Pso {
+            DISTINCT_ISOLATED
+        } else {
+            DISTINCT_CONTINUUM
+        })
+    }
+
     /// The pose polish these options ask for (`pose_iters`, `tol`, `tol_rot`, `length_scale`).
     pub fn pose_polish(&self) -> crate::kinematics::PosePolish {
         crate::kinematics::PosePolish {
@@ -340,7 +362,7 @@ impl<'a> Search<'a> {
         sampler: &mut Sampler,
     ) -> (Distinct, usize) {
         let (cfg, robot) = (self.cfg, &self.model.robot);
-        let mut cands = Distinct::new(cfg.distinct);
+        let mut cands = Distinct::new(cfg.distinct_for(self.model.dof(), false));
         let mut evals = 0;
         let mut q = vec![0.0; self.model.dof()];
         for s in 0..self.samples {

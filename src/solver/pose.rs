@@ -67,6 +67,7 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
         cfg,
         polish: cfg.pose_polish(),
         samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
+        distinct: cfg.distinct_for(model.dof(), true),
         swarm: Some(Refiner::new(&model.robot, &wide, cfg.seed ^ tag::SOLVE_SWARM)?),
     };
     if let [pose] = poses {
@@ -98,6 +99,8 @@ struct PoseSearch<'a> {
     cfg: &'a SolveConfig,
     polish: PosePolish,
     samples: usize,
+    /// `cfg.distinct_for` this arm's pose targets.
+    distinct: f64,
     /// The last-resort swarm ([`SWARMS`]); `None` skips it.
     swarm: Option<Refiner<'a>>,
 }
@@ -135,7 +138,7 @@ impl PoseSearch<'_> {
         let k = self.cfg.n_solutions;
         let full = pose_cond(target);
         let cond = &full[..sampler.model.config.cond_dim()];
-        let mut cands = Distinct::new(self.cfg.distinct);
+        let mut cands = Distinct::new(self.distinct);
         let mut q = vec![0.0; self.robot.dof()];
         if self.cfg.refine == Refine::None {
             return (self.raw(target, cond, i, sampler, cands, &mut q), 0);
@@ -379,7 +382,7 @@ impl PoseSearch<'_> {
         if n <= 6 || cands.len() >= k {
             return;
         }
-        let h = (WALK_STEP * self.cfg.distinct).max(WALK_MIN_STEP);
+        let h = (WALK_STEP * self.distinct).max(WALK_MIN_STEP);
         let mut walkers: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
         for s in from..cands.len() {
             let mut r = stream(self.cfg.seed ^ tag::SOLVE_WALK, i as u64, s as u64);
@@ -441,8 +444,14 @@ mod tests {
     fn escape_moves_colliding_solutions_out_of_collision_along_the_self_motion() {
         let robot = crate::robot::preset("panda").unwrap();
         let cfg = SolveConfig::default();
-        let search =
-            PoseSearch { robot: &robot, cfg: &cfg, polish: cfg.pose_polish(), samples: 4, swarm: None };
+        let search = PoseSearch {
+            robot: &robot,
+            cfg: &cfg,
+            polish: cfg.pose_polish(),
+            samples: 4,
+            distinct: 0.1,
+            swarm: None,
+        };
         let mut r = stream(41, 0, 0);
         let (mut tried, mut escaped) = (0, 0);
         while tried < 60 {
@@ -462,7 +471,14 @@ mod tests {
         eprintln!("escaped {escaped} of {tried}");
         assert!(escaped >= 6, "only {escaped} of {tried} colliding solutions escaped");
         let ur5 = crate::robot::preset("ur5").unwrap();
-        let s6 = PoseSearch { robot: &ur5, cfg: &cfg, polish: cfg.pose_polish(), samples: 4, swarm: None };
+        let s6 = PoseSearch {
+            robot: &ur5,
+            cfg: &cfg,
+            polish: cfg.pose_polish(),
+            samples: 4,
+            distinct: 0.1,
+            swarm: None,
+        };
         let q = [0.0, -3.0, 2.9, 0.0, 0.0, 0.0];
         assert!(s6.escape(&ur5.fk(&q), &q).is_none());
     }

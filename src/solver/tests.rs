@@ -74,6 +74,20 @@ fn ur5_pose_model() -> &'static IkModel {
 }
 
 #[test]
+fn default_distinct_separates_isolated_roots_and_spaces_a_continuum() {
+    use super::{Refine, DISTINCT_CONTINUUM as C, DISTINCT_ISOLATED as I};
+    let d = SolveConfig::default();
+    assert_eq!([d.distinct_for(6, true), d.distinct_for(7, true), d.distinct_for(3, false)], [I, C, C]);
+    let raw = SolveConfig { refine: Refine::None, ..d.clone() };
+    assert_eq!(raw.distinct_for(6, true), C, "raw samples are not roots");
+    let set = SolveConfig { distinct: Some(0.3), ..d.clone() };
+    assert_eq!([set.distinct_for(6, true), set.distinct_for(7, false)], [0.3, 0.3]);
+    for bad in [f64::NAN, -0.1, f64::INFINITY] {
+        assert!(SolveConfig { distinct: Some(bad), ..d.clone() }.validate().is_err(), "{bad}");
+    }
+}
+
+#[test]
 fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
     let m = ur5_pose_model();
     let robot = &m.robot;
@@ -99,7 +113,7 @@ fn pose_solutions_are_exact_distinct_collision_free_and_in_limits() {
             assert!(robot.check_limits(q).is_ok());
             for t in 0..s {
                 let o = &sol.q[(i * k + t) * 6..(i * k + t + 1) * 6];
-                assert!(o[0].is_nan() || joint_distance(q, o) >= 0.1);
+                assert!(o[0].is_nan() || joint_distance(q, o) >= super::DISTINCT_ISOLATED);
             }
         }
     }
@@ -188,7 +202,7 @@ fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
     let (k, delta) = (300, 0.01);
     let cfg = SolveConfig {
         n_solutions: k,
-        distinct: delta,
+        distinct: Some(delta),
         explore: 0,
         seeds: Seeds::Uniform,
         ..Default::default()
