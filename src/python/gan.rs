@@ -254,7 +254,8 @@ impl PyIkModel {
     /// solutions; "none" returns raw samples, flagged. Pose targets: a Levenberg–Marquardt
     /// polish seeded by `seeds` ("generator", or the ablations "uniform" / "zero"), valid
     /// within `tol` m and `tol_rot` rad. `distinct` (rad, largest wrapped joint difference):
-    /// None = 0.1, or 1e-3 for pose targets of an arm of at most 6 joints (isolated roots).
+    /// None = 0.1, or 1e-3 for refined pose targets of an arm of at most 6 joints (isolated
+    /// roots; raw samples, `refine="none"`, keep 0.1).
     /// An unreachable target is reported by `reachable`,
     /// not raised; NaN targets raise.
     #[pyo3(signature = (x, n_solutions=8, refine="pso", seed=0, candidates=0, tol=1e-6, distinct=None, explore=8, tol_rot=1e-6, seeds="generator"))]

@@ -449,7 +449,7 @@ mod tests {
             cfg: &cfg,
             polish: cfg.pose_polish(),
             samples: 4,
-            distinct: 0.1,
+            distinct: cfg.distinct_for(robot.dof(), true),
             swarm: None,
         };
         let mut r = stream(41, 0, 0);
@@ -476,7 +476,7 @@ mod tests {
             cfg: &cfg,
             polish: cfg.pose_polish(),
             samples: 4,
-            distinct: 0.1,
+            distinct: cfg.distinct_for(ur5.dof(), true),
             swarm: None,
         };
         let q = [0.0, -3.0, 2.9, 0.0, 0.0, 0.0];
