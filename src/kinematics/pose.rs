@@ -6,11 +6,12 @@
 //! weighted by a length scale `L` (metres per radian) so position and orientation share one
 //! least-squares cost `|Δp|² + L²|ω|²`.
 
-use super::chain::{Chain, MAX_DOF};
+use super::chain::{wrap_angle, Chain, MAX_DOF};
 use super::ik::into_limits;
 use super::Frame;
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use std::f64::consts::TAU;
 
 /// Largest deviation from orthonormality (and of |quaternion| from 1 after normalising is
 /// irrelevant) accepted for a target rotation.
@@ -139,9 +140,18 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
         };
         let pt = robot.jacobian(&trial[..n], &mut jtrial[..6 * n]);
         let et = pose_error(target, &pt);
-        if cost(et) < cost(err) {
+        let (before, after) = (cost(err), cost(et));
+        if after < before {
+            // λ² shrinks by the gain ratio ρ = actual / predicted decrease (Nielsen's factor
+            // max(1/3, 1 − (2ρ − 1)³): ÷3 where the linear model held, kept where it held
+            // half-way). A fixed ÷10 made λ² alternate between a rejected and an accepted
+            // value near the Panda's stretched-elbow singularity, where the accepted steps
+            // crept (1e-4 m left after 60 iterations). Rejections still multiply it by 10.
+            let rho = (before - after)
+                / predicted_decrease(robot.limits(), &jbuf[..6 * n], &e, q, &trial[..n], p.length);
+            let f = (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
+            lambda2 = (lambda2 * f).max(1e-18);
             q.copy_from_slice(&trial[..n]);
-            lambda2 = (lambda2 * 0.1).max(1e-18);
             std::mem::swap(&mut jbuf, &mut jtrial);
             pose = pt;
             err = et;
@@ -153,6 +163,33 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
         }
     }
     err
+}
+
+/// The decrease of the weighted squared residual `|e|²` that the linear model predicts for
+/// the step `q → trial` (J at q, row-major 6×n; the difference of a joint with a full turn
+/// of range wrapped, as [`into_limits`] may have turned it): `|e|² − |e − J_w Δq|²`, floored
+/// at a tiny positive value.
+fn predicted_decrease(
+    limits: &[[f64; 2]],
+    j: &[f64],
+    e: &Vector6<f64>,
+    q: &[f64],
+    trial: &[f64],
+    length: f64,
+) -> f64 {
+    let n = q.len();
+    let mut dq = [0.0; MAX_DOF];
+    for (k, d) in dq.iter_mut().enumerate().take(n) {
+        let l = limits[k];
+        *d = if l[1] - l[0] >= TAU - 1e-9 { wrap_angle(trial[k] - q[k]) } else { trial[k] - q[k] };
+    }
+    let mut out = 0.0;
+    for r in 0..6 {
+        let w = if r < 3 { 1.0 } else { length };
+        let jd: f64 = (0..n).map(|k| j[r * n + k] * dq[k]).sum::<f64>() * w;
+        out += e[r] * e[r] - (e[r] - jd) * (e[r] - jd);
+    }
+    out.max(1e-300)
 }
 
 /// One damped least-squares step of [`dls_pose`] from `q` with the weighted residual `e`:

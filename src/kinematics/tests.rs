@@ -668,3 +668,33 @@ fn reach_bound_holds_for_every_configuration_of_every_preset() {
         assert!(c.beyond_reach(&(Vector3::new(c.reach_bound() * 1.01, 0.0, 0.0) + c.base().pos)));
     }
 }
+
+/// Panda targets next to the stretched-elbow singularity (joint 4 within 0.01 rad of
+/// −0.4667, where the shoulder–wrist distance peaks), polished with the solver's default 60
+/// iterations to 1e-6 m / 1e-6 rad from starts up to 0.4 rad off: the gain-ratio damping
+/// update solves 197 of these 200; the fixed ÷10 per accepted step it replaced solved 181
+/// (λ alternated between a rejected and an accepted value, and the accepted steps crept).
+#[test]
+fn pose_polish_converges_next_to_the_stretched_elbow_singularity() {
+    let p = PosePolish { iters: 60, tol_pos: 1e-6, tol_rot: 1e-6, length: 0.2 };
+    let robot = preset_chain("panda").unwrap();
+    let elbow = -((0.0825f64 / 0.316).atan() + (0.0825f64 / 0.384).atan());
+    let mut solved = 0;
+    for i in 0..200 {
+        let mut q = random_q(&robot, 35, i);
+        let mut g = stream(36, i, 0);
+        q[3] = elbow + uniform(&mut g, -0.01, 0.01);
+        let target = robot.fk(&q);
+        let mut q0: Vec<f64> = q.iter().map(|v| v + uniform(&mut g, -0.4, 0.4)).collect();
+        for (v, l) in q0.iter_mut().zip(robot.limits()) {
+            *v = v.clamp(l[0], l[1]);
+        }
+        let (ep, er) = dls_pose(&robot, &target, &mut q0, &p);
+        assert!(robot.check_limits(&q0).is_ok());
+        if ep <= 1e-6 && er <= 1e-6 {
+            solved += 1;
+        }
+    }
+    eprintln!("stretched-elbow polish solved {solved}/200");
+    assert!(solved >= 192, "{solved}/200");
+}
