@@ -165,12 +165,16 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Targets {
             .take(n)
             .enumerate()
             .map(|(i, row)| {
-                let what = format!("target row {i}");
-                if width == 16 {
-                    crate::kinematics::pose_from_matrix(&what, row)
-                } else {
-                    crate::kinematics::pose_from_quaternion(&what, row)
-                }
+                let read = |what: &str| {
+                    if width == 16 {
+                        crate::kinematics::pose_from_matrix(what, row)
+                    } else {
+                        crate::kinematics::pose_from_quaternion(what, row)
+                    }
+                };
+                // The row's name is formatted only for the error (a single-pose solve's
+                // binding cost is a few µs).
+                read("target row").or_else(|_| read(&format!("target row {i}")))
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Targets::Poses { poses, single })
@@ -221,6 +225,11 @@ fn non_negative<'py, T>(obj: &Bound<'py, PyAny>) -> PyResult<T>
 where
     T: for<'a> FromPyObject<'a, 'py, Error = PyErr>,
 {
+    // Fast path: an int in range (no comparison object); a negative, a too large or a
+    // non-integer value falls through to the checks that name what was wrong.
+    if let Ok(v) = obj.extract::<T>() {
+        return Ok(v);
+    }
     if obj.lt(0).unwrap_or(false) {
         return Err(Error::invalid("integer argument", format!("must be >= 0, got {}", obj.repr()?)).into());
     }

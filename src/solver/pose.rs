@@ -8,7 +8,7 @@
 use super::{collect, global_swarm, Cand, Distinct, Refine, Sampler, Seeds, Solutions, SolveConfig};
 use crate::gan::{pose_cond, IkModel, Target};
 use crate::kinematics::{dls_pose, into_limits, pose_error, project_null_space, Frame, PosePolish};
-use crate::refine::Refiner;
+use crate::refine::{RefineConfig, Refiner};
 use crate::rng::{normal, stream, tag, uniform};
 use crate::robot::Robot;
 use crate::{Error, Result};
@@ -61,14 +61,16 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
         model.expect_target(Target::Pose)?;
     }
     let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
+    // Validated here; the swarm itself is built only for a target that needs it.
     let wide = global_swarm(rc, 1e-3, 60);
+    wide.validate()?;
     let search = PoseSearch {
         robot: &model.robot,
         cfg,
         polish: cfg.pose_polish(),
         samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
         distinct: cfg.distinct_for(model.dof(), true),
-        swarm: Some(Refiner::new(&model.robot, &wide, cfg.seed ^ tag::SOLVE_SWARM)?),
+        swarm: Some(wide),
     };
     if let [pose] = poses {
         // One target: on this thread (a pool hand-off costs more than a fast solve).
@@ -101,8 +103,8 @@ struct PoseSearch<'a> {
     samples: usize,
     /// `cfg.distinct_for` this arm's pose targets.
     distinct: f64,
-    /// The last-resort swarm ([`SWARMS`]); `None` skips it.
-    swarm: Option<Refiner<'a>>,
+    /// The (validated) settings of the last-resort swarm ([`SWARMS`]); `None` skips it.
+    swarm: Option<RefineConfig>,
 }
 
 impl PoseSearch<'_> {
@@ -162,7 +164,12 @@ impl PoseSearch<'_> {
             round += 1;
         }
         let mut evaluations = 0;
-        if let (true, Some(swarm)) = (cands.is_empty(), &self.swarm) {
+        // (`Refiner::new` only validates the settings, which `solve_poses` did.)
+        let swarm = match (cands.is_empty(), &self.swarm) {
+            (true, Some(wide)) => Refiner::new(self.robot, wide, self.cfg.seed ^ tag::SOLVE_SWARM).ok(),
+            _ => None,
+        };
+        if let Some(swarm) = swarm {
             for t in 0..SWARMS {
                 let rf = swarm.refine_pose(target, &q, (i * SWARMS + t) as u64, &self.polish);
                 evaluations += rf.evaluations;
