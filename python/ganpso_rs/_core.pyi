@@ -207,7 +207,12 @@ class IkModel:
     @property
     def history(self) -> dict[str, FloatArray]: ...
     @property
-    def robot(self) -> Robot: ...
+    def robot(self) -> Robot:
+        """A copy of the model's robot (each access makes one): changing it does not change
+        the model — pass it to ``with_robot`` for that."""
+    def with_robot(self, robot: Robot) -> "IkModel":
+        """This model with ``robot``'s collision scene (link radii, allowed pairs, ground,
+        obstacles); the kinematics must be the model's own (``InvalidValueError``)."""
     @property
     def config(self) -> TrainConfig: ...
     @property

@@ -250,6 +250,39 @@ impl IkModel {
         self.config.target
     }
 
+    /// This model with `robot`'s collision model (link radii, allowed pairs, ground,
+    /// obstacles) in place of its own: the solver then avoids the new scene. The kinematics
+    /// — DH table or joints, limits, base, tool, reach — must be the model's own, else a typed
+    /// error names the first that differs (the networks were trained on them).
+    pub fn with_robot(&self, robot: &Robot) -> Result<IkModel> {
+        let (a, b) = (self.robot.spec(), robot.spec());
+        let differs = [
+            ("convention", a.convention == b.convention),
+            ("DH table", a.dh == b.dh),
+            ("joints", a.joints == b.joints),
+            ("joint limits", a.limits == b.limits),
+            ("base transform", a.base == b.base),
+            ("tool transform", a.tool == b.tool),
+            ("reach", a.reach == b.reach),
+        ]
+        .into_iter()
+        .find(|(_, same)| !same);
+        if let Some((what, _)) = differs {
+            return Err(Error::invalid(
+                "robot",
+                format!(
+                    "its {what} differs from the model's ({}): only the collision model (link radii, \
+                     allowed pairs, ground, obstacles) may change",
+                    self.robot.name()
+                ),
+            ));
+        }
+        let mut m = self.clone();
+        m.robot = robot.clone();
+        m.canon = Canon::new(&m.robot, &m.config)?;
+        Ok(m)
+    }
+
     /// A typed error when the model's target kind is not `kind`.
     pub fn expect_target(&self, kind: Target) -> Result<()> {
         if self.config.target == kind {

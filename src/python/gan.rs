@@ -358,9 +358,17 @@ impl PyIkModel {
         }
         Ok(d)
     }
+    /// A copy of the model's robot (each access makes one): changing it does not change the
+    /// model — pass it to `with_robot` for that.
     #[getter]
     fn robot(&self) -> PyRobot {
         PyRobot { inner: self.inner.robot.clone() }
+    }
+    /// This model with `robot`'s collision scene (link radii, allowed pairs, ground,
+    /// obstacles): solve and trajectory then avoid it. The kinematics must be the model's
+    /// own (InvalidValueError naming what differs). The model itself is unchanged.
+    fn with_robot(&self, robot: &PyRobot) -> PyResult<PyIkModel> {
+        Ok(PyIkModel { inner: self.inner.with_robot(&robot.inner)? })
     }
     /// "position" or "pose": what the model's targets are.
     #[getter]

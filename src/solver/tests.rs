@@ -249,3 +249,42 @@ fn raw_pose_samples_are_returned_flagged_with_refine_none() {
     // An untrained generator is far off: nothing valid, and nothing polished.
     assert!(!sol.reachable[0] && sol.error[0] > 1e-3);
 }
+
+/// The shipped Panda model given a robot with an obstacle (`IkModel::with_robot`): every
+/// valid solution clears it, though solutions of the model without it hit it; the model's
+/// own robot is unchanged; a robot with other kinematics is refused, naming what differs.
+#[test]
+fn with_robot_solves_around_an_added_obstacle() {
+    use crate::collision::{Obstacle, ObstacleShape};
+    use nalgebra::Matrix3;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/python/ganpso_rs/models/panda-pose.safetensors");
+    let (model, _) = crate::gan::load(std::path::Path::new(path)).unwrap();
+    let mut robot = model.robot.clone();
+    let ball = Obstacle::new(
+        "ball",
+        ObstacleShape::Sphere { radius: 0.12 },
+        Matrix3::identity(),
+        Vector3::new(0.35, 0.0, 0.45),
+    );
+    robot.collision_mut().add_obstacle(ball.unwrap());
+    let scene = model.with_robot(&robot).unwrap();
+    assert!(model.robot.collision().obstacles().is_empty());
+    let data = Dataset::generate(&model.robot, 60, 21, true).unwrap();
+    let poses: Vec<_> = data.q.chunks_exact(7).map(|q| model.robot.fk(q)).collect();
+    let cfg = SolveConfig { n_solutions: 8, ..SolveConfig::default() };
+    let valid_rows = |s: &Solutions| -> Vec<Vec<f64>> {
+        (0..s.n * s.k).filter(|&r| s.valid[r]).map(|r| s.q[r * 7..(r + 1) * 7].to_vec()).collect()
+    };
+    let plain = valid_rows(&solve_poses(&model, &poses, &cfg).unwrap());
+    let hits = plain.iter().filter(|q| robot.in_collision(q)).count();
+    assert!(hits > 0, "no solution of the plain model hits the ball: the test checks nothing");
+    let s = solve_poses(&scene, &poses, &cfg).unwrap();
+    let around = valid_rows(&s);
+    assert!(around.iter().all(|q| !robot.in_collision(q)));
+    let solved = s.reachable.iter().filter(|&&r| r).count();
+    eprintln!("{hits} of {} plain solutions hit the ball; with it {solved}/60 poses solved", plain.len());
+    assert!(solved >= 40, "{solved}/60");
+    let ur5 = crate::robot::preset("ur5").unwrap();
+    let e = model.with_robot(&ur5).unwrap_err().to_string();
+    assert!(e.contains("differs from the model's"), "{e}");
+}

@@ -227,3 +227,25 @@ def test_canonical_roll_turns_the_last_joint_with_the_hand_and_checks_the_robot(
     with pytest.raises(gp.ConfigError, match="canonical_roll"):
         gp.train(slide, gp.generate_dataset(slide, 100, seed=0),
                  gp.TrainConfig(epochs=1, target="pose", mode="gan", canonical_roll=True), progress=False)
+
+
+def test_with_robot_gives_the_shipped_panda_an_obstacle_to_avoid(tmp_path):
+    m = gp.IkModel.pretrained("panda")
+    r = m.robot  # a copy: adding to it leaves the model as it was
+    r.add_sphere([0.35, 0.0, 0.45], 0.12, name="ball")
+    assert not m.robot.obstacles and r.obstacles
+    scene = m.with_robot(r)
+    ds = gp.generate_dataset(m.robot, 40, seed=23)
+    poses = m.robot.fk(ds.q)
+    plain = m.solve(poses, n_solutions=8)
+    hits = r.in_collision(plain.q[plain.valid])
+    assert hits.any()  # the scene matters for these poses
+    s = scene.solve(poses, n_solutions=8)
+    assert s.valid.any(axis=1).sum() >= 30
+    assert not r.in_collision(s.q[s.valid]).any()
+    # the scene travels with the model file
+    scene.save(tmp_path / "scene.safetensors")
+    back = gp.IkModel.load(tmp_path / "scene.safetensors")
+    assert len(back.robot.obstacles) == 1
+    with pytest.raises(gp.InvalidValueError, match="differs from the model's"):
+        m.with_robot(gp.Robot.preset("ur5"))
