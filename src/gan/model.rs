@@ -277,10 +277,8 @@ impl IkModel {
                 ),
             ));
         }
-        let mut m = self.clone();
-        m.robot = robot.clone();
-        m.canon = Canon::new(&m.robot, &m.config)?;
-        Ok(m)
+        // The input/output turns (`canon`) depend on the kinematics only: kept.
+        Ok(IkModel { robot: robot.clone(), ..self.clone() })
     }
 
     /// A typed error when the model's target kind is not `kind`.

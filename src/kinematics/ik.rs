@@ -56,12 +56,18 @@ pub fn paper_arm_ik(robot: &Chain, x: &Vector3<f64>, out: &mut [f64; 12]) -> usi
     count
 }
 
+/// Whether a joint's range `l` spans a full turn (its values wrap: q ± 2π is the same pose).
+#[inline]
+pub(crate) fn full_turn(l: [f64; 2]) -> bool {
+    l[1] - l[0] >= std::f64::consts::TAU - 1e-9
+}
+
 /// Puts a joint value into its limits: a joint whose range spans a full turn is wrapped
 /// (q ± 2π is the same pose, and it is inside the limits), others are clamped.
 #[inline]
 pub fn into_limits(v: f64, l: [f64; 2]) -> f64 {
     const TAU: f64 = std::f64::consts::TAU;
-    if l[1] - l[0] >= TAU - 1e-9 && (v < l[0] || v > l[1]) {
+    if full_turn(l) && (v < l[0] || v > l[1]) {
         (l[0] + (v - l[0]).rem_euclid(TAU)).clamp(l[0], l[1])
     } else {
         v.clamp(l[0], l[1])

@@ -7,11 +7,10 @@
 //! least-squares cost `|Δp|² + L²|ω|²`.
 
 use super::chain::{wrap_angle, Chain, MAX_DOF};
-use super::ik::into_limits;
+use super::ik::{full_turn, into_limits};
 use super::Frame;
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
-use std::f64::consts::TAU;
 
 /// Largest deviation from orthonormality (and of |quaternion| from 1 after normalising is
 /// irrelevant) accepted for a target rotation.
@@ -181,7 +180,7 @@ fn predicted_decrease(
     let mut dq = [0.0; MAX_DOF];
     for (k, d) in dq.iter_mut().enumerate().take(n) {
         let l = limits[k];
-        *d = if l[1] - l[0] >= TAU - 1e-9 { wrap_angle(trial[k] - q[k]) } else { trial[k] - q[k] };
+        *d = if full_turn(l) { wrap_angle(trial[k] - q[k]) } else { trial[k] - q[k] };
     }
     let mut out = 0.0;
     for r in 0..6 {
@@ -229,8 +228,7 @@ fn bounded_step(
         for k in 0..n {
             let l = limits[k];
             let v = q[k] + (0..6).map(|r| jw[k][r] * y[r]).sum::<f64>();
-            let wraps = l[1] - l[0] >= std::f64::consts::TAU - 1e-9;
-            if pass == 0 && !wraps && ((q[k] <= l[0] && v < l[0]) || (q[k] >= l[1] && v > l[1])) {
+            if pass == 0 && !full_turn(l) && ((q[k] <= l[0] && v < l[0]) || (q[k] >= l[1] && v > l[1])) {
                 jw[k] = [0.0; 6];
                 again = true;
             }

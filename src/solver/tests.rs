@@ -273,7 +273,7 @@ fn with_robot_solves_around_an_added_obstacle() {
     let poses: Vec<_> = data.q.chunks_exact(7).map(|q| model.robot.fk(q)).collect();
     let cfg = SolveConfig { n_solutions: 8, ..SolveConfig::default() };
     let valid_rows = |s: &Solutions| -> Vec<Vec<f64>> {
-        (0..s.n * s.k).filter(|&r| s.valid[r]).map(|r| s.q[r * 7..(r + 1) * 7].to_vec()).collect()
+        (0..s.n * s.k).filter(|&r| s.valid[r]).map(|r| s.q[r * s.dof..(r + 1) * s.dof].to_vec()).collect()
     };
     let plain = valid_rows(&solve_poses(&model, &poses, &cfg).unwrap());
     let hits = plain.iter().filter(|q| robot.in_collision(q)).count();
