@@ -51,9 +51,12 @@ pub const MAX_SIZE: f64 = 1e5;
 /// Every value finite with |v| ≤ [`MAX_LENGTH`].
 pub fn check_coords(what: &str, values: &[f64]) -> Result<()> {
     crate::error::ensure_finite(what, values)?;
-    match values.iter().find(|v| v.abs() > MAX_LENGTH) {
+    match values.iter().position(|v| v.abs() > MAX_LENGTH) {
         None => Ok(()),
-        Some(v) => Err(Error::invalid(what, format!("{v} is outside the accepted range ±{MAX_LENGTH:e} m"))),
+        Some(i) => Err(Error::invalid(
+            what,
+            format!("{:e} (value {i}) is outside the accepted range ±{MAX_LENGTH:e} m", values[i]),
+        )),
     }
 }
 

@@ -172,7 +172,10 @@ class Solutions:
     @property
     def count(self) -> Union[npt.NDArray[np.int64], int]: ...
     @property
-    def evaluations(self) -> int: ...
+    def evaluations(self) -> int:
+        """Cost evaluations of the particle swarms the solve ran, over all targets: the swarm
+        refinement of position targets; for pose targets only the last-resort swarm (0 when
+        the Levenberg–Marquardt polish solved every target, which it usually does)."""
 
 class IkModel:
     """A trained conditional generator with its robot, config and history."""
@@ -194,7 +197,11 @@ class IkModel:
         explore: int = 8,
         tol_rot: float = 1e-6,
         seeds: str = "generator",
-    ) -> Solutions: ...
+    ) -> Solutions:
+        """Distinct collision-free solutions, valid within ``tol`` m (and ``tol_rot`` rad
+        for poses). Pose targets seed the polish by ``seeds``: "generator" (the model's
+        samples), or the ablations "uniform" (uniform draws in the joint box) and "zero" (the
+        zero configuration clamped into the limits first, then uniform draws)."""
     def trajectory(
         self,
         path: ArrayLike,
@@ -319,7 +326,9 @@ def evaluate(
     explore: int = 8,
     x: Optional[ArrayLike] = None,
 ) -> dict[str, Any]:
-    """The evaluation ``ganpso eval --json`` prints: raw generator and refined solver."""
+    """The evaluation ``ganpso eval --json`` prints: raw generator and refined solver, on
+    ``n`` held-out targets drawn with ``seed``, or on ``x``: positions (N, 3), or for a pose
+    model poses (N, 4, 4) / position + quaternion (N, 7)."""
 def cli_main(argv: list[str]) -> Union[int, tuple[str, list[str]]]: ...
 def run_config_defaults() -> dict[str, Any]: ...
 def load_run_config(path: Union[str, PathLike[str]]) -> dict[str, Any]: ...

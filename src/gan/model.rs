@@ -271,8 +271,9 @@ impl IkModel {
             return Err(Error::invalid(
                 "robot",
                 format!(
-                    "its {what} differs from the model's ({}): only the collision model (link radii, \
+                    "its {what} {} from the model's ({}): only the collision model (link radii, \
                      allowed pairs, ground, obstacles) may change",
+                    if what.ends_with('s') { "differ" } else { "differs" },
                     self.robot.name()
                 ),
             ));

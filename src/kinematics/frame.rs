@@ -87,10 +87,17 @@ impl Frame {
     /// RᵀR − I) with determinant +1; `what` names it in the error.
     pub fn check_rotation(what: &str, rot: &Matrix3<f64>, tol: f64) -> crate::Result<()> {
         let err = (rot.transpose() * rot - Matrix3::identity()).abs().max();
-        if err > tol || err.is_nan() || rot.determinant() < 0.0 {
+        let det = rot.determinant();
+        if err > tol || err.is_nan() {
             return Err(crate::Error::invalid(
                 what,
                 format!("rotation block is not a proper rotation (orthonormal within {tol:.0e}, det +1; off by {err:.2e})"),
+            ));
+        }
+        if det < 0.0 {
+            return Err(crate::Error::invalid(
+                what,
+                format!("rotation block is a reflection (determinant {det:.6}, a rotation's is +1)"),
             ));
         }
         Ok(())

@@ -69,11 +69,14 @@ pub fn pose_from_quaternion(what: &str, v: &[f64]) -> Result<Frame> {
     if v.len() != 7 {
         return Err(Error::shape(what, "(7,) = x, y, z, qx, qy, qz, qw", format!("{} values", v.len())));
     }
-    let n = (v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]).sqrt();
-    if n.is_nan() || n <= 1e-12 || !n.is_finite() {
+    // Scaled by the largest component first, so that no finite non-zero quaternion is too
+    // large (its squared norm overflowing) or too small to normalise.
+    let m = v[3..7].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if m == 0.0 {
         return Err(Error::invalid(what, "quaternion has zero norm"));
     }
-    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]));
+    let q = nalgebra::Quaternion::new(v[6] / m, v[3] / m, v[4] / m, v[5] / m);
+    let q = nalgebra::UnitQuaternion::from_quaternion(q);
     Ok(Frame { rot: q.to_rotation_matrix().into_inner(), pos: Vector3::new(v[0], v[1], v[2]) })
 }
 

@@ -596,6 +596,17 @@ fn pose_targets_are_validated() {
     assert!((f.rot - Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0)).abs().max() < 1e-12);
     assert!(pose_from_quaternion("q", &[0.0; 7]).unwrap_err().to_string().contains("zero"));
     assert!(pose_from_quaternion("q", &[f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).is_err());
+    // Any finite non-zero norm normalises (the squared norm of 1e200 overflows, of 1e-200
+    // underflows to zero).
+    for s in [1e200, 1e-200, f64::MAX] {
+        let g = pose_from_quaternion("q", &[0.0, 0.0, 0.0, 0.0, 0.0, s, 0.0]).unwrap();
+        assert!((g.rot - f.rot).abs().max() < 1e-12, "{s}");
+    }
+    // A mirror passes the orthonormality test; the error says what it is.
+    let mut mirror = m;
+    mirror[10] = -1.0;
+    let e = pose_from_matrix("pose 1", &mirror).unwrap_err().to_string();
+    assert!(e.contains("reflection") && e.contains("pose 1"), "{e}");
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! numpy ↔ core conversions: typed `FromPyObject` arguments (rapier's `conv.rs` pattern).
-//! Inputs go through `numpy.ascontiguousarray(obj, dtype=float64)`, so lists and other dtypes
+//! Inputs go through `numpy.require(obj, float64, ("C", "A"))` (C order, aligned), so lists and other dtypes
 //! work too; shape errors name the argument and are raised as `ShapeError`.
 
 use crate::kinematics::Frame;
@@ -24,12 +24,20 @@ pub struct Array {
 impl<'a, 'py> FromPyObject<'a, 'py> for Array {
     type Error = PyErr;
     fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
-        // Fast path: a contiguous float64 ndarray is read as it is (no dtype probe, no numpy
-        // calls: this is most of a single-pose solve's binding cost).
+        // An array's size is checked before anything is copied: a broadcast view takes no
+        // memory, its float64 copy (and this crate's) would (the conversion holds both).
+        if let Ok(arr) = obj.cast::<numpy::PyUntypedArray>() {
+            crate::limits::check_bytes("array", crate::limits::bytes_of(&[arr.len(), 2], 8))?;
+        }
+        // Fast path: a C-ordered float64 ndarray is read as it is (no dtype probe, no numpy
+        // calls: this is most of a single-pose solve's binding cost). A Fortran-ordered one
+        // is contiguous too, but its buffer is not in row-major order: it goes the slow way.
         if let Ok(arr) = obj.cast::<PyArrayDyn<f64>>() {
-            if let Ok(ro) = arr.try_readonly() {
-                if let Ok(v) = ro.as_slice() {
-                    return Ok(Array { data: v.to_vec(), shape: arr.shape().to_vec() });
+            if arr.is_c_contiguous() {
+                if let Ok(ro) = arr.try_readonly() {
+                    if let Ok(v) = ro.as_slice() {
+                        return Ok(Array { data: v.to_vec(), shape: arr.shape().to_vec() });
+                    }
                 }
             }
         }
@@ -56,8 +64,11 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Array {
         } else {
             obj
         };
+        // `require` with C order and alignment: `ascontiguousarray` returns a misaligned
+        // C-ordered buffer (one cut from bytes at an odd offset) as it is, and it cannot be
+        // read as f64 values in place.
         let arr = np
-            .call_method1("ascontiguousarray", (obj, "float64"))
+            .call_method1("require", (obj, "float64", ("C", "A")))
             .map_err(|e| Error::invalid("array", format!("cannot be converted to a float64 array: {e}")))?
             .cast_into::<PyArrayDyn<f64>>()?;
         let data = arr.readonly().as_slice()?.to_vec();
@@ -159,6 +170,8 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Targets {
                 .into())
             }
         };
+        crate::limits::check_count("targets", n, crate::limits::MAX_TARGETS)?;
+        crate::limits::check_bytes("targets", crate::limits::bytes_of(&[n], std::mem::size_of::<Frame>()))?;
         let poses = a
             .data
             .chunks_exact(width)

@@ -1,16 +1,18 @@
 //! `evaluate` (mirrors `evaluate.rs`): the same evaluation as `ganpso eval --json`.
 
-use super::conv::{to_py, Positions};
+use super::conv::{to_py, Targets};
 use super::gan::PyIkModel;
 use super::signals::interruptible;
-use crate::evaluate::{evaluate_held_out, evaluate_with, AnyEvaluation};
+use crate::evaluate::{evaluate_held_out, evaluate_poses, evaluate_with, AnyEvaluation};
 use crate::solver::SolveConfig;
 use pyo3::prelude::*;
 
 /// Evaluates `model` on held-out targets: the raw generator (one sample per target) and the
 /// refined solver, exactly as `ganpso eval --model M --n N --seed S --n-solutions K
 /// --explore E --json` (same defaults; same dict, errors in mm). Targets are `n` collision-free
-/// samples of the model's robot drawn with `seed`, or `x` (N, 3) when given. Keys: targets,
+/// samples of the model's robot drawn with `seed`, or `x` when given: positions (N, 3), or
+/// for a pose model poses (N, 4, 4) / position + quaternion (N, 7) (the first 200 timed one
+/// by one). Keys: targets,
 /// n_solutions, raw and refined (mean_mm, median_mm, p95_mm, max_mm, grmse_percent,
 /// collision_rate, centroid_gap_mm, coverage — None unless paper-arm-structured),
 /// reachable_fraction, mean_solutions, unflagged_collisions, solve_seconds (wall clock).
@@ -30,12 +32,16 @@ pub fn evaluate<'py>(
     #[pyo3(from_py_with = super::conv::seed)] seed: u64,
     #[pyo3(from_py_with = super::conv::count)] n_solutions: usize,
     #[pyo3(from_py_with = super::conv::count)] explore: usize,
-    x: Option<Positions>,
+    x: Option<Targets>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = &model.inner;
     let sc = SolveConfig { n_solutions, explore, ..SolveConfig::default() };
-    let ev = interruptible(py, false, || match x {
-        Some(x) => evaluate_with(m, &x.0.data, &sc).map(AnyEvaluation::Position),
+    let ev = interruptible(py, false, || match &x {
+        Some(Targets::Positions(b)) => evaluate_with(m, &b.data, &sc).map(AnyEvaluation::Position),
+        Some(Targets::Poses { poses, .. }) => {
+            m.expect_target(crate::gan::Target::Pose)?;
+            evaluate_poses(m, poses, &sc, 200.min(poses.len())).map(AnyEvaluation::Pose)
+        }
         None => evaluate_held_out(m, n, seed, &sc),
     })??;
     to_py(py, &ev)

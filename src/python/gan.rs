@@ -214,7 +214,9 @@ impl PySolutions {
         }
         to_array(py, c, &[self.inner.n])
     }
-    /// Swarm evaluations spent.
+    /// Cost evaluations of the particle swarms the solve ran, over all targets: the swarm
+    /// refinement of position targets; for pose targets only the last-resort swarm (0 when
+    /// the Levenberg–Marquardt polish solved every target, which it usually does).
     #[getter]
     fn evaluations(&self) -> usize {
         self.inner.evaluations

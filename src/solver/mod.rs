@@ -142,11 +142,13 @@ impl SolveConfig {
                 format!("must be finite and >= 0, got {}", self.explore_spread),
             ));
         }
-        let distinct_ok = self.distinct.is_none_or(|d| d.is_finite() && d >= 0.0);
-        if !(self.tol.is_finite() && self.tol > 0.0 && distinct_ok) {
+        if !(self.tol.is_finite() && self.tol > 0.0) {
+            return Err(Error::invalid("tol", format!("must be finite and > 0 (m), got {}", self.tol)));
+        }
+        if let Some(d) = self.distinct.filter(|d| !(d.is_finite() && *d >= 0.0)) {
             return Err(Error::invalid(
-                "solve",
-                format!("tol {} must be > 0 and distinct {:?} >= 0", self.tol, self.distinct),
+                "distinct",
+                format!("must be finite and >= 0 (rad) or None, got {d}"),
             ));
         }
         Ok(())
@@ -154,16 +156,18 @@ impl SolveConfig {
 
     /// The pose options: tolerances and length scale finite and > 0, iterations >= 1.
     fn validate_pose(&self) -> Result<()> {
-        let ok = self.tol_rot.is_finite()
-            && self.tol_rot > 0.0
-            && self.length_scale.is_finite()
-            && self.length_scale > 0.0;
-        if !ok || self.pose_iters == 0 {
+        if !(self.tol_rot.is_finite() && self.tol_rot > 0.0) {
+            return Err(Error::invalid(
+                "tol_rot",
+                format!("must be finite and > 0 (rad), got {}", self.tol_rot),
+            ));
+        }
+        if !(self.length_scale.is_finite() && self.length_scale > 0.0) || self.pose_iters == 0 {
             return Err(Error::invalid(
                 "solve",
                 format!(
-                    "tol_rot {} and length_scale {} must be finite and > 0, pose_iters {} >= 1",
-                    self.tol_rot, self.length_scale, self.pose_iters
+                    "length_scale {} must be finite and > 0, pose_iters {} >= 1",
+                    self.length_scale, self.pose_iters
                 ),
             ));
         }
@@ -214,8 +218,7 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
     }
     cfg.validate()?;
     model.expect_target(crate::gan::Target::Position)?;
-    let per_target = cfg.n_solutions * (8 * model.dof() + 8 + 2) + cfg.samples() * 8 * model.dof();
-    crate::limits::check_bytes("solve", crate::limits::bytes_of(&[n], per_target))?;
+    check_solve_bytes(model, n, cfg, cfg.samples())?;
     let search = Search::new(model, cfg)?;
     if n == 1 {
         // One target: on this thread (a pool hand-off costs more than a fast solve).
@@ -233,6 +236,17 @@ pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions>
         )
         .collect::<Result<_>>()?;
     Ok(collect(per_target, model.dof(), cfg))
+}
+
+/// Refuses a solve of `n` targets whose results (and seeds) would not fit the memory budget:
+/// per target, k rows of q, the two errors and the flags, and `samples` seeds' joint vectors.
+pub(crate) fn check_solve_bytes(model: &IkModel, n: usize, cfg: &SolveConfig, samples: usize) -> Result<()> {
+    let d = model.dof();
+    let per_target = cfg
+        .n_solutions
+        .checked_mul(8 * d + 8 + 8 + 2)
+        .and_then(|a| samples.checked_mul(8 * d).and_then(|b| a.checked_add(b)));
+    crate::limits::check_bytes("solve", per_target.and_then(|p| crate::limits::bytes_of(&[n], p)))
 }
 
 /// The per-target candidates into the N×k arrays of [`Solutions`].

@@ -53,7 +53,7 @@ fn default_seeds(n_solutions: usize) -> usize {
 /// after a bounded search (seeds + [`FALLBACK_TRIES`] restarts).
 pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Result<Solutions> {
     if poses.is_empty() {
-        return Err(Error::shape("poses", "(N, 4, 4) with N >= 1", "(0, 4, 4)"));
+        return Err(Error::shape("poses", "N >= 1 poses", "none (N = 0)"));
     }
     cfg.validate()?;
     cfg.validate_pose()?;
@@ -64,11 +64,13 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     // Validated here; the swarm itself is built only for a target that needs it.
     let wide = global_swarm(rc, 1e-3, 60);
     wide.validate()?;
+    let samples = if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates };
+    super::check_solve_bytes(model, poses.len(), cfg, samples)?;
     let search = PoseSearch {
         robot: &model.robot,
         cfg,
         polish: cfg.pose_polish(),
-        samples: if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates },
+        samples,
         distinct: cfg.distinct_for(model.dof(), true),
         swarm: Some(wide),
     };
