@@ -1,15 +1,17 @@
 //! One representative per distinct solution, with a constant-time neighbour query: the
 //! candidates are hashed on a grid over their first (up to) three wrapped joint values whose
-//! cells are at least `distinct` wide, so two solutions closer than `distinct` (largest
-//! wrapped joint difference, [`joint_distance`]) lie in the same or neighbouring cells, and
-//! a query costs the same whether a target has eight solutions or a thousand. The kept set
-//! is pairwise distinct.
+//! cells are at least 2·`distinct` wide, so two solutions closer than `distinct` (largest
+//! wrapped joint difference, [`joint_distance`]) lie in the same cell or across the one
+//! boundary each axis value is near: a query looks at 1–8 cells (27 with cells one
+//! `distinct` wide), and costs the same whether a target has eight solutions or a thousand.
+//! The kept set is pairwise distinct.
 
 use super::Cand;
 use crate::kinematics::wrap_angle;
 use crate::metrics::joint_distance;
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// What is near a configuration.
 enum Near {
@@ -24,15 +26,50 @@ const AXES: usize = 3;
 pub(crate) struct Distinct {
     cands: Vec<Cand>,
     distinct: f64,
-    /// Cells per axis (each 2π / cells ≥ `distinct` wide).
+    /// Cells per axis (each 2π / cells ≥ 2·`distinct` wide).
     cells: u32,
-    grid: HashMap<[u32; AXES], Vec<usize>>,
+    grid: HashMap<[u32; AXES], Vec<usize>, BuildHasherDefault<CellHasher>>,
+}
+
+/// A multiply–rotate hasher (the Fx scheme) for the grid's cell keys: SipHash's resistance to
+/// chosen keys buys nothing here, and it was most of a query's cost (27 cells per query).
+/// Nothing iterates over the grid, so the hasher cannot change a result.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct CellHasher(u64);
+
+impl CellHasher {
+    #[inline]
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for CellHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        // The product's high bits are the well-mixed ones; the table indexes by the low.
+        self.0.rotate_left(26)
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.add(u64::from(b));
+        }
+    }
+    #[inline]
+    fn write_u32(&mut self, v: u32) {
+        self.add(u64::from(v));
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.add(v as u64);
+    }
 }
 
 impl Distinct {
     pub(crate) fn new(distinct: f64) -> Self {
-        let cells = if distinct > 0.0 { (TAU / distinct).floor().clamp(1.0, 1e6) as u32 } else { 1 };
-        Distinct { cands: Vec::new(), distinct, cells, grid: HashMap::new() }
+        let cells = if distinct > 0.0 { (TAU / (2.0 * distinct)).floor().clamp(1.0, 1e6) as u32 } else { 1 };
+        Distinct { cands: Vec::new(), distinct, cells, grid: HashMap::default() }
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -51,9 +88,17 @@ impl Distinct {
         self.cands
     }
 
+    /// The wrapped value `v` in cell widths from −π: its cell is the integer part.
+    fn position(&self, v: f64) -> f64 {
+        (wrap_angle(v) + PI) / TAU * self.cells as f64
+    }
+
+    fn cell_at(&self, x: f64) -> u32 {
+        (x.floor().max(0.0) as u32).min(self.cells - 1)
+    }
+
     fn cell(&self, v: f64) -> u32 {
-        let c = ((wrap_angle(v) + PI) / TAU * self.cells as f64).floor();
-        (c.max(0.0) as u32).min(self.cells - 1)
+        self.cell_at(self.position(v))
     }
 
     fn key(&self, q: &[f64]) -> [u32; AXES] {
@@ -64,27 +109,41 @@ impl Distinct {
         k
     }
 
-    /// The cells within one step of cell `c` on one axis, without repeats.
-    fn around(&self, c: u32) -> ([u32; 3], usize) {
+    /// The cells on one axis that can hold a configuration within `distinct` of value `v`,
+    /// without repeats: its own, and a neighbour across each boundary that `v` is within
+    /// `distinct` of (rounded up, so a candidate on the boundary is not missed). Cells are at
+    /// least 2·`distinct` wide, so that is at most one neighbour but at a cell's exact middle.
+    fn around(&self, v: f64) -> ([u32; 3], usize) {
         let m = self.cells;
-        match m {
-            1 => ([c, 0, 0], 1),
-            2 => ([c, 1 - c, 0], 2),
-            _ => ([c, (c + m - 1) % m, (c + 1) % m], 3),
+        let x = self.position(v);
+        let c = self.cell_at(x);
+        if m == 1 {
+            return ([c, 0, 0], 1);
         }
+        let t = x - f64::from(c);
+        let reach = self.distinct / (TAU / f64::from(m)) * (1.0 + 1e-9) + 1e-12;
+        let mut out = ([c, 0, 0], 1);
+        for (near, n) in [(t < reach, (c + m - 1) % m), (1.0 - t < reach, (c + 1) % m)] {
+            if near && !out.0[..out.1].contains(&n) {
+                out.0[out.1] = n;
+                out.1 += 1;
+            }
+        }
+        out
     }
 
     /// The candidates closer than `distinct` to `q`: none, the one (its index), or several.
     fn find(&self, q: &[f64]) -> Near {
-        if self.distinct <= 0.0 {
+        // (An empty set: the first solution of every target, which would otherwise hash the
+        // neighbouring cells of an empty grid.)
+        if self.distinct <= 0.0 || self.cands.is_empty() {
             return Near::None;
         }
-        let k = self.key(q);
         let axes = q.len().min(AXES);
         // No allocation per query: this runs once per candidate of a thousand-solution walk.
         let mut near = [([0; 3], 1); AXES];
         for (a, slot) in near.iter_mut().enumerate().take(axes) {
-            *slot = self.around(k[a]);
+            *slot = self.around(q[a]);
         }
         let near = &near[..axes];
         let combos: usize = near.iter().map(|n| n.1).product();

@@ -159,7 +159,18 @@ fn oversized_solve_options_are_resource_errors() {
 fn distinct_set_answers_as_a_linear_scan() {
     use super::distinct::Distinct;
     use crate::rng::{stream, uniform};
-    for (dof, delta) in [(7, 0.3), (3, 2.5), (2, 4.0), (6, 0.0), (7, 1e-3)] {
+    // Cells 2·delta wide: 10, 1, 1, -, 3141 of them; 2 and 3 (the neighbours of a cell on
+    // either side coincide or touch), and delta a fifth of π (cells exactly 2·delta wide).
+    for (dof, delta) in [
+        (7, 0.3),
+        (3, 2.5),
+        (2, 4.0),
+        (6, 0.0),
+        (7, 1e-3),
+        (4, 1.2),
+        (5, 0.9),
+        (7, std::f64::consts::PI / 5.0),
+    ] {
         let mut r = stream(4, dof as u64, 0);
         let mut set = Distinct::new(delta);
         let mut scan: Vec<Cand> = Vec::new();
