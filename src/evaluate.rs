@@ -232,7 +232,7 @@ fn pose_solve(
         })
         .count();
     let one = SolveConfig { n_solutions: 1, explore: 0, ..sc.clone() };
-    let mut first: Vec<f64> = Vec::with_capacity(timed);
+    let mut first: Vec<f64> = Vec::with_capacity(timed.min(poses.len()));
     for t in poses.iter().take(timed) {
         let start = Instant::now();
         solve_poses(model, std::slice::from_ref(t), &one)?;
@@ -253,8 +253,13 @@ fn pose_solve(
     Ok((figures, sol))
 }
 
+/// Pose targets that [`evaluate_dataset`] and `gp.evaluate(x=...)` also solve one by one, for
+/// the latency figures (all of them when there are fewer).
+pub const TIMED_POSES: usize = 200;
+
 /// Evaluates a pose model on `poses` with `sc` (its `seeds` is overridden: generator, then
-/// uniform); the first `timed` targets are also solved one by one for the latency figures.
+/// uniform); the first `timed` targets (at most all) are also solved one by one for the
+/// latency figures.
 pub fn evaluate_poses(
     model: &IkModel,
     poses: &[Frame],
@@ -360,7 +365,7 @@ pub enum AnyEvaluation {
 
 /// Evaluates `model` on `n` held-out, collision-free, reachable targets drawn with `seed`
 /// (FK of random in-limit configurations: positions, or poses for a pose model) — what
-/// `ganpso eval` and `gp.evaluate` report. Pose models also time the first 200 targets one
+/// `ganpso eval` and `gp.evaluate` report. Pose models also time the first [`TIMED_POSES`] targets one
 /// by one.
 pub fn evaluate_held_out(model: &IkModel, n: usize, seed: u64, sc: &SolveConfig) -> Result<AnyEvaluation> {
     evaluate_dataset(model, &crate::dataset::Dataset::generate(&model.robot, n, seed, true)?, sc)
@@ -383,7 +388,7 @@ pub fn evaluate_dataset(
                     data.pose(i).unwrap_or_else(|| model.robot.fk(&data.q[i * data.dof..(i + 1) * data.dof]))
                 })
                 .collect();
-            Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, 200.min(data.len()))?))
+            Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, TIMED_POSES)?))
         }
     }
 }

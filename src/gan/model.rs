@@ -257,13 +257,13 @@ impl IkModel {
     pub fn with_robot(&self, robot: &Robot) -> Result<IkModel> {
         let (a, b) = (self.robot.spec(), robot.spec());
         let differs = [
-            ("convention", a.convention == b.convention),
-            ("DH table", a.dh == b.dh),
-            ("joints", a.joints == b.joints),
-            ("joint limits", a.limits == b.limits),
-            ("base transform", a.base == b.base),
-            ("tool transform", a.tool == b.tool),
-            ("reach", a.reach == b.reach),
+            ("convention differs", a.convention == b.convention),
+            ("DH table differs", a.dh == b.dh),
+            ("joints differ", a.joints == b.joints),
+            ("joint limits differ", a.limits == b.limits),
+            ("base transform differs", a.base == b.base),
+            ("tool transform differs", a.tool == b.tool),
+            ("reach differs", a.reach == b.reach),
         ]
         .into_iter()
         .find(|(_, same)| !same);
@@ -271,9 +271,8 @@ impl IkModel {
             return Err(Error::invalid(
                 "robot",
                 format!(
-                    "its {what} {} from the model's ({}): only the collision model (link radii, \
+                    "its {what} from the model's ({}): only the collision model (link radii, \
                      allowed pairs, ground, obstacles) may change",
-                    if what.ends_with('s') { "differ" } else { "differs" },
                     self.robot.name()
                 ),
             ));

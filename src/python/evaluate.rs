@@ -3,7 +3,7 @@
 use super::conv::{to_py, Targets};
 use super::gan::PyIkModel;
 use super::signals::interruptible;
-use crate::evaluate::{evaluate_held_out, evaluate_poses, evaluate_with, AnyEvaluation};
+use crate::evaluate::{evaluate_held_out, evaluate_poses, evaluate_with, AnyEvaluation, TIMED_POSES};
 use crate::solver::SolveConfig;
 use pyo3::prelude::*;
 
@@ -38,9 +38,9 @@ pub fn evaluate<'py>(
     let sc = SolveConfig { n_solutions, explore, ..SolveConfig::default() };
     let ev = interruptible(py, false, || match &x {
         Some(Targets::Positions(b)) => evaluate_with(m, &b.data, &sc).map(AnyEvaluation::Position),
+        // (A position model is refused by its first step, the raw samples.)
         Some(Targets::Poses { poses, .. }) => {
-            m.expect_target(crate::gan::Target::Pose)?;
-            evaluate_poses(m, poses, &sc, 200.min(poses.len())).map(AnyEvaluation::Pose)
+            evaluate_poses(m, poses, &sc, TIMED_POSES).map(AnyEvaluation::Pose)
         }
         None => evaluate_held_out(m, n, seed, &sc),
     })??;

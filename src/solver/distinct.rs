@@ -28,6 +28,8 @@ pub(crate) struct Distinct {
     distinct: f64,
     /// Cells per axis (each 2π / cells ≥ 2·`distinct` wide).
     cells: u32,
+    /// `distinct` in cell widths, rounded up (a candidate on a boundary is not missed).
+    reach: f64,
     grid: HashMap<[u32; AXES], Vec<usize>, BuildHasherDefault<CellHasher>>,
 }
 
@@ -35,7 +37,7 @@ pub(crate) struct Distinct {
 /// chosen keys buys nothing here, and it was most of a query's cost (27 cells per query).
 /// Nothing iterates over the grid, so the hasher cannot change a result.
 #[derive(Default, Clone, Copy)]
-pub(crate) struct CellHasher(u64);
+struct CellHasher(u64);
 
 impl CellHasher {
     #[inline]
@@ -50,9 +52,18 @@ impl Hasher for CellHasher {
         // The product's high bits are the well-mixed ones; the table indexes by the low.
         self.0.rotate_left(26)
     }
+    /// (A `[u32; 3]` key arrives here as its 12 bytes: 8 and 4 a round.)
     #[inline]
     fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
+        let mut words = bytes.chunks_exact(8);
+        for w in words.by_ref() {
+            self.add(u64::from_le_bytes(w.try_into().expect("8 bytes")));
+        }
+        let mut rest = words.remainder().chunks_exact(4);
+        for w in rest.by_ref() {
+            self.add(u64::from(u32::from_le_bytes(w.try_into().expect("4 bytes"))));
+        }
+        for &b in rest.remainder() {
             self.add(u64::from(b));
         }
     }
@@ -69,7 +80,8 @@ impl Hasher for CellHasher {
 impl Distinct {
     pub(crate) fn new(distinct: f64) -> Self {
         let cells = if distinct > 0.0 { (TAU / (2.0 * distinct)).floor().clamp(1.0, 1e6) as u32 } else { 1 };
-        Distinct { cands: Vec::new(), distinct, cells, grid: HashMap::default() }
+        let reach = distinct / (TAU / f64::from(cells)) * (1.0 + 1e-9) + 1e-12;
+        Distinct { cands: Vec::new(), distinct, cells, reach, grid: HashMap::default() }
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -111,7 +123,7 @@ impl Distinct {
 
     /// The cells on one axis that can hold a configuration within `distinct` of value `v`,
     /// without repeats: its own, and a neighbour across each boundary that `v` is within
-    /// `distinct` of (rounded up, so a candidate on the boundary is not missed). Cells are at
+    /// `distinct` of (`reach`). Cells are at
     /// least 2·`distinct` wide, so that is at most one neighbour but at a cell's exact middle.
     fn around(&self, v: f64) -> ([u32; 3], usize) {
         let m = self.cells;
@@ -121,9 +133,8 @@ impl Distinct {
             return ([c, 0, 0], 1);
         }
         let t = x - f64::from(c);
-        let reach = self.distinct / (TAU / f64::from(m)) * (1.0 + 1e-9) + 1e-12;
         let mut out = ([c, 0, 0], 1);
-        for (near, n) in [(t < reach, (c + m - 1) % m), (1.0 - t < reach, (c + 1) % m)] {
+        for (near, n) in [(t < self.reach, (c + m - 1) % m), (1.0 - t < self.reach, (c + 1) % m)] {
             if near && !out.0[..out.1].contains(&n) {
                 out.0[out.1] = n;
                 out.1 += 1;
