@@ -2,6 +2,7 @@
 
 use rayon::prelude::*;
 
+use super::aligned::Aligned;
 use super::kernel::{Act, MatMul, Path, Start, SPLIT_MIN_MACS};
 use super::scalar::Scalar;
 use super::{Activation, Float, Init};
@@ -29,7 +30,9 @@ pub struct Mlp<T: Scalar = Float> {
     sizes: Vec<usize>,
     hidden: Activation,
     output: Activation,
-    params: Vec<T>,
+    /// Line-aligned (see `aligned.rs`): the kernels' 32-byte loads of a layer's weights
+    /// then never straddle two cache lines when its widths are multiples of 16.
+    params: Aligned<T>,
     /// `offsets[l]`: start of layer l's weights; `offsets[L]` = number of parameters.
     offsets: Vec<usize>,
 }
@@ -37,8 +40,8 @@ pub struct Mlp<T: Scalar = Float> {
 /// Reusable buffers for [`Mlp::forward_one`].
 #[derive(Clone, Debug)]
 pub struct Workspace1<T = Float> {
-    a: Vec<T>,
-    b: Vec<T>,
+    a: Aligned<T>,
+    b: Aligned<T>,
 }
 
 /// Activations of a batched forward pass, kept for [`Mlp::backward`]. Buffers only grow.
@@ -47,7 +50,7 @@ pub struct Cache<T = Float> {
     n: usize,
     sizes: Vec<usize>,
     /// `acts[0]` = input copy (n×in), `acts[l+1]` = output of layer l (n×out_l).
-    acts: Vec<Vec<T>>,
+    acts: Vec<Aligned<T>>,
 }
 
 impl<T: Scalar> Cache<T> {
@@ -78,11 +81,11 @@ impl<T: Scalar> Cache<T> {
 /// Parameter gradients in the same flat layout as the parameters, plus backward scratch.
 #[derive(Clone, Debug)]
 pub struct Grads<T = Float> {
-    params: Vec<T>,
-    buf_a: Vec<T>,
-    buf_b: Vec<T>,
+    params: Aligned<T>,
+    buf_a: Aligned<T>,
+    buf_b: Aligned<T>,
     /// One layer's W (not Wᵀ), `[out][in]`, for dX = dZ·W.
-    w: Vec<T>,
+    w: Aligned<T>,
 }
 
 impl<T: Scalar> Grads<T> {
@@ -117,7 +120,7 @@ impl<T: Scalar> Grads<T> {
     /// Adds another gradient of the same network.
     pub fn add(&mut self, other: &Grads<T>) {
         assert_eq!(self.params.len(), other.params.len(), "Grads::add: size mismatch");
-        for (g, o) in self.params.iter_mut().zip(&other.params) {
+        for (g, o) in self.params.iter_mut().zip(other.params.iter()) {
             *g += *o;
         }
     }
@@ -141,12 +144,6 @@ impl<T: Scalar> Grads<T> {
             self.scale(max_norm / norm);
         }
         norm
-    }
-}
-
-fn grow<T: Scalar>(v: &mut Vec<T>, len: usize) {
-    if v.len() < len {
-        v.resize(len, T::ZERO);
     }
 }
 
@@ -221,7 +218,7 @@ impl<T: Scalar> Mlp<T> {
                 .ok_or_else(|| Error::invalid("mlp sizes", format!("{sizes:?} overflow")))?;
         }
         offsets.push(total);
-        Ok(Mlp { sizes: sizes.to_vec(), hidden, output, params: vec![T::ZERO; total], offsets })
+        Ok(Mlp { sizes: sizes.to_vec(), hidden, output, params: Aligned::zeros(total), offsets })
     }
 
     pub fn input_dim(&self) -> usize {
@@ -265,7 +262,7 @@ impl<T: Scalar> Mlp<T> {
 
     /// Copy of the flat parameters.
     pub fn params_flat(&self) -> Vec<T> {
-        self.params.clone()
+        self.params.to_vec()
     }
 
     /// Replaces the flat parameters; errors on a length mismatch.
@@ -287,7 +284,7 @@ impl<T: Scalar> Mlp<T> {
             sizes: self.sizes.clone(),
             hidden: self.hidden,
             output: self.output,
-            params: self.params.iter().map(|p| U::from_f64(p.to_f64())).collect(),
+            params: Aligned::from(self.params.iter().map(|p| U::from_f64(p.to_f64())).collect::<Vec<U>>()),
             offsets: self.offsets.clone(),
         }
     }
@@ -295,17 +292,17 @@ impl<T: Scalar> Mlp<T> {
     /// Zeroed gradients for this network.
     pub fn zero_grads(&self) -> Grads<T> {
         Grads {
-            params: vec![T::ZERO; self.params.len()],
-            buf_a: Vec::new(),
-            buf_b: Vec::new(),
-            w: Vec::new(),
+            params: Aligned::zeros(self.params.len()),
+            buf_a: Aligned::default(),
+            buf_b: Aligned::default(),
+            w: Aligned::default(),
         }
     }
 
     /// Buffers for [`Mlp::forward_one`].
     pub fn workspace1(&self) -> Workspace1<T> {
         let w = self.max_width();
-        Workspace1 { a: vec![T::ZERO; w], b: vec![T::ZERO; w] }
+        Workspace1 { a: Aligned::zeros(w), b: Aligned::zeros(w) }
     }
 
     /// Widest layer output.
@@ -382,10 +379,10 @@ impl<T: Scalar> Mlp<T> {
         if cache.sizes != self.sizes {
             cache.sizes.clone_from(&self.sizes);
         }
-        cache.acts.resize_with(nl + 1, Vec::new);
+        cache.acts.resize_with(nl + 1, Aligned::default);
         cache.n = n;
         for (buf, &w) in cache.acts.iter_mut().zip(&self.sizes) {
-            grow(buf, n * w);
+            buf.grow(n * w);
         }
         cache.acts[0][..x.len()].copy_from_slice(x);
         for l in 0..nl {
@@ -410,8 +407,8 @@ impl<T: Scalar> Mlp<T> {
         assert_eq!(x.len(), n * din, "predict_batch: input length");
         assert_eq!(out.len(), n * dout, "predict_batch: output length");
         let w = self.max_width();
-        let bufs = |rows: usize| (vec![T::ZERO; rows * w], vec![T::ZERO; rows * w]);
-        let work = |b: &mut (Vec<T>, Vec<T>), xc: &[T], oc: &mut [T]| {
+        let bufs = |rows: usize| (Aligned::zeros(rows * w), Aligned::zeros(rows * w));
+        let work = |b: &mut (Aligned<T>, Aligned<T>), xc: &[T], oc: &mut [T]| {
             let y = self.run_layers(xc, xc.len() / din, &mut b.0, &mut b.1);
             oc.copy_from_slice(y);
         };
@@ -485,10 +482,10 @@ impl<T: Scalar> Mlp<T> {
         let w = self.max_width();
         let mut dz = std::mem::take(&mut grads.buf_a);
         let mut da = std::mem::take(&mut grads.buf_b);
-        grow(&mut dz, n * w);
-        grow(&mut da, n * w);
+        dz.grow(n * w);
+        da.grow(n * w);
         let wmax = (0..nl).map(|l| self.sizes[l] * self.sizes[l + 1]).max().unwrap_or(0);
-        grow(&mut grads.w, wmax);
+        grads.w.grow(wmax);
 
         // dZ of the top layer.
         dz[..n * dout].copy_from_slice(grad_out);

@@ -14,6 +14,7 @@
 //! 64³ but one code path keeps the numerics uniform). Each output element is summed in one
 //! fixed order, so a row's result does not depend on the batch it is in.
 
+mod aligned;
 mod kernel;
 mod loss;
 mod mlp;
