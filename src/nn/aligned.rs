@@ -3,10 +3,11 @@
 //!
 //! The kernels load B (the weights, and the backward pass's dZ and W copies) 32 bytes at a
 //! time. A `Vec<f32>` from the system allocator starts 16 bytes past a line for a large block
-//! (glibc's mmap'd chunks), so every other such load straddled two lines: the Panda
-//! generator's one-row forward took 6.1 µs against 4.5 µs from a line-aligned copy of the
-//! same weights (same kernel, same bits; median of 40 interleaved rounds, this 2-core Xeon).
-//! Every layer of a network whose widths are multiples of 16 then starts on a line too.
+//! (glibc's mmap'd chunks), so every other such load straddled two lines. The Panda
+//! generator's one-row forward went from 7.3 to 5.9 µs median with its buffers aligned (same
+//! bits); a standalone copy of the one-row loop on weights of its shape, 6.15 µs against
+//! 4.53 µs (median of 40 interleaved rounds, this 2-core Xeon). Every layer of a network whose
+//! widths are multiples of 16 then starts on a line too.
 //!
 //! Safe code only: the buffer over-allocates one line and keeps the offset of its first
 //! aligned element (recomputed whenever the storage moves).
