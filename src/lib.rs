@@ -38,5 +38,14 @@ pub mod cli;
 pub use error::{Error, Result};
 pub use robot::{preset, Robot};
 
+/// The Python extension allocates with mimalloc (the Rust side only; Python's own objects
+/// keep CPython's allocator). A one-pose solve makes a dozen small allocations (the sampler's
+/// buffers, candidates, the result's vectors, the targets' copy), and glibc's malloc/free were
+/// ~20 % of an answered-at-once call from Python in a profile. A library used from Rust leaves
+/// the choice to its binary, so only the `python` build sets it.
+#[cfg(feature = "python")]
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[cfg(feature = "python")]
 mod python;
