@@ -28,8 +28,9 @@ impl<T: Clone> Aligned<T> {
         let len = v.len() + extra;
         // One line of slack (a `T` is at least 4 bytes and divides the line, so the gap to
         // the next line is a whole number of elements); the storage never reallocates below.
-        let mut buf = Vec::with_capacity(len + LINE / std::mem::size_of::<T>().max(1));
-        let off = (LINE - buf.as_ptr() as usize % LINE) % LINE / std::mem::size_of::<T>().max(1);
+        let size = std::mem::size_of::<T>().max(1);
+        let mut buf = Vec::with_capacity(len + LINE / size);
+        let off = (LINE - buf.as_ptr() as usize % LINE) % LINE / size;
         buf.resize(off, fill.clone());
         buf.extend_from_slice(v);
         buf.resize(off + len, fill);
@@ -44,26 +45,11 @@ impl<T: Clone + Default> Aligned<T> {
         Self::build(&[], len, T::default())
     }
 
-    /// A copy of `v`.
-    #[cfg(test)]
-    pub(crate) fn from_slice(v: &[T]) -> Self {
-        Self::build(v, 0, T::default())
-    }
-
     /// Lengthens the buffer to at least `len` elements, new ones `T::default()` (zero); the
     /// values kept.
     pub(crate) fn grow(&mut self, len: usize) {
         if len > self.len {
             *self = Self::build(self, len - self.len, T::default());
-        }
-    }
-}
-
-impl<T: Clone> From<Vec<T>> for Aligned<T> {
-    fn from(v: Vec<T>) -> Self {
-        match v.first() {
-            Some(f) => Self::build(&v, 0, f.clone()),
-            None => Self::default(),
         }
     }
 }
@@ -115,7 +101,8 @@ mod tests {
 
     #[test]
     fn starts_on_a_line_and_keeps_values_when_grown_or_cloned() {
-        let mut a = Aligned::<f32>::from_slice(&[1.0, 2.0, 3.0]);
+        let mut a = Aligned::<f32>::zeros(3);
+        a.copy_from_slice(&[1.0, 2.0, 3.0]);
         assert!((a.as_ptr() as usize).is_multiple_of(LINE));
         assert_eq!(&a[..], &[1.0, 2.0, 3.0]);
         a.grow(100_000); // a large block: the allocator's mmap path

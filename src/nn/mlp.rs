@@ -280,11 +280,15 @@ impl<T: Scalar> Mlp<T> {
 
     /// The same network in another element type (values rounded through f64).
     pub fn cast<U: Scalar>(&self) -> Mlp<U> {
+        let mut params = Aligned::zeros(self.params.len());
+        for (d, s) in params.iter_mut().zip(self.params.iter()) {
+            *d = U::from_f64(s.to_f64());
+        }
         Mlp {
             sizes: self.sizes.clone(),
             hidden: self.hidden,
             output: self.output,
-            params: Aligned::from(self.params.iter().map(|p| U::from_f64(p.to_f64())).collect::<Vec<U>>()),
+            params,
             offsets: self.offsets.clone(),
         }
     }
