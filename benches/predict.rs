@@ -28,7 +28,7 @@ fn bench(c: &mut Criterion) {
             for k in 0..3 {
                 input[k] = (black_box(x1[k]) * s) as Float;
             }
-            decode_q(model.generator.forward_one(&input, &mut ws), model.robot.limits(), &mut q);
+            decode_q(model.generator.forward_one(&input, 0, &mut ws), model.robot.limits(), &mut q);
             black_box(q[0])
         })
     });

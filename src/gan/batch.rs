@@ -3,6 +3,7 @@
 
 use super::canon::{Canon, Turn};
 use super::config::TrainConfig;
+use super::generator::{GenCache, GenGrads};
 use crate::dataset::Dataset;
 use crate::nn::{Cache, Float, Grads};
 use crate::robot::Robot;
@@ -12,9 +13,9 @@ pub(super) struct Work {
     pub gin: Vec<Float>,
     pub din_real: Vec<Float>,
     pub din_fake: Vec<Float>,
-    pub gcache: Cache<Float>,
+    pub gcache: GenCache,
     pub dcache: Cache<Float>,
-    pub gg: Grads<Float>,
+    pub gg: GenGrads,
     pub dg: Grads<Float>,
     pub dscratch: Grads<Float>,
     pub dlogit_grad: Vec<Float>,

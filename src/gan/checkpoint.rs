@@ -5,6 +5,7 @@
 //! written before the checksums (no `crc32` key) still load, unchecked.
 
 use super::config::TrainConfig;
+use super::generator::Generator;
 use super::model::{History, IkModel};
 use super::state::TrainState;
 use crate::nn::{Activation, Adam, Float, Mlp, Tensor};
@@ -74,8 +75,8 @@ fn f32_bytes(v: &[Float]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
-fn tensors_of(prefix: &str, m: &Mlp<Float>, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
-    for (name, shape, data) in m.tensors() {
+fn tensors_of(prefix: &str, tensors: Vec<Tensor<Float>>, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
+    for (name, shape, data) in tensors {
         out.push((format!("{prefix}.{name}"), shape, f32_bytes(&data)));
     }
 }
@@ -101,8 +102,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<IkModel> {
 
 fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> Result<Vec<u8>> {
     let mut t: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
-    tensors_of("generator", &model.generator, &mut t);
-    tensors_of("discriminator", &model.discriminator, &mut t);
+    tensors_of("generator", model.generator.tensors(), &mut t);
+    tensors_of("discriminator", model.discriminator.tensors(), &mut t);
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT_NAME.to_string());
     meta.insert("version".to_string(), FORMAT_VERSION.to_string());
@@ -205,13 +206,40 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     let template = IkModel::new(&robot, &config)?;
     let act = Activation::LeakyRelu(config.leaky_slope);
     let wrap = |e: Error| Error::file(path, e.to_string());
-    let generator = Mlp::from_tensors(
-        template.generator.sizes(),
-        act,
-        Activation::Identity,
-        &read_tensors(&st, "generator", path)?,
-    )
-    .map_err(wrap)?;
+    let gen_net = |prefix: &str| {
+        Mlp::from_tensors(
+            template.generator.sizes(),
+            act,
+            Activation::Identity,
+            &read_tensors(&st, prefix, path)?,
+        )
+        .map_err(|e| Error::file(path, format!("{prefix}: {e}")))
+    };
+    // A generator split into experts (`expert_epochs`) keeps one network per code, under
+    // `generator.expert{c}.`; one shared network is under `generator.` itself.
+    let experts = st.names().iter().any(|n| n.starts_with("generator.expert"));
+    let generator = if experts {
+        if config.generator_nets() < 2 {
+            return Err(Error::file(path, "expert networks in a file whose config has no expert phase"));
+        }
+        let nets = (0..config.codes)
+            .map(|c| gen_net(&format!("generator.expert{c}")))
+            .collect::<Result<Vec<_>>>()?;
+        let known = |n: &str| {
+            n.strip_prefix("generator.expert")
+                .and_then(|r| r.split_once('.'))
+                .is_some_and(|(c, _)| c.parse::<usize>().is_ok_and(|c| c < config.codes))
+        };
+        if let Some(n) = st.names().into_iter().find(|n| n.starts_with("generator.") && !known(n)) {
+            return Err(Error::file(
+                path,
+                format!("tensor {n:?} is not a parameter of the {} experts", config.codes),
+            ));
+        }
+        Generator::from_experts(nets)
+    } else {
+        Generator::shared(gen_net("generator")?)
+    };
     let discriminator = Mlp::from_tensors(
         template.discriminator.sizes(),
         act,

@@ -26,6 +26,24 @@ crate::error::named_enum! {
     }
 }
 
+/// A config error for `key` unless `v` is finite and > 0.
+fn pos(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config { key: key.into(), reason: format!("must be finite and > 0, got {v}") })
+    }
+}
+
+/// A config error for `key` unless `v` is finite and >= 0.
+fn nonneg(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config { key: key.into(), reason: format!("must be finite and >= 0, got {v}") })
+    }
+}
+
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -129,6 +147,12 @@ pub struct TrainConfig {
     /// With `canonical_roll`: (cos β, sin β) are generator inputs too (last-joint limits
     /// narrower than a turn).
     pub roll_input: bool,
+    /// The last `expert_epochs` of `epochs` train one generator network per mode code (an
+    /// "expert"), each starting as a copy of the shared network at the first of them (Adam
+    /// restarted there); `epochs` = from the start. A sample still runs through one network
+    /// (the same time per sample), but each code gets the whole network instead of a share.
+    /// Needs `codes >= 2`. 0 = one shared network throughout (older models: 0).
+    pub expert_epochs: usize,
 }
 
 impl Default for TrainConfig {
@@ -172,6 +196,7 @@ impl Default for TrainConfig {
             azimuth_input: true,
             canonical_roll: false,
             roll_input: true,
+            expert_epochs: 0,
         }
     }
 }
@@ -238,6 +263,20 @@ impl TrainConfig {
         }
     }
 
+    /// Whether epoch `e` (0-based) trains one generator network per code.
+    pub fn in_experts(&self, e: usize) -> bool {
+        self.expert_epochs > 0 && e + self.expert_epochs >= self.epochs
+    }
+
+    /// Generator networks at the end of training (1, or `codes` with experts).
+    pub fn generator_nets(&self) -> usize {
+        if self.expert_epochs > 0 {
+            self.codes.max(1)
+        } else {
+            1
+        }
+    }
+
     /// Generator rows per real sample in a training step (one per code).
     pub fn rows_per_sample(&self) -> usize {
         self.codes.max(1)
@@ -262,10 +301,47 @@ impl TrainConfig {
             widths.clone().zip(self.hidden.iter().copied().chain([1])).map(|(a, b)| (a + 1) * b).sum();
         let widest = widths.max().unwrap_or(1);
         // G and D, each with gradients and two Adam moments (f32); activations of a batch.
-        let net = l::bytes_of(&[weights], 2 * 4 * 4);
+        let nets = 1 + self.generator_nets().min(64);
+        let net = l::bytes_of(&[weights, nets], 4 * 4);
         let act =
             l::bytes_of(&[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2)], 4);
         l::check_bytes("model", net.zip(act).and_then(|(a, b)| a.checked_add(b)))
+    }
+
+    /// The fine-tuning and expert phases' fields.
+    fn check_phases(&self) -> Result<()> {
+        let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
+        pos("finetune_lr", self.finetune_lr)?;
+        nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
+        nonneg("finetune_newton_weight", self.finetune_newton_weight)?;
+        if self.finetune_epochs >= self.epochs {
+            return bad(
+                "finetune_epochs",
+                format!("must be < epochs ({}), got {}", self.epochs, self.finetune_epochs),
+            );
+        }
+        if self.finetune_epochs > 0 && self.fk_weight == 0.0 {
+            return bad(
+                "finetune_epochs",
+                "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
+            );
+        }
+        if self.expert_epochs > self.epochs {
+            return bad(
+                "expert_epochs",
+                format!("must be <= epochs ({}), got {}", self.epochs, self.expert_epochs),
+            );
+        }
+        if self.expert_epochs > 0 && self.codes < 2 {
+            return bad(
+                "expert_epochs",
+                format!("one network per code needs codes >= 2, got {}", self.codes),
+            );
+        }
+        if self.finetune_wta_weight > 0.0 && self.codes == 0 {
+            return bad("finetune_wta_weight", "winner-takes-all needs codes > 0".into());
+        }
+        Ok(())
     }
 
     /// Checks every field; the error names the key.
@@ -287,20 +363,6 @@ impl TrainConfig {
             return bad("d_steps", "must be >= 1".into());
         }
         self.check_limits()?;
-        let pos = |key: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(Error::Config { key: key.into(), reason: format!("must be finite and > 0, got {v}") })
-            }
-        };
-        let nonneg = |key: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(Error::Config { key: key.into(), reason: format!("must be finite and >= 0, got {v}") })
-            }
-        };
         pos("lr", self.lr)?;
         if let Some(l) = self.lr_d {
             pos("lr_d", l)?;
@@ -339,24 +401,7 @@ impl TrainConfig {
         if !(2..=3).contains(&self.rot_columns) {
             return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));
         }
-        pos("finetune_lr", self.finetune_lr)?;
-        nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
-        nonneg("finetune_newton_weight", self.finetune_newton_weight)?;
-        if self.finetune_epochs >= self.epochs {
-            return bad(
-                "finetune_epochs",
-                format!("must be < epochs ({}), got {}", self.epochs, self.finetune_epochs),
-            );
-        }
-        if self.finetune_epochs > 0 && self.fk_weight == 0.0 {
-            return bad(
-                "finetune_epochs",
-                "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
-            );
-        }
-        if self.finetune_wta_weight > 0.0 && self.codes == 0 {
-            return bad("finetune_wta_weight", "winner-takes-all needs codes > 0".into());
-        }
+        self.check_phases()?;
         if !(self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
             return bad("lr_decay", format!("must be in (0, 1], got {}", self.lr_decay));
         }

@@ -5,6 +5,7 @@ mod batch;
 mod canon;
 mod checkpoint;
 mod config;
+mod generator;
 mod losses;
 mod model;
 mod state;
@@ -12,6 +13,7 @@ mod train;
 
 pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{Mode, Target, TrainConfig};
+pub use generator::{GenCache, GenGrads, Generator};
 pub(crate) use model::decode_turned;
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;

@@ -3,6 +3,7 @@
 
 use super::canon::{turned_pair, Canon, Turn};
 use super::config::{Target, TrainConfig};
+use super::generator::Generator;
 use crate::kinematics::Frame;
 use crate::nn::{Activation, Float, Init, Mlp};
 use crate::rng::{normal, stream, tag, Rng};
@@ -166,7 +167,8 @@ pub(crate) fn decode_turned(raw: &[Float], turn: Turn, limits: &[[f64; 2]], out:
 pub struct IkModel {
     pub robot: Robot,
     pub config: TrainConfig,
-    pub generator: Mlp<Float>,
+    /// One network for every code, or one per code after an expert phase.
+    pub generator: Generator,
     pub discriminator: Mlp<Float>,
     pub history: History,
     /// The turns of the generator's input and output (from the config and the robot).
@@ -193,7 +195,7 @@ impl IkModel {
         Ok(IkModel {
             robot: robot.clone(),
             config: config.clone(),
-            generator: Mlp::new(&gs, act, Activation::Identity, Init::He, &mut rg)?,
+            generator: Generator::shared(Mlp::new(&gs, act, Activation::Identity, Init::He, &mut rg)?),
             discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
             history: History::default(),
             canon,
@@ -307,7 +309,7 @@ impl IkModel {
         crate::limits::check_bytes("predict", crate::limits::bytes_of(&[n, n_samples], per_row))?;
         // Blocks of whole targets, of about BLOCK_WORK multiply-adds: a bounded interval
         // (~50 ms) between cancellation checks, and bounded scratch memory.
-        let block_rows = (BLOCK_WORK / self.generator.num_params().max(1)).clamp(1024, 1 << 16);
+        let block_rows = (BLOCK_WORK / self.generator.params_per_sample().max(1)).clamp(1024, 1 << 16);
         let per_block = (block_rows / n_samples).max(1);
         let mut out = vec![0.0; n * n_samples * d];
         for (bi, ob) in out.chunks_mut(per_block * n_samples * d).enumerate() {
@@ -341,7 +343,8 @@ impl IkModel {
                 }
             });
         let mut raw = vec![0.0 as Float; rows * dout];
-        self.generator.predict_batch(&input, rows, &mut raw);
+        let codes = self.config.codes.max(1);
+        self.generator.predict_rows(&input, rows, |k| (k % n_samples) % codes, &mut raw);
         let lim = self.robot.limits();
         out.par_chunks_mut(chunk * d)
             .zip(raw.par_chunks(chunk * dout))

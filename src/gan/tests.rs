@@ -1,6 +1,7 @@
 use super::testing::{data, quick_cfg, tmp, trained};
 use super::*;
 use crate::dataset::Dataset;
+use crate::nn::Float;
 use crate::robot::preset;
 use crate::Error;
 
@@ -21,18 +22,27 @@ fn training_cuts_the_validation_error_by_a_large_factor() {
     assert!(m.history.refined_error.iter().all(|e| e.is_finite()));
 }
 
+/// Each config fails validation naming its key.
+fn expect_config_errors<const N: usize>(cases: [(TrainConfig, &str); N]) {
+    for (bad, key) in cases {
+        match bad.validate() {
+            Err(Error::Config { key: k, .. }) => assert_eq!(k, key),
+            other => panic!("{key}: {other:?}"),
+        }
+    }
+}
+
+/// `f` run on a pool of `threads` threads.
+fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
+}
+
 #[test]
 fn same_seed_same_weights_on_one_and_two_threads() {
     let robot = preset("paper-arm").unwrap();
     let small = data().slice(0, 1500);
     let cfg = quick_cfg(3, Mode::GanPso);
-    let run = |t: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| train(&robot, &small, &cfg, &mut |_| true).unwrap())
-    };
+    let run = |t: usize| on_threads(t, || train(&robot, &small, &cfg, &mut |_| true).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!(a.generator.params(), b.generator.params());
     assert_eq!(a.discriminator.params(), b.discriminator.params());
@@ -87,18 +97,13 @@ fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
     let h = &full.history.d_loss;
     assert!(h[..2].iter().all(|v| v.is_finite()) && h[2..].iter().all(|v| v.is_nan()), "{h:?}");
     assert!((st.opt_g.lr - cfg.finetune_lr * cfg.lr_decay).abs() < 1e-15);
-    for (bad, key) in [
+    expect_config_errors([
         (TrainConfig { finetune_epochs: 4, ..cfg.clone() }, "finetune_epochs"),
         (TrainConfig { finetune_lr: 0.0, ..cfg.clone() }, "finetune_lr"),
         (TrainConfig { finetune_wta_weight: f64::NAN, ..cfg.clone() }, "finetune_wta_weight"),
         (TrainConfig { fk_weight: 0.0, ..cfg.clone() }, "finetune_epochs"),
         (TrainConfig { rot_columns: 4, ..cfg.clone() }, "rot_columns"),
-    ] {
-        match bad.validate() {
-            Err(Error::Config { key: k, .. }) => assert_eq!(k, key),
-            other => panic!("{key}: {other:?}"),
-        }
-    }
+    ]);
 }
 
 #[test]
@@ -158,13 +163,7 @@ fn model_files_round_trip_bit_exactly_and_reject_garbage() {
     assert!(state.is_none());
     let x = &data().x[..3000];
     assert_eq!(m.predict(x, 4, 7).unwrap(), back.predict(x, 4, 7).unwrap());
-    let on = |t: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| m.predict(x, 3, 1).unwrap())
-    };
+    let on = |t: usize| on_threads(t, || m.predict(x, 3, 1).unwrap());
     assert_eq!(on(1), on(2));
     assert_eq!(back.history, m.history);
     // A plain-GAN history holds NaN (no refinement); it must survive the JSON metadata.
@@ -454,13 +453,7 @@ fn pose_targets_train_in_gan_pso_mode_with_the_pose_refinement() {
         ..Default::default()
     };
     cfg.validate().unwrap();
-    let run = |t: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| train(&panda, &ds, &cfg, &mut |_| true).unwrap())
-    };
+    let run = |t: usize| on_threads(t, || train(&panda, &ds, &cfg, &mut |_| true).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!(a.generator.params(), b.generator.params());
     assert_eq!(a.history.refined_error, b.history.refined_error);
@@ -850,4 +843,84 @@ fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     // The roll turns the last joint: 0.5 − 1.0.
     assert!((crate::kinematics::wrap_angle(o6[5] - (-0.5))).abs() < 1e-6, "{o6:?}");
     assert!(o6[1..5].iter().zip([0.1, 0.2, 0.3, 0.4]).all(|(a, b)| (a - b).abs() < 1e-6), "{o6:?}");
+}
+
+#[test]
+fn experts_split_as_copies_at_their_phase_and_resume_bit_exactly() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = TrainConfig { expert_epochs: 2, finetune_epochs: 1, ..quick_cfg(4, Mode::Gan) };
+    assert!(cfg.codes >= 2 && !cfg.in_experts(1) && cfg.in_experts(2) && cfg.in_experts(3));
+    let full = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    assert_eq!(full.generator.experts(), cfg.codes);
+    let nets = full.generator.nets();
+    assert!(nets.windows(2).all(|w| w[0].params() != w[1].params()), "the experts train apart");
+    // Stopped before the split and inside the phase, resumed from the file: the same weights.
+    for stop in [2, 3] {
+        let mut model = IkModel::new(&robot, &cfg).unwrap();
+        let mut state = TrainState::new(&cfg);
+        train_from(&mut model, &mut state, &small, stop, &mut |_| true).unwrap();
+        assert_eq!(model.generator.experts(), if stop == 2 { 0 } else { cfg.codes });
+        let p = tmp(&format!("ckpt-experts-{stop}.safetensors"));
+        save(&model, Some(&state), &p).unwrap();
+        let (mut back, st) = load(&p).unwrap();
+        assert_eq!(back.generator, model.generator);
+        let mut st = st.unwrap();
+        train_from(&mut back, &mut st, &small, 4, &mut |_| true).unwrap();
+        assert_eq!(back.generator.params(), full.generator.params(), "resumed after epoch {stop}");
+    }
+    // A split alone changes no output: every expert starts as the shared network.
+    let mut model = IkModel::new(&robot, &cfg).unwrap();
+    let mut state = TrainState::new(&cfg);
+    train_from(&mut model, &mut state, &small, 2, &mut |_| true).unwrap();
+    let x = &small.x[..300];
+    let before = model.predict(x, 2 * cfg.codes, 5).unwrap();
+    model.generator.split(cfg.codes);
+    assert_eq!(model.predict(x, 2 * cfg.codes, 5).unwrap(), before);
+    // A saved expert model predicts what it did, and through the solver's one-row path.
+    let p = tmp("experts.safetensors");
+    save(&full, None, &p).unwrap();
+    let (back, _) = load(&p).unwrap();
+    assert_eq!(back.predict(x, 2 * cfg.codes, 5).unwrap(), full.predict(x, 2 * cfg.codes, 5).unwrap());
+    let din = full.generator.input_dim();
+    let rows: Vec<Float> = (0..20 * din).map(|i| ((i * 37 % 101) as Float) / 50.0 - 1.0).collect();
+    let mut batch = vec![0.0 as Float; 20 * full.generator.output_dim()];
+    full.generator.predict_rows(&rows, 20, |k| k * 3 + 1, &mut batch);
+    let mut ws = full.generator.workspace1();
+    for (k, (row, out)) in
+        rows.chunks_exact(din).zip(batch.chunks_exact(full.generator.output_dim())).enumerate()
+    {
+        assert_eq!(full.generator.forward_one(row, k * 3 + 1, &mut ws), out, "row {k}");
+    }
+    expect_config_errors([
+        (TrainConfig { expert_epochs: 5, ..cfg.clone() }, "expert_epochs"),
+        (TrainConfig { codes: 1, wta_weight: 0.0, ..cfg.clone() }, "expert_epochs"),
+    ]);
+}
+
+#[test]
+fn experts_from_the_start_give_the_same_weights_on_one_and_two_threads() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = TrainConfig { expert_epochs: 2, ..quick_cfg(2, Mode::GanPso) };
+    let run = |t: usize| on_threads(t, || train(&robot, &small, &cfg, &mut |_| true).unwrap());
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.generator.experts(), cfg.codes);
+    assert_eq!(a.generator.params(), b.generator.params());
+    assert_eq!(a.discriminator.params(), b.discriminator.params());
+}
+
+#[test]
+fn expert_tensors_the_config_does_not_announce_are_refused() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 500);
+    let cfg = TrainConfig { expert_epochs: 1, ..quick_cfg(1, Mode::Gan) };
+    let mut m = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    m.config.expert_epochs = 0;
+    let p = tmp("experts-unannounced.safetensors");
+    save(&m, None, &p).unwrap();
+    match load(&p) {
+        Err(Error::File { reason, .. }) => assert!(reason.contains("expert"), "{reason}"),
+        other => panic!("{:?}", other.map(|_| ())),
+    }
 }

@@ -7,12 +7,13 @@ use super::batch::{Batch, Fake, Work};
 use super::canon::{cond_frame, turn_output, Turn};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
+use super::generator::GenCache;
 use super::losses;
 use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
-use crate::nn::{bce_with_logits_label, Cache, Float};
+use crate::nn::{bce_with_logits_label, Adam, Cache, Float};
 use crate::refine::{Refined, Refiner};
 use crate::rng::{stream, tag, Rng};
 use crate::robot::Robot;
@@ -136,7 +137,7 @@ pub fn train_from(
         gin: vec![0.0; bs * g * nin_g],
         din_real: vec![0.0; bs * nin_d],
         din_fake: vec![0.0; bs * g * nin_d],
-        gcache: Cache::new(),
+        gcache: GenCache::default(),
         dcache: Cache::new(),
         gg: model.generator.zero_grads(),
         dg: model.discriminator.zero_grads(),
@@ -165,6 +166,13 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
         let e = state.epoch;
+        if cfg.in_experts(e) && model.generator.experts() == 0 {
+            // The expert phase begins: every code gets its own copy of the shared network
+            // and the generator's optimiser starts afresh on them (`schedule` sets its lr).
+            model.generator.split(cfg.codes);
+            state.opt_g = Adam::with_params(cfg.lr, cfg.beta1_g(e), 0.999, 1e-8);
+            w.gg = model.generator.zero_grads();
+        }
         state.schedule(&cfg, e);
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));
         let ecfg = cfg.for_epoch(e);
@@ -244,8 +252,8 @@ fn run_epoch(
             n_ref += r.len();
         }
     }
-    for (net, p) in [("generator", model.generator.params()), ("discriminator", model.discriminator.params())]
-    {
+    let nets = model.generator.nets().iter().map(|n| ("generator", n));
+    for (net, p) in nets.chain([("discriminator", &model.discriminator)]).map(|(k, n)| (k, n.params())) {
         if let Some(v) = p.iter().find(|v| !v.is_finite()) {
             return Err(diverged(tmpl, &format!("{net} weights"), f64::from(*v)));
         }
@@ -316,7 +324,8 @@ fn turn_rows(b: &Batch, rows: &mut [Float], turns: &[Turn], sign: f64) {
 fn generate(model: &IkModel, b: &Batch, w: &mut Work) -> Fake {
     let (mg, d, nout) = (b.mg(), b.d, b.nout);
     let turns = fill_noise(b, &mut w.gin[..mg * b.nin_g], 0);
-    let mut raw: Vec<Float> = model.generator.forward(&w.gin[..mg * b.nin_g], mg, &mut w.gcache).to_vec();
+    let mut raw: Vec<Float> =
+        model.generator.forward(&w.gin[..mg * b.nin_g], mg, b.g, &mut w.gcache).to_vec();
     turn_rows(b, &mut raw, &turns, 1.0);
     let mut q = vec![0.0f64; mg * d];
     let mut unit = vec![0.0 as Float; mg * nout];
@@ -405,7 +414,7 @@ fn discriminator_steps(
         } else {
             let turns = fill_noise(b, &mut w.gin[..mg * b.nin_g], k as u64);
             let mut buf = vec![0.0 as Float; mg * nout];
-            model.generator.predict_batch(&w.gin[..mg * b.nin_g], mg, &mut buf);
+            model.generator.predict_rows(&w.gin[..mg * b.nin_g], mg, |r| r % b.g, &mut buf);
             turn_rows(b, &mut buf, &turns, 1.0);
             for p in buf.chunks_exact_mut(2) {
                 let n = ((p[0] as f64).hypot(p[1] as f64)).max(1e-6) as Float;
@@ -471,11 +480,11 @@ fn generator_step(
     finite_after(b, "unit_norm", g_loss)?;
     turn_rows(b, &mut w.graw[..mg * b.nout], &fake.turns, -1.0);
     w.gg.zero();
-    model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg, None);
+    model.generator.backward(&w.gcache, &w.graw[..mg * b.nout], &mut w.gg);
     if b.cfg.grad_clip > 0.0 {
         w.gg.clip_norm(b.cfg.grad_clip);
     }
-    state.opt_g.step(&mut model.generator, &w.gg);
+    state.opt_g.step_many(model.generator.nets_mut(), &w.gg.per, 1.0);
     Ok(g_loss)
 }
 

@@ -66,18 +66,29 @@ impl<T: Scalar> Adam<T> {
     /// # Panics
     /// If `grads` or the moments belong to a network of another size.
     pub fn step_scaled(&mut self, mlp: &mut Mlp<T>, grads: &Grads<T>, scale: f64) {
-        let p = mlp.params_mut();
-        let g = grads.as_slice();
-        assert_eq!(p.len(), g.len(), "Adam: grads of another network");
-        if self.m.len() != p.len() {
+        self.step_many(std::slice::from_mut(mlp), std::slice::from_ref(grads), scale);
+    }
+
+    /// One update of several networks as one parameter vector (theirs one after another;
+    /// the moments cover them all in that order), with gradients multiplied by `scale`.
+    ///
+    /// # Panics
+    /// If `grads` do not match `nets` or the moments belong to networks of another size.
+    pub fn step_many(&mut self, nets: &mut [Mlp<T>], grads: &[Grads<T>], scale: f64) {
+        assert_eq!(nets.len(), grads.len(), "Adam: one gradient per network");
+        let total: usize = nets.iter().map(Mlp::num_params).sum();
+        for (n, g) in nets.iter().zip(grads) {
+            assert_eq!(n.num_params(), g.len(), "Adam: grads of another network");
+        }
+        if self.m.len() != total {
             assert!(
                 self.t == 0 && self.m.is_empty(),
                 "Adam: state belongs to a network with {} parameters, not {}",
                 self.m.len(),
-                p.len()
+                total
             );
-            self.m = vec![T::ZERO; p.len()];
-            self.v = vec![T::ZERO; p.len()];
+            self.m = vec![T::ZERO; total];
+            self.v = vec![T::ZERO; total];
         }
         self.t += 1;
         let t = self.t as f64;
@@ -89,11 +100,30 @@ impl<T: Scalar> Adam<T> {
         let (b1, c1) = (T::from_f64(self.beta1), T::from_f64(1.0 - self.beta1));
         let (b2, c2) = (T::from_f64(self.beta2), T::from_f64(1.0 - self.beta2));
         let scale = T::from_f64(scale);
-        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
-            let g = g * scale;
-            *m = b1 * *m + c1 * g;
-            *v = b2 * *v + c2 * g * g;
-            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+        // Each parameter's update is its own: the networks update side by side, the same
+        // arithmetic as one after another.
+        let mut parts = Vec::with_capacity(nets.len());
+        let (mut ms, mut vs) = (&mut self.m[..], &mut self.v[..]);
+        for (net, grads) in nets.iter_mut().zip(grads) {
+            let p = net.params_mut();
+            let (m, mr) = std::mem::take(&mut ms).split_at_mut(p.len());
+            let (v, vr) = std::mem::take(&mut vs).split_at_mut(p.len());
+            (ms, vs) = (mr, vr);
+            parts.push((p, grads.as_slice(), m, v));
+        }
+        let update = |(p, g, m, v): (&mut [T], &[T], &mut [T], &mut [T])| {
+            for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m).zip(v) {
+                let g = g * scale;
+                *m = b1 * *m + c1 * g;
+                *v = b2 * *v + c2 * g * g;
+                *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+            }
+        };
+        if parts.len() > 1 {
+            use rayon::prelude::*;
+            parts.into_par_iter().for_each(update);
+        } else {
+            parts.into_iter().for_each(update);
         }
     }
 }

@@ -180,3 +180,24 @@ def test_tuner_algorithm2():
     assert 1e-4 <= r["best"]["lr"] <= 1e-2 and r["best"]["width"] in {16, 32, 64, 128, 256}
     with pytest.raises(gp.ConfigError, match="lr_min"):
         gp.tune(robot, ds, cfg, lr_min=0.1, lr_max=0.01)
+
+
+def test_expert_phase_trains_one_network_per_code(setup, tmp_path):
+    robot, ds, _, _, test = setup
+    # The last 2 of 4 epochs: one generator network per code, each begun as a copy.
+    cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", expert_epochs=2)
+    model = gp.train(robot, ds, cfg, progress=False)
+    assert model.config.expert_epochs == 2 and gp.TrainConfig().expert_epochs == 0
+    path = tmp_path / "experts.safetensors"
+    model.save(path)
+    back = gp.IkModel.load(path)
+    np.testing.assert_array_equal(back.predict(test.x, n_samples=8, seed=3), model.predict(test.x, n_samples=8, seed=3))
+    sols = back.solve(test.x[:5], n_solutions=4)
+    assert sols.valid.any(axis=-1).all() and not (sols.valid & sols.collision).any()
+    # Without the phase the same seed gives another generator.
+    plain = gp.train(robot, ds, cfg.replace(expert_epochs=0), progress=False)
+    assert not np.array_equal(plain.predict(test.x, n_samples=8, seed=3), model.predict(test.x, n_samples=8, seed=3))
+    with pytest.raises(gp.ConfigError, match="expert_epochs"):
+        gp.TrainConfig(codes=1, wta_weight=0.0, expert_epochs=1)
+    with pytest.raises(gp.ConfigError, match="expert_epochs"):
+        gp.TrainConfig(epochs=3, expert_epochs=4)
