@@ -25,7 +25,6 @@ pub struct GenCache {
     per: Vec<Cache<Float>>,
     /// Experts: the rows' outputs in the batch's order.
     out: Vec<Float>,
-    rows: usize,
 }
 
 /// Parameter gradients, one set per network.
@@ -55,6 +54,12 @@ impl GenGrads {
         }
         norm
     }
+}
+
+/// Rows `c, c + g, c + 2g, ..` of `src` (rows of `width` values): code `c`'s rows of the
+/// training layout, contiguous.
+fn code_rows(src: &[Float], width: usize, g: usize, c: usize) -> Vec<Float> {
+    src.chunks_exact(width).skip(c).step_by(g).flatten().copied().collect()
 }
 
 /// Σ v² in f64 on 8 independent accumulators (lane k takes the elements k mod 8), summed in
@@ -89,12 +94,15 @@ impl Generator {
     }
 
     /// Splits a shared generator into `codes` experts, each a copy of it (their outputs are
-    /// the shared network's, bit for bit). An expert generator is returned unchanged.
-    pub fn split(&mut self, codes: usize) {
-        if self.nets.len() == 1 && codes >= 2 {
-            let net = self.nets[0].clone();
-            self.nets = vec![net; codes];
+    /// the shared network's, bit for bit); returns whether it split. An expert generator is
+    /// left unchanged.
+    pub fn split(&mut self, codes: usize) -> bool {
+        if self.nets.len() != 1 || codes < 2 {
+            return false;
         }
+        let net = self.nets[0].clone();
+        self.nets = vec![net; codes];
+        true
     }
 
     /// Number of expert networks (0 = one shared network).
@@ -115,7 +123,8 @@ impl Generator {
         &mut self.nets
     }
 
-    /// The network that code `code` runs through.
+    /// The network that code `code` runs through (taken modulo the number of networks, as the
+    /// input's one-hot takes a sample's index modulo the codes: a sample index will do).
     pub fn net(&self, code: usize) -> &Mlp<Float> {
         &self.nets[code % self.nets.len()]
     }
@@ -131,11 +140,6 @@ impl Generator {
     /// `[in, hidden.., out]` of each network.
     pub fn sizes(&self) -> &[usize] {
         self.nets[0].sizes()
-    }
-
-    /// Parameters of all networks.
-    pub fn num_params(&self) -> usize {
-        self.nets.iter().map(Mlp::num_params).sum()
     }
 
     /// Parameters of the network one sample runs through.
@@ -210,16 +214,13 @@ impl Generator {
     /// multiple of `g`), keeping activations in `cache`. Returns the n×out output.
     pub fn forward<'c>(&self, x: &[Float], n: usize, g: usize, cache: &'c mut GenCache) -> &'c [Float] {
         cache.per.resize_with(self.nets.len(), Cache::new);
-        cache.rows = n;
         if self.nets.len() == 1 {
             return self.nets[0].forward(x, n, &mut cache.per[0]);
         }
         assert!(g == self.nets.len() && n.is_multiple_of(g), "forward: rows are not in the training layout");
         let (din, dout, m) = (self.input_dim(), self.output_dim(), n / g);
         self.nets.par_iter().zip(cache.per.par_iter_mut()).enumerate().for_each(|(c, (net, cc))| {
-            let xs: Vec<Float> =
-                (0..m).flat_map(|r| x[(r * g + c) * din..(r * g + c + 1) * din].iter().copied()).collect();
-            net.forward(&xs, m, cc);
+            net.forward(&code_rows(x, din, g, c), m, cc);
         });
         cache.out.resize(n * dout, 0.0);
         for (c, cc) in cache.per.iter().enumerate() {
@@ -239,14 +240,11 @@ impl Generator {
             return self.nets[0].backward(&cache.per[0], grad_out, &mut grads.per[0], None);
         }
         let (g, dout) = (self.nets.len(), self.output_dim());
-        let m = cache.rows / g;
-        self.nets.par_iter().zip(cache.per.par_iter()).zip(grads.per.par_iter_mut()).enumerate().for_each(
-            |(c, ((net, cc), gr))| {
-                let go: Vec<Float> = (0..m)
-                    .flat_map(|r| grad_out[(r * g + c) * dout..(r * g + c + 1) * dout].iter().copied())
-                    .collect();
-                net.backward(cc, &go, gr, None);
-            },
-        );
+        self.nets
+            .par_iter()
+            .zip(cache.per.par_iter())
+            .zip(grads.per.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((net, cc), gr))| net.backward(cc, &code_rows(grad_out, dout, g, c), gr, None));
     }
 }

@@ -343,8 +343,7 @@ impl IkModel {
                 }
             });
         let mut raw = vec![0.0 as Float; rows * dout];
-        let codes = self.config.codes.max(1);
-        self.generator.predict_rows(&input, rows, |k| (k % n_samples) % codes, &mut raw);
+        self.generator.predict_rows(&input, rows, |k| k % n_samples, &mut raw);
         let lim = self.robot.limits();
         out.par_chunks_mut(chunk * d)
             .zip(raw.par_chunks(chunk * dout))

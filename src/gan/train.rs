@@ -166,10 +166,9 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     while state.epoch < until_epoch {
         let e = state.epoch;
-        if cfg.in_experts(e) && model.generator.experts() == 0 {
+        if cfg.in_experts(e) && model.generator.split(cfg.codes) {
             // The expert phase begins: every code gets its own copy of the shared network
             // and the generator's optimiser starts afresh on them (`schedule` sets its lr).
-            model.generator.split(cfg.codes);
             state.opt_g = Adam::with_params(cfg.lr, cfg.beta1_g(e), 0.999, 1e-8);
             w.gg = model.generator.zero_grads();
         }

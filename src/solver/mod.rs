@@ -300,7 +300,7 @@ impl<'a> Sampler<'a> {
         let mut r = stream(self.seed ^ tag::SOLVE_SAMPLE, i as u64, s as u64);
         let turn = self.model.fill_input(x, s, &mut r, &mut self.input);
         decode_turned(
-            self.model.generator.forward_one(&self.input, s % self.model.codes().max(1), &mut self.ws),
+            self.model.generator.forward_one(&self.input, s, &mut self.ws),
             turn,
             self.model.robot.limits(),
             q,
