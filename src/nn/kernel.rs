@@ -87,8 +87,8 @@ pub(crate) enum Path {
     /// Hand kernel: AVX-512 for products of [`AVX512_MIN_MACS`] or more when the CPU has
     /// it, else AVX2+FMA, else portable.
     Auto,
-    /// Hand kernel on AVX-512 at every size where the CPU has it (tests: the same bits).
-    #[cfg_attr(not(test), allow(dead_code))]
+    /// Hand kernel on AVX-512 at every size where the CPU has it (training's products,
+    /// and tests: the same bits as AVX2), else as [`Path::Auto`].
     Avx512,
     /// Hand kernel on AVX2+FMA even where AVX-512 is there (tests and benches: the two
     /// give the same bits).

@@ -20,8 +20,13 @@ pub const PAR_MIN_ROWS: usize = 1024;
 /// A named checkpoint tensor: `(name, shape, row-major data)`.
 pub type Tensor<T> = (String, Vec<usize>, Vec<T>);
 
-/// Which implementation the forward and backward products use (see `kernel.rs`).
+/// Which implementation inference's products use (see `kernel.rs`).
 pub(crate) const PATH: Path = Path::Auto;
+/// Which implementation training's products use ([`Mlp::forward`], [`Mlp::backward`]):
+/// AVX-512 at every size where the CPU has it. A training step is all products, so the
+/// clock drop that keeps the solver's small products off it does not apply; the experts'
+/// 64-row products (1 M multiply-adds, below [`Path::Auto`]'s cut) ran on AVX2 before.
+pub(crate) const TRAIN_PATH: Path = Path::Avx512;
 
 /// A fully connected network. Parameters live in one flat vector, per layer `l`:
 /// `Wᵀ` as `[in_l][out_l]` row-major, then the bias `[out_l]`.
@@ -392,7 +397,7 @@ impl<T: Scalar> Mlp<T> {
         for l in 0..nl {
             let (lo, hi) = cache.acts.split_at_mut(l + 1);
             self.layer_product(l, &lo[l][..n * self.sizes[l]], n).run_with(
-                PATH,
+                TRAIN_PATH,
                 &mut hi[0],
                 self.sizes[l + 1],
             );
@@ -524,7 +529,7 @@ impl<T: Scalar> Mlp<T> {
                         start: Start::Accumulate,
                         act: Act::Identity,
                     }
-                    .run_with(PATH, gw, dout);
+                    .run_with(TRAIN_PATH, gw, dout);
                     for row in dzl.chunks_exact(dout) {
                         for (g, &d) in gb.iter_mut().zip(row) {
                             *g += d;
@@ -553,7 +558,7 @@ impl<T: Scalar> Mlp<T> {
                     start: Start::Zero,
                     act: Act::Identity,
                 }
-                .run_with(PATH, target, din);
+                .run_with(TRAIN_PATH, target, din);
                 if l > 0 {
                     act_backward(self.act(l - 1), a_prev, target);
                 }
