@@ -119,6 +119,11 @@ pub struct TrainConfig {
     pub finetune_lr: f64,
     /// Winner-takes-all weight in the fine-tuning phase (a little keeps the codes spread).
     pub finetune_wta_weight: f64,
+    /// The last `wta_free_epochs` of the fine-tuning phase train without the winner-takes-all
+    /// pull: by then the codes have spread, and pulling a code to the one dataset solution of
+    /// each target (a 7-DoF arm has a curve of them) only costs accuracy. At most
+    /// `finetune_epochs`; 0 = the pull throughout (older models: 0).
+    pub wta_free_epochs: usize,
     /// Adam β1 of the generator in the fine-tuning phase (None = `beta1`; older models:
     /// None). The GAN phase's 0.5 damps momentum against the moving discriminator; a plain
     /// regression usually converges better at 0.9.
@@ -189,6 +194,7 @@ impl Default for TrainConfig {
             finetune_epochs: 0,
             finetune_lr: 1e-3,
             finetune_wta_weight: 0.0,
+            wta_free_epochs: 0,
             finetune_beta1: None,
             finetune_newton_weight: 0.0,
             rot_columns: 2,
@@ -241,14 +247,16 @@ impl TrainConfig {
     }
 
     /// The loss weights epoch `e` trains with: the config's own, or in the fine-tuning
-    /// phase no adversarial term and the fine-tuning winner-takes-all weight.
+    /// phase no adversarial term and the fine-tuning winner-takes-all weight (none in its
+    /// last `wta_free_epochs`).
     pub fn for_epoch(&self, e: usize) -> TrainConfig {
         if !self.in_finetune(e) {
             return self.clone();
         }
+        let wta_free = self.wta_free_epochs > 0 && e + self.wta_free_epochs >= self.epochs;
         TrainConfig {
             adv_weight: 0.0,
-            wta_weight: self.finetune_wta_weight,
+            wta_weight: if wta_free { 0.0 } else { self.finetune_wta_weight },
             newton_weight: self.finetune_newton_weight,
             ..self.clone()
         }
@@ -324,6 +332,15 @@ impl TrainConfig {
             return bad(
                 "finetune_epochs",
                 "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
+            );
+        }
+        if self.wta_free_epochs > self.finetune_epochs {
+            return bad(
+                "wta_free_epochs",
+                format!(
+                    "must be <= finetune_epochs ({}): the pull is lifted only in the fine-tuning phase, got {}",
+                    self.finetune_epochs, self.wta_free_epochs
+                ),
             );
         }
         if self.expert_epochs > self.epochs {

@@ -107,6 +107,25 @@ fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
 }
 
 #[test]
+fn wta_free_epochs_lift_the_pull_at_the_end_of_the_phase_only() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let pulled = TrainConfig { finetune_epochs: 3, finetune_wta_weight: 0.5, ..quick_cfg(5, Mode::Gan) };
+    let cfg = TrainConfig { wta_free_epochs: 2, ..pulled.clone() };
+    let weights: Vec<f64> = (0..5).map(|e| cfg.for_epoch(e).wta_weight).collect();
+    assert_eq!(weights, [cfg.wta_weight, cfg.wta_weight, 0.5, 0.0, 0.0]);
+    // Bit for bit the pulled run up to the first free epoch, different after it.
+    let run = |c: &TrainConfig, epochs: usize| {
+        let mut m = IkModel::new(&robot, c).unwrap();
+        train_from(&mut m, &mut TrainState::new(c), &small, epochs, &mut |_| true).unwrap();
+        m.generator.params()
+    };
+    assert_eq!(run(&cfg, 3), run(&pulled, 3));
+    assert_ne!(run(&cfg, 4), run(&pulled, 4), "the pull is off in epoch 3");
+    expect_config_errors([(TrainConfig { wta_free_epochs: 4, ..cfg.clone() }, "wta_free_epochs")]);
+}
+
+#[test]
 fn finetune_beta1_drives_the_phase_and_resumes_inside_it() {
     let robot = preset("paper-arm").unwrap();
     let small = data().slice(0, 1000);

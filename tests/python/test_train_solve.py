@@ -201,3 +201,15 @@ def test_expert_phase_trains_one_network_per_code(setup, tmp_path):
         gp.TrainConfig(codes=1, wta_weight=0.0, expert_epochs=1)
     with pytest.raises(gp.ConfigError, match="expert_epochs"):
         gp.TrainConfig(epochs=3, expert_epochs=4)
+
+
+def test_wta_free_epochs_lift_the_pull_for_the_last_fine_tuning_epochs(setup):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", finetune_epochs=2, finetune_wta_weight=0.5)
+    free = cfg.replace(wta_free_epochs=1)
+    assert free.wta_free_epochs == 1 and gp.TrainConfig().wta_free_epochs == 0
+    a = gp.train(robot, ds, cfg, progress=False).predict(test.x, n_samples=4, seed=3)
+    b = gp.train(robot, ds, free, progress=False).predict(test.x, n_samples=4, seed=3)
+    assert not np.array_equal(a, b), "the last epoch trains without the pull"
+    with pytest.raises(gp.ConfigError, match="wta_free_epochs"):
+        cfg.replace(wta_free_epochs=3)
