@@ -179,10 +179,9 @@ pub fn train_from(
         // inside it (`rayon::join`: the other thread takes a half when it is free) instead
         // of each being sent to the pool from outside and waited for.
         let batch = Batch { epoch: e, cfg: &ecfg, ..tmpl };
-        let (sum_d, sum_g, sum_ref, n_ref) =
-            rayon::scope(|_| epoch_or_rollback(model, state, &batch, &mut w, &perm, bs))?;
+        let ((sum_d, sum_g, sum_ref, n_ref), errs) =
+            rayon::scope(|_| epoch_or_rollback(model, state, &batch, &mut w, &perm, bs, &val_x))?;
         state.epoch += 1;
-        let errs = raw_errors(model, &val_x, cfg.seed)?;
         let val_mean = errs.iter().sum::<f64>() / errs.len() as f64;
         let h: &mut History = &mut model.history;
         h.d_loss.push(sum_d / nb as f64);
@@ -207,8 +206,14 @@ pub fn train_from(
     Ok(())
 }
 
-/// [`run_epoch`], or on an error (cancellation, divergence) the model and optimiser put back
-/// as they were before the epoch — so what a caller keeps or checkpoints is a whole epoch.
+/// An epoch's sums: D losses, G losses, refined errors, and the count of refined errors.
+type EpochSums = (f64, f64, f64, usize);
+
+/// [`run_epoch`] and then the validation errors on `val_x`, or on an error (cancellation,
+/// divergence) in either the model and optimiser put back as they were before the epoch — so
+/// what a caller keeps or checkpoints is a whole epoch with its history row. (The validation
+/// checks for cancellation too: were it outside, a Ctrl-C landing there would leave an epoch
+/// trained but not recorded, and a checkpoint one history row short.)
 fn epoch_or_rollback(
     model: &mut IkModel,
     state: &mut TrainState,
@@ -216,9 +221,11 @@ fn epoch_or_rollback(
     w: &mut Work,
     perm: &[usize],
     bs: usize,
-) -> Result<(f64, f64, f64, usize)> {
+    val_x: &[f64],
+) -> Result<(EpochSums, Vec<f64>)> {
     let before = (model.generator.clone(), model.discriminator.clone(), state.clone());
-    let out = run_epoch(model, state, tmpl, w, perm, bs);
+    let out = run_epoch(model, state, tmpl, w, perm, bs)
+        .and_then(|sums| Ok((sums, raw_errors(model, val_x, tmpl.cfg.seed)?)));
     if out.is_err() {
         (model.generator, model.discriminator, *state) = before;
     }
@@ -235,7 +242,7 @@ fn run_epoch(
     w: &mut Work,
     perm: &[usize],
     bs: usize,
-) -> Result<(f64, f64, f64, usize)> {
+) -> Result<EpochSums> {
     let n = perm.len();
     let nb = n.div_ceil(bs);
     let (mut sum_d, mut sum_g, mut sum_ref, mut n_ref) = (0.0, 0.0, 0.0, 0usize);
