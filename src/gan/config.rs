@@ -241,9 +241,15 @@ impl TrainConfig {
             + if self.canonical_roll && self.roll_input { 2 } else { 0 }
     }
 
+    /// Whether epoch `e` (0-based) is one of the last `k` of `epochs` (never for k = 0): the
+    /// fine-tuning, pull-free and expert phases all end with the run.
+    fn in_last(&self, k: usize, e: usize) -> bool {
+        k > 0 && e + k >= self.epochs
+    }
+
     /// Whether epoch `e` (0-based) is in the fine-tuning phase.
     pub fn in_finetune(&self, e: usize) -> bool {
-        self.finetune_epochs > 0 && e + self.finetune_epochs >= self.epochs
+        self.in_last(self.finetune_epochs, e)
     }
 
     /// The loss weights epoch `e` trains with: the config's own, or in the fine-tuning
@@ -253,7 +259,7 @@ impl TrainConfig {
         if !self.in_finetune(e) {
             return self.clone();
         }
-        let wta_free = self.wta_free_epochs > 0 && e + self.wta_free_epochs >= self.epochs;
+        let wta_free = self.in_last(self.wta_free_epochs, e);
         TrainConfig {
             adv_weight: 0.0,
             wta_weight: if wta_free { 0.0 } else { self.finetune_wta_weight },
@@ -273,7 +279,7 @@ impl TrainConfig {
 
     /// Whether epoch `e` (0-based) trains one generator network per code.
     pub fn in_experts(&self, e: usize) -> bool {
-        self.expert_epochs > 0 && e + self.expert_epochs >= self.epochs
+        self.in_last(self.expert_epochs, e)
     }
 
     /// Generator networks at the end of training (1, or `codes` with experts).

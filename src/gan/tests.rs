@@ -114,14 +114,19 @@ fn wta_free_epochs_lift_the_pull_at_the_end_of_the_phase_only() {
     let cfg = TrainConfig { wta_free_epochs: 2, ..pulled.clone() };
     let weights: Vec<f64> = (0..5).map(|e| cfg.for_epoch(e).wta_weight).collect();
     assert_eq!(weights, [cfg.wta_weight, cfg.wta_weight, 0.5, 0.0, 0.0]);
-    // Bit for bit the pulled run up to the first free epoch, different after it.
-    let run = |c: &TrainConfig, epochs: usize| {
-        let mut m = IkModel::new(&robot, c).unwrap();
-        train_from(&mut m, &mut TrainState::new(c), &small, epochs, &mut |_| true).unwrap();
-        m.generator.params()
+    // Bit for bit the pulled run up to the first free epoch, different after it (each run
+    // continued from its own state: the same as a fresh 4-epoch run).
+    let mut runs = [&cfg, &pulled].map(|c| (IkModel::new(&robot, c).unwrap(), TrainState::new(c)));
+    let mut until = |epochs: usize| {
+        runs.each_mut().map(|(m, st)| {
+            train_from(m, st, &small, epochs, &mut |_| true).unwrap();
+            m.generator.params()
+        })
     };
-    assert_eq!(run(&cfg, 3), run(&pulled, 3));
-    assert_ne!(run(&cfg, 4), run(&pulled, 4), "the pull is off in epoch 3");
+    let [free, pull] = until(3);
+    assert_eq!(free, pull);
+    let [free, pull] = until(4);
+    assert_ne!(free, pull, "the pull is off in epoch 3");
     expect_config_errors([(TrainConfig { wta_free_epochs: 4, ..cfg.clone() }, "wta_free_epochs")]);
 }
 
