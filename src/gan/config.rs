@@ -105,6 +105,11 @@ pub struct TrainConfig {
     pub rot_weight: f64,
     /// Learning-rate decay: epoch e trains with `lr · lr_decay^e` (both networks; 1 = constant).
     pub lr_decay: f64,
+    /// The last `anneal_epochs` of `epochs` ramp the learning rates down linearly: epoch e
+    /// of them trains at `(epochs − e) / (anneal_epochs + 1)` of the rate the schedule gives
+    /// it, so the run ends on small steps (the generator's error settles where the step size
+    /// had kept it wandering). At most `epochs`; 0 = off (older models: 0).
+    pub anneal_epochs: usize,
     /// Weight of the self-collision term: the mean over generated rows of
     /// `(max(0, collision_margin − clearance) / reach)²` (0 = off; older models: 0).
     pub collision_weight: f64,
@@ -189,6 +194,7 @@ impl Default for TrainConfig {
             target: Target::Position,
             rot_weight: 1.0,
             lr_decay: 1.0,
+            anneal_epochs: 0,
             collision_weight: 0.0,
             collision_margin: 0.01,
             finetune_epochs: 0,
@@ -277,6 +283,16 @@ impl TrainConfig {
         }
     }
 
+    /// The factor on epoch `e`'s learning rates: 1, or in the last `anneal_epochs` the
+    /// linear ramp `(epochs − e) / (anneal_epochs + 1)`.
+    pub fn anneal(&self, e: usize) -> f64 {
+        if self.in_last(self.anneal_epochs, e) {
+            self.epochs.saturating_sub(e) as f64 / (self.anneal_epochs + 1) as f64
+        } else {
+            1.0
+        }
+    }
+
     /// Whether epoch `e` (0-based) trains one generator network per code.
     pub fn in_experts(&self, e: usize) -> bool {
         self.in_last(self.expert_epochs, e)
@@ -338,6 +354,12 @@ impl TrainConfig {
             return bad(
                 "finetune_epochs",
                 "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
+            );
+        }
+        if self.anneal_epochs > self.epochs {
+            return bad(
+                "anneal_epochs",
+                format!("must be <= epochs ({}), got {}", self.epochs, self.anneal_epochs),
             );
         }
         if self.wta_free_epochs > self.finetune_epochs {

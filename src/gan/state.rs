@@ -28,9 +28,10 @@ impl TrainState {
     /// Sets both learning rates for epoch `e`: the config's rates times `lr_decay^e`; in the
     /// fine-tuning phase `finetune_lr` times `lr_decay^(e − its first epoch)`, the generator's
     /// Adam moments restarted on its first epoch with β1 = `cfg.beta1_g(e)` (the
-    /// discriminator does not train then).
+    /// discriminator does not train then). Both times [`TrainConfig::anneal`] in the run's
+    /// last `anneal_epochs`.
     pub fn schedule(&mut self, cfg: &TrainConfig, e: usize) {
-        let decay = |k: usize| cfg.lr_decay.powi(k.min(i32::MAX as usize) as i32);
+        let decay = |k: usize| cfg.lr_decay.powi(k.min(i32::MAX as usize) as i32) * cfg.anneal(e);
         if cfg.in_finetune(e) {
             let first = cfg.epochs - cfg.finetune_epochs;
             if e == first {

@@ -107,6 +107,44 @@ fn finetune_phase_rests_the_discriminator_and_resumes_across_its_start() {
 }
 
 #[test]
+fn anneal_epochs_ramp_the_rates_down_over_the_last_epochs() {
+    let base = TrainConfig {
+        lr: 2e-3,
+        lr_decay: 0.9,
+        finetune_epochs: 3,
+        finetune_lr: 1e-3,
+        ..quick_cfg(6, Mode::Gan)
+    };
+    let rates = |c: &TrainConfig| {
+        let mut st = TrainState::new(c);
+        (0..6)
+            .map(|e| {
+                st.schedule(c, e);
+                (st.opt_g.lr, st.opt_d.lr)
+            })
+            .collect::<Vec<(f64, f64)>>()
+    };
+    let plain = rates(&base);
+    let want = [2e-3, 2e-3 * 0.9, 2e-3 * 0.81, 1e-3, 1e-3 * 0.9, 1e-3 * 0.81];
+    assert!(plain.iter().zip(want).all(|(r, w)| (r.0 - w).abs() < 1e-15), "{plain:?}");
+    // The last 4 epochs (one of the GAN phase, both networks; three of fine-tuning) at
+    // 4/5, 3/5, 2/5, 1/5 of those rates.
+    let cfg = TrainConfig { anneal_epochs: 4, ..base.clone() };
+    let r = rates(&cfg);
+    let ramp = [1.0, 1.0, 0.8, 0.6, 0.4, 0.2];
+    for e in 0..6 {
+        assert!((r[e].0 - plain[e].0 * ramp[e]).abs() < 1e-15, "epoch {e}: {r:?}");
+    }
+    assert!((r[2].1 - plain[2].1 * 0.8).abs() < 1e-15 && r[1].1 == plain[1].1, "{r:?}");
+    assert_eq!(
+        cfg.for_epoch(3),
+        TrainConfig { anneal_epochs: 4, ..base.for_epoch(3) },
+        "only the rates change"
+    );
+    expect_config_errors([(TrainConfig { anneal_epochs: 7, ..base }, "anneal_epochs")]);
+}
+
+#[test]
 fn wta_free_epochs_lift_the_pull_at_the_end_of_the_phase_only() {
     let robot = preset("paper-arm").unwrap();
     let small = data().slice(0, 1000);

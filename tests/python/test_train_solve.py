@@ -213,3 +213,16 @@ def test_wta_free_epochs_lift_the_pull_for_the_last_fine_tuning_epochs(setup):
     assert not np.array_equal(a, b), "the last epoch trains without the pull"
     with pytest.raises(gp.ConfigError, match="wta_free_epochs"):
         cfg.replace(wta_free_epochs=3)
+
+
+def test_anneal_epochs_ramp_the_last_epochs_down(setup):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", finetune_epochs=2)
+    ramp = cfg.replace(anneal_epochs=2)
+    assert ramp.anneal_epochs == 2 and gp.TrainConfig().anneal_epochs == 0
+    a = gp.train(robot, ds, cfg, progress=False)
+    b = gp.train(robot, ds, ramp, progress=False)
+    assert b.config.anneal_epochs == 2
+    assert not np.array_equal(a.predict(test.x, n_samples=4, seed=3), b.predict(test.x, n_samples=4, seed=3))
+    with pytest.raises(gp.ConfigError, match="anneal_epochs"):
+        cfg.replace(anneal_epochs=5)
