@@ -129,10 +129,11 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight /
 /// finetune_beta1 (the last epochs train on accuracy: no adversarial term, Adam restarted,
 /// with β1 = finetune_beta1 if given), anneal_epochs (the last epochs ramp the learning
-/// rates down linearly, to 1/(anneal_epochs + 1) of the schedule's in the last), wta_free_epochs (the last fine-tuning epochs
-/// without the winner-takes-all pull), expert_epochs (the last epochs train one generator
-/// network per code, each begun as a copy of the shared one; needs codes >= 2) — and
-/// `pso` (PsoConfig or dict), short for `refine={"pso": ...}`.
+/// rates down linearly, to 1/(anneal_epochs + 1) of the schedule's in the last),
+/// wta_free_epochs (the last fine-tuning epochs without the winner-takes-all pull),
+/// expert_epochs (the last epochs train one generator network per code, each begun as a
+/// copy of the shared one; needs codes >= 2) — and `pso` (PsoConfig or dict), short for
+/// `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]
 pub struct PyTrainConfig {
