@@ -158,7 +158,9 @@ def main():
         return
     print(f"{a.robot}: {a.n} random reachable poses (seed {a.seed}), {res['threads']} threads")
     r = res["raw_generator"]
-    print(f"raw generator: median {r['median_mm']:.1f} mm / {r['median_deg']:.2f} deg, colliding {100 * r['colliding']:.1f} %")
+    print(f"raw generator ({r['samples_per_pose']} samples per pose, one per code): median {r['median_mm']:.1f} mm / "
+          f"{r['median_deg']:.2f} deg, outside the limits (clamped) {100 * r['outside_limits']:.1f} %, "
+          f"colliding {100 * r['colliding']:.1f} %")
     print("| solver | success | first median µs | first p99 µs | batch /s |")
     print("|---|---|---|---|---|")
     for k, v in res["ours"].items():

@@ -101,14 +101,20 @@ pub fn evaluate_with(model: &IkModel, x: &[f64], sc: &SolveConfig) -> Result<Eva
     })
 }
 
-/// Raw-generator metrics of a pose model (the IKFlow/PAIK protocol).
+/// Raw-generator metrics of a pose model (the IKFlow/PAIK protocol), over
+/// `samples_per_pose` samples of every pose: one per mode code (sample s has code s), so
+/// every code — every expert network — counts alike.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PoseRaw {
+    /// Raw samples per pose: the model's codes (1 without codes).
+    pub samples_per_pose: usize,
     pub median_mm: f64,
     pub mean_mm: f64,
     pub median_deg: f64,
     pub mean_deg: f64,
-    /// Share of raw samples outside the joint limits (decoding clamps into the limits, so 0).
+    /// Share of raw samples the generator put outside the joint limits: decoding clamps
+    /// them onto the nearer limit (the errors above are of the clamped samples, what
+    /// `predict` returns).
     pub outside_limits: f64,
     /// Share of raw samples in collision (self, ground or obstacles).
     pub colliding: f64,
@@ -186,20 +192,24 @@ fn quantile(v: &mut [f64], p: f64) -> f64 {
 
 fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     let d = model.dof();
-    let q = model.predict_poses(poses, 1, seed)?;
-    let (mut ep, mut er) = (Vec::with_capacity(poses.len()), Vec::with_capacity(poses.len()));
+    let k = model.config.codes.max(1);
+    let q = model.predict_poses(poses, k, seed)?;
+    let unclamped = model.predict_poses_unclamped(poses, k, seed)?;
+    let targets = poses.iter().flat_map(|t| std::iter::repeat_n(t, k));
+    let (mut ep, mut er) = (Vec::with_capacity(q.len() / d), Vec::with_capacity(q.len() / d));
     // Errors in mm and degrees; statistics by the project's one definition (`error_stats`).
     let (mut outside, mut colliding) = (0usize, 0usize);
-    for (qi, t) in q.chunks_exact(d).zip(poses) {
+    for ((qi, ui), t) in q.chunks_exact(d).zip(unclamped.chunks_exact(d)).zip(targets) {
         let (p, r) = pose_error(t, &model.robot.fk(qi));
         ep.push(p * 1e3);
         er.push(r.to_degrees());
-        outside += usize::from(model.robot.check_limits(qi).is_err());
+        outside += usize::from(qi != ui || model.robot.check_limits(qi).is_err());
         colliding += usize::from(model.robot.in_collision(qi));
     }
-    let n = poses.len() as f64;
+    let n = ep.len() as f64;
     let (sp, sr) = (error_stats(&ep), error_stats(&er));
     Ok(PoseRaw {
+        samples_per_pose: k,
         mean_mm: sp.mean,
         mean_deg: sr.mean,
         median_mm: sp.median,
@@ -390,5 +400,45 @@ pub fn evaluate_dataset(
                 .collect();
             Ok(AnyEvaluation::Pose(evaluate_poses(model, &poses, sc, TIMED_POSES)?))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gan::{IkModel, Target, TrainConfig};
+    use crate::robot::preset;
+
+    #[test]
+    fn raw_samples_outside_the_limits_are_the_ones_decoding_clamped() {
+        // An untrained Panda pose generator: its angles fall anywhere round the circle, and
+        // joint 4 (−3.07..−0.07 rad) covers less than half of it.
+        let panda = preset("panda").unwrap();
+        let cfg =
+            TrainConfig { target: Target::Pose, hidden: vec![32, 32], codes: 4, ..TrainConfig::default() };
+        let model = IkModel::new(&panda, &cfg).unwrap();
+        let data = crate::dataset::Dataset::generate(&panda, 400, 3, true).unwrap();
+        let poses: Vec<Frame> = data.q.chunks_exact(7).map(|q| panda.fk(q)).collect();
+        let raw = pose_raw(&model, &poses, 5).unwrap();
+        // One sample per code of every pose.
+        assert_eq!(raw.samples_per_pose, cfg.codes);
+        let clamped = model.predict_poses(&poses, cfg.codes, 5).unwrap();
+        let unclamped = model.predict_poses_unclamped(&poses, cfg.codes, 5).unwrap();
+        let mut outside = 0;
+        for (c, u) in clamped.chunks_exact(7).zip(unclamped.chunks_exact(7)) {
+            // Every clamped row is inside the limits; the rows that differ are the ones the
+            // network put outside them, and only those.
+            assert!(panda.check_limits(c).is_ok(), "{c:?}");
+            assert_eq!(c != u, panda.check_limits(u).is_err(), "{c:?} vs {u:?}");
+            outside += usize::from(c != u);
+        }
+        assert_eq!(raw.outside_limits, outside as f64 / (poses.len() * cfg.codes) as f64);
+        assert!(raw.outside_limits > 0.3, "{}", raw.outside_limits);
+        // The UR5's joints cover ±2π: nothing to clamp.
+        let ur5 = preset("ur5").unwrap();
+        let m5 = IkModel::new(&ur5, &cfg).unwrap();
+        let d5 = crate::dataset::Dataset::generate(&ur5, 100, 3, true).unwrap();
+        let p5: Vec<Frame> = d5.q.chunks_exact(6).map(|q| ur5.fk(q)).collect();
+        assert_eq!(pose_raw(&m5, &p5, 5).unwrap().outside_limits, 0.0);
     }
 }

@@ -276,11 +276,12 @@ def pose_table(report: Mapping[str, Any]) -> str:
     ft = report.get("first_solution", {})
     th = report.get("thousand")
     rows: list[tuple[str, str, str]] = [
-        ("raw generator position error, median / mean", f"{raw['median_mm']:.1f} / {raw['mean_mm']:.1f} mm",
+        (f"raw generator position error, median / mean ({raw.get('samples_per_pose', 1)} samples per pose: one per mode code)",
+         f"{raw['median_mm']:.1f} / {raw['mean_mm']:.1f} mm",
          f"IKFlow {A['ikflow_raw']['position_mm']} mm (GPU-trained); PAIK {A['paik_raw']['position_mm']} mm"),
         ("raw generator rotation error, median / mean", f"{raw['median_deg']:.1f} / {raw['mean_deg']:.1f}°",
          f"IKFlow {A['ikflow_raw']['rotation_deg']}°; PAIK {A['paik_raw']['rotation_deg']}°"),
-        ("raw samples outside the joint limits", _pct(raw["outside_limits"]), "—"),
+        ("raw samples the network put outside the joint limits (clamped onto them)", _pct(raw["outside_limits"]), "—"),
         ("raw samples colliding (self, ground, obstacles)", _pct(raw["colliding"]), "IKFlow 3–6 % self-colliding"),
         (f"success, generator seeds ({n} poses; 1e-6 m, 1e-6 rad, in limits, collision-free)", _pct(g["success"]),
          (f"TRAC-IK {'Panda' if panda else 'UR5'} {tr['success_percent']} % (10 000 poses, 1e-5, no collision checking)" if tr else "—")),

@@ -571,10 +571,13 @@ def pose_report(
         # the same poses as evaluate (FK of its held-out samples)
         step("raw errors")
         poses = robot.fk(gp.generate_dataset(robot, n, seed=seed).q)
-        q_raw = m.predict(poses, 1, seed=0)[:, 0]  # evaluate's raw sample (solver seed 0)
-        got = robot.fk(np.ascontiguousarray(q_raw))
-        pos_mm = np.linalg.norm(got[:, :3, 3] - poses[:, :3, 3], axis=1) * 1e3
-        rot_deg = _rotation_deg(poses[:, :3, :3], got[:, :3, :3])
+        # evaluate's raw samples (solver seed 0): one per mode code of every pose, pose by pose
+        k = max(1, m.config.codes)
+        q_raw = m.predict(poses, k, seed=0).reshape(n * k, -1)
+        got = robot.fk(q_raw)
+        want = np.repeat(poses, k, axis=0)
+        pos_mm = np.linalg.norm(got[:, :3, 3] - want[:, :3, 3], axis=1) * 1e3
+        rot_deg = _rotation_deg(want[:, :3, :3], got[:, :3, :3])
         bar.update()
 
         step(f"first solution, {timed} poses x 2 seedings")
@@ -621,7 +624,7 @@ def pose_report(
             "explore": explore,
             "evaluate": ev,
             "raw_per_pose": {
-                "method": "model.predict(poses, 1, seed=0) against robot.fk (the sample evaluate scores)",
+                "method": "model.predict(poses, codes, seed=0) against robot.fk: one sample per mode code of every pose (the samples evaluate scores)",
                 "position_mm": _stats(pos_mm),
                 "rotation_deg": _stats(rot_deg),
                 "samples": {"position_mm": pos_mm, "rotation_deg": rot_deg},

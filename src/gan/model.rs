@@ -4,7 +4,7 @@
 use super::canon::{turned_pair, Canon, Turn};
 use super::config::{Target, TrainConfig};
 use super::generator::Generator;
-use crate::kinematics::Frame;
+use crate::kinematics::{wrap_angle, Frame};
 use crate::nn::{Activation, Float, Init, Mlp};
 use crate::rng::{normal, stream, tag, Rng};
 use crate::robot::Robot;
@@ -19,7 +19,8 @@ pub struct History {
     pub d_loss: Vec<f64>,
     #[serde(with = "nan_as_null")]
     pub g_loss: Vec<f64>,
-    /// Mean position error (m) of the raw generator on the validation targets.
+    /// Mean position error (m) of the raw generator on the validation targets ([`raw_errors`](super::raw_errors):
+    /// one sample per code of each; models trained before that measured code 0 alone).
     #[serde(with = "nan_as_null")]
     pub val_error: Vec<f64>,
     /// Median of the same (m).
@@ -124,18 +125,33 @@ pub fn encode_q(q: &[f64], out: &mut [Float]) {
     }
 }
 
-/// An angle `a` in (−π, π] put into the limits `l`: a + 2π or a − 2π when that one is inside
+/// An angle `a` in (−π, π] moved by a whole turn when that puts it inside the limits `l`
 /// (a joint whose range reaches past ±π, like the Panda's joint 6 up to 3.75 rad: its values
-/// above π come out of atan2 as a − 2π), else clamped.
+/// above π come out of atan2 as a − 2π), else left as it is — inside or outside.
 #[inline]
-fn angle_into(a: f64, l: [f64; 2]) -> f64 {
+fn angle_turned_in(a: f64, l: [f64; 2]) -> f64 {
     const TAU: f64 = std::f64::consts::TAU;
     if a < l[0] && a + TAU <= l[1] {
         a + TAU
     } else if a > l[1] && a - TAU >= l[0] {
         a - TAU
     } else {
-        a.clamp(l[0], l[1])
+        a
+    }
+}
+
+/// [`angle_turned_in`], then an angle still outside the limits put at the limit nearer to it
+/// round the circle (3.8 rad on the Panda's joint 6, read as 3.8 − 2π, at 3.75, not at its
+/// lower limit −0.02).
+#[inline]
+fn angle_into(a: f64, l: [f64; 2]) -> f64 {
+    let a = angle_turned_in(a, l);
+    if a >= l[0] && a <= l[1] {
+        a
+    } else if wrap_angle(a - l[0]).abs() <= wrap_angle(a - l[1]).abs() {
+        l[0]
+    } else {
+        l[1]
     }
 }
 
@@ -149,6 +165,18 @@ pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
 /// [`turn_output`] before they are read).
 #[inline]
 pub(crate) fn decode_turned(raw: &[Float], turn: Turn, limits: &[[f64; 2]], out: &mut [f64]) {
+    decode_with(raw, turn, limits, out, angle_into);
+}
+
+/// [`decode_turned`] with `into(angle, limits)` putting each angle into its limits.
+#[inline]
+fn decode_with(
+    raw: &[Float],
+    turn: Turn,
+    limits: &[[f64; 2]],
+    out: &mut [f64],
+    into: fn(f64, [f64; 2]) -> f64,
+) {
     let last = limits.len() - 1;
     for (j, l) in limits.iter().enumerate() {
         let (mut c, mut s) = (raw[2 * j], raw[2 * j + 1]);
@@ -158,7 +186,7 @@ pub(crate) fn decode_turned(raw: &[Float], turn: Turn, limits: &[[f64; 2]], out:
         if j == last {
             (c, s) = turned_pair(c, s, turn.roll);
         }
-        out[j] = angle_into((s as f64).atan2(c as f64), *l);
+        out[j] = into((s as f64).atan2(c as f64), *l);
     }
 }
 
@@ -297,6 +325,32 @@ impl IkModel {
 
     /// Samples for conditioning vectors `cond` (N × cond_dim, positions unscaled).
     pub(crate) fn predict_cond(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        self.predict_decoded(x, n_samples, seed, angle_into)
+    }
+
+    /// [`IkModel::predict_poses`] with the angles as the network gave them (only moved by a
+    /// whole turn into the limits, [`angle_turned_in`]), not clamped: the rows that differ
+    /// from `predict_poses`' (same seed) are the ones the generator put outside the limits.
+    pub(crate) fn predict_poses_unclamped(
+        &self,
+        poses: &[Frame],
+        n_samples: usize,
+        seed: u64,
+    ) -> Result<Vec<f64>> {
+        self.expect_target(Target::Pose)?;
+        let cd = self.config.cond_dim();
+        let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
+        self.predict_decoded(&cond, n_samples, seed, angle_turned_in)
+    }
+
+    /// [`IkModel::predict_cond`] decoding by `into` ([`decode_with`]).
+    fn predict_decoded(
+        &self,
+        x: &[f64],
+        n_samples: usize,
+        seed: u64,
+        into: fn(f64, [f64; 2]) -> f64,
+    ) -> Result<Vec<f64>> {
         let cd = self.config.cond_dim();
         let n = crate::kinematics::check_batch("x", x, cd)?;
         if n_samples == 0 {
@@ -316,13 +370,21 @@ impl IkModel {
             crate::cancel::check("predict")?;
             let i0 = bi * per_block;
             let nt = ob.len() / (n_samples * d);
-            self.predict_block(&x[cd * i0..cd * (i0 + nt)], i0, n_samples, seed, ob);
+            self.predict_block(&x[cd * i0..cd * (i0 + nt)], i0, n_samples, seed, into, ob);
         }
         Ok(out)
     }
 
     /// Samples of targets `i0..` (conditioning rows `x`) into `out`.
-    fn predict_block(&self, x: &[f64], i0: usize, n_samples: usize, seed: u64, out: &mut [f64]) {
+    fn predict_block(
+        &self,
+        x: &[f64],
+        i0: usize,
+        n_samples: usize,
+        seed: u64,
+        into: fn(f64, [f64; 2]) -> f64,
+        out: &mut [f64],
+    ) {
         let cd = self.config.cond_dim();
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
         let rows = x.len() / cd * n_samples;
@@ -350,7 +412,7 @@ impl IkModel {
             .zip(turns.par_chunks(chunk))
             .for_each(|((oc, rc), tc)| {
                 for ((o, r), t) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)).zip(tc) {
-                    decode_turned(r, *t, lim, o);
+                    decode_with(r, *t, lim, o, into);
                 }
             });
     }

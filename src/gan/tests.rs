@@ -894,6 +894,11 @@ fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     encode_q(&[3.0, -0.5, 0.2, -2.0, 0.4, 1.0, 0.1], &mut raw);
     decode_q(&raw, lim, &mut out);
     assert_eq!(out[0], lim[0][1]);
+    // Joint 6 just past its upper limit (3.8, read as 3.8 − 2π): that limit, the nearer one
+    // round the circle, not the lower limit the linear clamp of 3.8 − 2π gave.
+    encode_q(&[0.3, -0.5, 0.2, -2.0, 0.4, 3.8, 0.1], &mut raw);
+    decode_q(&raw, lim, &mut out);
+    assert_eq!(out[5], lim[5][1]);
     // And through the canonical-yaw decode of joint 1 on the UR5 (±2π: never clamped).
     let ur5 = preset("ur5").unwrap();
     let mut raw6 = vec![0.0 as crate::nn::Float; 12];

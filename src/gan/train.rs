@@ -43,12 +43,14 @@ fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
 }
 
 /// Raw-generator position errors (m) on `x` (N × cond_dim: positions, or pose conditioning
-/// vectors for a pose model), one sample per target with fixed noise.
+/// vectors for a pose model) with fixed noise: one sample per mode code of every target
+/// (sample s with code s; one without codes), target by target — every code (every expert
+/// network) counts alike.
 pub fn raw_errors(model: &IkModel, x: &[f64], seed: u64) -> Result<Vec<f64>> {
-    let d = model.dof();
-    let q = model.predict_cond(x, 1, seed ^ tag::TRAIN_VALIDATION)?;
+    let (d, k) = (model.dof(), model.config.codes.max(1));
+    let q = model.predict_cond(x, k, seed ^ tag::TRAIN_VALIDATION)?;
     Ok(q.chunks_exact(d)
-        .zip(x.chunks_exact(model.config.cond_dim()))
+        .zip(x.chunks_exact(model.config.cond_dim()).flat_map(|xi| std::iter::repeat_n(xi, k)))
         .map(|(qi, xi)| {
             let p = model.robot.position(qi);
             ((p[0] - xi[0]).powi(2) + (p[1] - xi[1]).powi(2) + (p[2] - xi[2]).powi(2)).sqrt()

@@ -7,7 +7,8 @@ use crate::evaluate::{evaluate_held_out, evaluate_poses, evaluate_with, AnyEvalu
 use crate::solver::SolveConfig;
 use pyo3::prelude::*;
 
-/// Evaluates `model` on held-out targets: the raw generator (one sample per target) and the
+/// Evaluates `model` on held-out targets: the raw generator (one sample per target; for a pose
+/// model one per mode code of every target) and the
 /// refined solver, exactly as `ganpso eval --model M --n N --seed S --n-solutions K
 /// --explore E --json` (same defaults; same dict, errors in mm). Targets are `n` collision-free
 /// samples of the model's robot drawn with `seed`, or `x` when given: positions (N, 3), or
@@ -17,7 +18,9 @@ use pyo3::prelude::*;
 /// collision_rate, centroid_gap_mm, coverage — None unless paper-arm-structured),
 /// reachable_fraction, mean_solutions, unflagged_collisions, solve_seconds (wall clock).
 /// A pose model's dict (held-out poses: FK of the samples) has instead: targets,
-/// n_solutions, raw (median_mm, mean_mm, median_deg, mean_deg, outside_limits, colliding),
+/// n_solutions, raw (samples_per_pose — one per mode code —, median_mm, mean_mm, median_deg,
+/// mean_deg, outside_limits — the share of raw samples the network put outside the limits,
+/// clamped onto them —, colliding),
 /// generator and uniform (the solver seeded by the generator / by uniform draws: success,
 /// mean_solutions, first_median_us, first_p99_us, batch_per_s, unflagged_invalid),
 /// diversity (targets, samples, kernel_sigma, mmd2_raw, mmd2_floor: PAIK's MMD against a

@@ -55,9 +55,12 @@ def test_panda_report_fields_are_finite_and_sensible(panda_report):
     assert 0.0 <= raw["outside_limits"] <= 1.0 and 0.0 <= raw["colliding"] <= 1.0
     assert ev["branch_coverage"] is None  # Panda is no UR-structured arm
     assert ev["branch_coverage_generator"] is None
-    # the per-pose errors of the figure are the sample evaluate scores (same poses, same draw)
+    # the per-sample errors of the figure are the samples evaluate scores (same poses, same
+    # draw: one per mode code of every pose)
     pp = rep["raw_per_pose"]
-    assert pp["position_mm"]["n"] == N and pp["rotation_deg"]["n"] == N
+    k = raw["samples_per_pose"]
+    assert k == 8  # the shipped Panda model's codes
+    assert pp["position_mm"]["n"] == N * k and pp["rotation_deg"]["n"] == N * k
     assert pp["position_mm"]["median"] == pytest.approx(raw["median_mm"], rel=1e-6)
     assert pp["rotation_deg"]["median"] == pytest.approx(raw["median_deg"], rel=1e-6)
     assert pp["position_mm"]["mean"] == pytest.approx(raw["mean_mm"], rel=1e-6)
