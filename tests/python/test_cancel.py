@@ -13,7 +13,12 @@ import time
 
 import pytest
 
-SETUP = """
+# A process started in the background by a non-interactive shell (`cmd &`, as under CI
+# runners or nohup) inherits SIGINT ignored, and Python then leaves it ignored: the children
+# would never see the Ctrl-C these tests send. Each child restores the default handler first.
+RESTORE_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)"
+
+SETUP = RESTORE_SIGINT + """
 import os, signal, sys, threading, time, numpy as np, ganpso_rs as gp
 r = gp.Robot.preset("paper-arm")
 ds = gp.generate_dataset(r, 400, seed=0)
@@ -141,7 +146,7 @@ def test_ctrl_c_keeps_the_last_whole_epoch_in_the_checkpoint(tmp_path):
 def test_ctrl_c_in_the_console_script_exits_130_and_writes_nothing(tmp_path):
     out = tmp_path / "d.npz"
     src = (
-        "import sys; from ganpso_rs.cli import main; "
+        RESTORE_SIGINT + "; import sys; from ganpso_rs.cli import main; "
         f"sys.exit(main(['dataset', '--robot', 'panda', '--n', '5000000', '--out', {str(out)!r}]))"
     )
     proc = subprocess.Popen([sys.executable, "-c", src], stderr=subprocess.PIPE, text=True)
