@@ -115,6 +115,12 @@ pub struct TrainConfig {
     pub collision_weight: f64,
     /// Clearance (m) below which the collision term pushes a generated configuration away.
     pub collision_margin: f64,
+    /// Weight of the joint-limit term: the mean over generated rows of `Σⱼ δⱼ²`, δⱼ the angle
+    /// (rad) by which joint j's atan2 lies outside its limits (0 inside). The training
+    /// losses see the unclamped angles and `predict` clamps them into the limits: without
+    /// this term a row the FK term drove past a limit is clamped off its target. 0 = off
+    /// (older models: 0).
+    pub limit_weight: f64,
     /// The last `finetune_epochs` of `epochs` are a fine-tuning phase on accuracy: no
     /// adversarial term (the discriminator rests), the winner-takes-all pull at
     /// `finetune_wta_weight`, Adam restarted at `finetune_lr` (decaying by `lr_decay` from
@@ -197,6 +203,7 @@ impl Default for TrainConfig {
             anneal_epochs: 0,
             collision_weight: 0.0,
             collision_margin: 0.01,
+            limit_weight: 0.0,
             finetune_epochs: 0,
             finetune_lr: 1e-3,
             finetune_wta_weight: 0.0,
@@ -440,6 +447,7 @@ impl TrainConfig {
         nonneg("rot_weight", self.rot_weight)?;
         nonneg("collision_weight", self.collision_weight)?;
         nonneg("collision_margin", self.collision_margin)?;
+        nonneg("limit_weight", self.limit_weight)?;
         if self.canonical_roll && self.target != Target::Pose {
             return bad("canonical_roll", "turns the hand's rotation: needs target = \"pose\"".into());
         }

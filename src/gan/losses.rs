@@ -9,7 +9,7 @@
 
 use super::batch::{Batch, Fake, Work};
 use super::config::Target;
-use super::model::IkModel;
+use super::model::{angle_into, IkModel};
 use crate::kinematics::{rotation_vector, wrap_angle, MAX_DOF};
 use crate::nn::{bce_with_logits_label, Float};
 use crate::refine::Refined;
@@ -228,6 +228,31 @@ fn pose_residual(
     let pose = robot.jacobian(q, jac);
     let t = super::canon::cond_frame(c);
     (pose.pos - t.pos, rotation_vector(&(t.rot * pose.rot.transpose())))
+}
+
+/// Joint limits: the mean over generated rows of [`limits_row`].
+pub(super) fn joint_limits(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f64) {
+    let weight = b.cfg.limit_weight;
+    if weight <= 0.0 {
+        return;
+    }
+    let (w, d, lim) = (weight / b.mg() as f64, b.d, b.robot.limits());
+    for (qr, gr) in fake.q.chunks_exact(d).zip(gq.chunks_exact_mut(d)) {
+        *loss += w * limits_row(lim, qr, w, gr);
+    }
+}
+
+/// `Σⱼ δⱼ²` of one generated row, δⱼ the signed angle from joint j's value put into its
+/// limits ([`angle_into`], what `predict` returns) to the value itself (0 inside the limits);
+/// adds `weight ×` its gradient `2·δⱼ` to `g`.
+pub(super) fn limits_row(lim: &[[f64; 2]], q: &[f64], weight: f64, g: &mut [f64]) -> f64 {
+    let mut sum = 0.0;
+    for ((&a, gj), l) in q.iter().zip(g).zip(lim) {
+        let over = wrap_angle(a - angle_into(a, *l));
+        sum += over * over;
+        *gj += 2.0 * weight * over;
+    }
+    sum
 }
 
 /// Self-collision: the mean over generated rows of [`collision_row`].

@@ -144,7 +144,7 @@ fn angle_turned_in(a: f64, l: [f64; 2]) -> f64 {
 /// round the circle (3.8 rad on the Panda's joint 6, read as 3.8 − 2π, at 3.75, not at its
 /// lower limit −0.02).
 #[inline]
-fn angle_into(a: f64, l: [f64; 2]) -> f64 {
+pub(super) fn angle_into(a: f64, l: [f64; 2]) -> f64 {
     let a = angle_turned_in(a, l);
     if a >= l[0] && a <= l[1] {
         a

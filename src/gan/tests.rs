@@ -877,6 +877,48 @@ fn canonical_roll_needs_pose_targets() {
 }
 
 #[test]
+fn a_negative_or_nan_limit_weight_is_a_config_error() {
+    for w in [-1.0, f64::NAN] {
+        match (TrainConfig { limit_weight: w, ..TrainConfig::default() }).validate() {
+            Err(Error::Config { key, .. }) => assert_eq!(key, "limit_weight"),
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn the_limit_term_is_the_squared_angle_outside_the_limits_and_its_gradient() {
+    let panda = preset("panda").unwrap();
+    let lim = panda.limits();
+    let tau = std::f64::consts::TAU;
+    // Inside the limits (joint 6 at 3.5, read by atan2 as 3.5 − 2π, is inside): nothing.
+    let inside = [0.3, -0.5, 0.2, -2.0, 0.4, 3.5 - tau, 0.1];
+    let mut g = [0.0; 7];
+    assert_eq!(super::losses::limits_row(lim, &inside, 1.0, &mut g), 0.0);
+    assert_eq!(g, [0.0; 7]);
+    // Joint 1 0.1 past its upper limit, joint 6 0.05 past its upper one (as atan2 reads it)
+    // and joint 4 (−3.07..−0.07) at 3.0, nearer its lower limit round the circle (0.21).
+    let q = [lim[0][1] + 0.1, -0.5, 0.2, 3.0, 0.4, lim[5][1] + 0.05 - tau, 0.1];
+    let over4 = crate::kinematics::wrap_angle(3.0 - lim[3][0]);
+    assert!((over4 + 0.2114).abs() < 1e-3, "{over4}");
+    let v = super::losses::limits_row(lim, &q, 2.0, &mut g);
+    let want = 0.1f64.powi(2) + 0.05f64.powi(2) + over4 * over4;
+    assert!((v - want).abs() < 1e-12, "{v} vs {want}");
+    // The gradient against central differences, joint by joint.
+    for j in 0..7 {
+        let (mut qp, mut qm, mut sink) = (q, q, [0.0; 7]);
+        qp[j] += 1e-6;
+        qm[j] -= 1e-6;
+        let fd = 2.0
+            * (super::losses::limits_row(lim, &qp, 0.0, &mut sink)
+                - super::losses::limits_row(lim, &qm, 0.0, &mut sink))
+            / 2e-6;
+        assert!((g[j] - fd).abs() < 1e-6, "joint {j}: {} vs {fd}", g[j]);
+    }
+    assert!(g[0] > 0.0 && g[5] > 0.0 && g[3] < 0.0, "{g:?}");
+}
+
+#[test]
 fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     // The Panda's joint 6 runs to 3.7525 rad: 3.5 rad is the pair (cos 3.5, sin 3.5), which
     // atan2 reads as 3.5 − 2π; clamping that gave the lower limit, a wrist turned over.

@@ -484,6 +484,8 @@ fn generator_step(
     finite_after(b, "winner_takes_all", g_loss)?;
     losses::collision(b, fake, &mut gq, &mut g_loss);
     finite_after(b, "collision", g_loss)?;
+    losses::joint_limits(b, fake, &mut gq, &mut g_loss);
+    finite_after(b, "joint_limits", g_loss)?;
     losses::unit_norm_and_chain(b, fake, &gq, &mut w.graw, &mut g_loss);
     finite_after(b, "unit_norm", g_loss)?;
     turn_rows(b, &mut w.graw[..mg * b.nout], &fake.turns, -1.0);

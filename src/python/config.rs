@@ -126,6 +126,7 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// reference fixed by where that axis points, the last joint predicted relative to the
 /// target's roll) / roll_input (with it, (cos β, sin β) as inputs too), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
+/// limit_weight (squared angle of generated rows outside the joint limits),
 /// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight /
 /// finetune_beta1 (the last epochs train on accuracy: no adversarial term, Adam restarted,
 /// with β1 = finetune_beta1 if given), anneal_epochs (the last epochs ramp the learning

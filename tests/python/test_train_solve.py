@@ -215,6 +215,18 @@ def test_wta_free_epochs_lift_the_pull_for_the_last_fine_tuning_epochs(setup):
         cfg.replace(wta_free_epochs=3)
 
 
+def test_limit_weight_is_a_keyword_with_a_default_and_a_check(setup):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=2, seed=0, mode="gan")
+    assert gp.TrainConfig().limit_weight == 0.0 and cfg.replace(limit_weight=1.5).limit_weight == 1.5
+    a = gp.train(robot, ds, cfg, progress=False)
+    b = gp.train(robot, ds, cfg.replace(limit_weight=50.0), progress=False)
+    assert b.config.limit_weight == 50.0
+    assert not np.array_equal(a.predict(test.x, n_samples=4, seed=3), b.predict(test.x, n_samples=4, seed=3))
+    with pytest.raises(gp.ConfigError, match="limit_weight"):
+        cfg.replace(limit_weight=-1.0)
+
+
 def test_anneal_epochs_ramp_the_last_epochs_down(setup):
     robot, ds, _, _, test = setup
     cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", finetune_epochs=2)
