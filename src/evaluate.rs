@@ -203,7 +203,7 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         let (p, r) = pose_error(t, &model.robot.fk(qi));
         ep.push(p * 1e3);
         er.push(r.to_degrees());
-        outside += usize::from(qi != ui || model.robot.check_limits(qi).is_err());
+        outside += usize::from(qi != ui);
         colliding += usize::from(model.robot.in_collision(qi));
     }
     let n = ep.len() as f64;

@@ -572,7 +572,7 @@ def pose_report(
         step("raw errors")
         poses = robot.fk(gp.generate_dataset(robot, n, seed=seed).q)
         # evaluate's raw samples (solver seed 0): one per mode code of every pose, pose by pose
-        k = max(1, m.config.codes)
+        k = ev["raw"]["samples_per_pose"]
         q_raw = m.predict(poses, k, seed=0).reshape(n * k, -1)
         got = robot.fk(q_raw)
         want = np.repeat(poses, k, axis=0)

@@ -268,11 +268,22 @@ impl IkModel {
 
     /// [`IkModel::predict`] for a pose model: `poses` are the targets.
     pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        self.predict_poses_decoded(poses, n_samples, seed, angle_into)
+    }
+
+    /// [`IkModel::predict_poses`] decoding by `into` ([`decode_with`]).
+    fn predict_poses_decoded(
+        &self,
+        poses: &[Frame],
+        n_samples: usize,
+        seed: u64,
+        into: fn(f64, [f64; 2]) -> f64,
+    ) -> Result<Vec<f64>> {
         self.expect_target(Target::Pose)?;
         let cd = self.config.cond_dim();
         let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
         crate::limits::check_coords("targets", &cond)?;
-        self.predict_cond(&cond, n_samples, seed)
+        self.predict_decoded(&cond, n_samples, seed, into)
     }
 
     /// The target kind this model was trained for.
@@ -337,10 +348,7 @@ impl IkModel {
         n_samples: usize,
         seed: u64,
     ) -> Result<Vec<f64>> {
-        self.expect_target(Target::Pose)?;
-        let cd = self.config.cond_dim();
-        let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
-        self.predict_decoded(&cond, n_samples, seed, angle_turned_in)
+        self.predict_poses_decoded(poses, n_samples, seed, angle_turned_in)
     }
 
     /// [`IkModel::predict_cond`] decoding by `into` ([`decode_with`]).
