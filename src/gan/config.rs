@@ -115,6 +115,14 @@ pub struct TrainConfig {
     pub collision_weight: f64,
     /// Clearance (m) below which the collision term pushes a generated configuration away.
     pub collision_margin: f64,
+    /// The last `late_collision_epochs` of `epochs` train the self-collision term at
+    /// `late_collision_weight` instead of `collision_weight`: a network that has learnt the
+    /// targets at a gentle weight is pushed harder out of contact at the end, which costs less
+    /// accuracy and diversity than the harder weight throughout. At most `epochs`; 0 = off
+    /// (older models: 0).
+    pub late_collision_epochs: usize,
+    /// The collision weight of those epochs (unused when `late_collision_epochs` is 0).
+    pub late_collision_weight: f64,
     /// Weight of the joint-limit term: the mean over generated rows of `Σⱼ δⱼ²`, δⱼ the angle
     /// (rad) by which joint j's atan2 lies outside its limits (0 inside). The training
     /// losses see the unclamped angles and `predict` clamps them into the limits: without
@@ -203,6 +211,8 @@ impl Default for TrainConfig {
             anneal_epochs: 0,
             collision_weight: 0.0,
             collision_margin: 0.01,
+            late_collision_epochs: 0,
+            late_collision_weight: 0.0,
             limit_weight: 0.0,
             finetune_epochs: 0,
             finetune_lr: 1e-3,
@@ -267,17 +277,22 @@ impl TrainConfig {
 
     /// The loss weights epoch `e` trains with: the config's own, or in the fine-tuning
     /// phase no adversarial term and the fine-tuning winner-takes-all weight (none in its
-    /// last `wta_free_epochs`).
+    /// last `wta_free_epochs`); its `collision_weight` is `late_collision_weight` in the last
+    /// `late_collision_epochs`.
     pub fn for_epoch(&self, e: usize) -> TrainConfig {
+        let mut c = self.clone();
+        if self.in_last(self.late_collision_epochs, e) {
+            c.collision_weight = self.late_collision_weight;
+        }
         if !self.in_finetune(e) {
-            return self.clone();
+            return c;
         }
         let wta_free = self.in_last(self.wta_free_epochs, e);
         TrainConfig {
             adv_weight: 0.0,
             wta_weight: if wta_free { 0.0 } else { self.finetune_wta_weight },
             newton_weight: self.finetune_newton_weight,
-            ..self.clone()
+            ..c
         }
     }
 
@@ -361,6 +376,13 @@ impl TrainConfig {
             return bad(
                 "finetune_epochs",
                 "the fine-tuning phase trains the FK term: needs fk_weight > 0".into(),
+            );
+        }
+        nonneg("late_collision_weight", self.late_collision_weight)?;
+        if self.late_collision_epochs > self.epochs {
+            return bad(
+                "late_collision_epochs",
+                format!("must be <= epochs ({}), got {}", self.epochs, self.late_collision_epochs),
             );
         }
         if self.anneal_epochs > self.epochs {

@@ -144,6 +144,29 @@ fn anneal_epochs_ramp_the_rates_down_over_the_last_epochs() {
     expect_config_errors([(TrainConfig { anneal_epochs: 7, ..base }, "anneal_epochs")]);
 }
 
+/// Trains the two configs side by side: their generators bit for bit the same after `epoch`
+/// epochs, different after one more (each run continued from its own state: the same as a
+/// fresh run of that length).
+fn same_until_then_not(
+    robot: &crate::robot::Robot,
+    data: &Dataset,
+    cfgs: [&TrainConfig; 2],
+    epoch: usize,
+    why: &str,
+) {
+    let mut runs = cfgs.map(|c| (IkModel::new(robot, c).unwrap(), TrainState::new(c)));
+    let mut until = |epochs: usize| {
+        runs.each_mut().map(|(m, st)| {
+            train_from(m, st, data, epochs, &mut |_| true).unwrap();
+            m.generator.params()
+        })
+    };
+    let [a, b] = until(epoch);
+    assert_eq!(a, b, "before epoch {epoch}");
+    let [a, b] = until(epoch + 1);
+    assert_ne!(a, b, "{why}");
+}
+
 #[test]
 fn wta_free_epochs_lift_the_pull_at_the_end_of_the_phase_only() {
     let robot = preset("paper-arm").unwrap();
@@ -152,20 +175,28 @@ fn wta_free_epochs_lift_the_pull_at_the_end_of_the_phase_only() {
     let cfg = TrainConfig { wta_free_epochs: 2, ..pulled.clone() };
     let weights: Vec<f64> = (0..5).map(|e| cfg.for_epoch(e).wta_weight).collect();
     assert_eq!(weights, [cfg.wta_weight, cfg.wta_weight, 0.5, 0.0, 0.0]);
-    // Bit for bit the pulled run up to the first free epoch, different after it (each run
-    // continued from its own state: the same as a fresh 4-epoch run).
-    let mut runs = [&cfg, &pulled].map(|c| (IkModel::new(&robot, c).unwrap(), TrainState::new(c)));
-    let mut until = |epochs: usize| {
-        runs.each_mut().map(|(m, st)| {
-            train_from(m, st, &small, epochs, &mut |_| true).unwrap();
-            m.generator.params()
-        })
-    };
-    let [free, pull] = until(3);
-    assert_eq!(free, pull);
-    let [free, pull] = until(4);
-    assert_ne!(free, pull, "the pull is off in epoch 3");
+    // Bit for bit the pulled run up to the first free epoch, different after it.
+    same_until_then_not(&robot, &small, [&cfg, &pulled], 3, "the pull is off in epoch 3");
     expect_config_errors([(TrainConfig { wta_free_epochs: 4, ..cfg.clone() }, "wta_free_epochs")]);
+}
+
+#[test]
+fn late_collision_epochs_raise_the_collision_weight_at_the_end_only() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    // A margin wider than the arm: every generated row is inside it, so the weight tells.
+    let base = TrainConfig { collision_weight: 1.0, collision_margin: 1.0, ..quick_cfg(4, Mode::Gan) };
+    let cfg = TrainConfig { late_collision_epochs: 1, late_collision_weight: 50.0, ..base.clone() };
+    let weights: Vec<f64> = (0..4).map(|e| cfg.for_epoch(e).collision_weight).collect();
+    assert_eq!(weights, [1.0, 1.0, 1.0, 50.0]);
+    let off = TrainConfig { late_collision_weight: 50.0, ..base.clone() };
+    assert_eq!(off.for_epoch(3).collision_weight, 1.0, "0 late epochs: off");
+    same_until_then_not(&robot, &small, [&cfg, &base], 3, "epoch 3 trains at the late weight");
+    expect_config_errors([
+        (TrainConfig { late_collision_epochs: 5, ..cfg.clone() }, "late_collision_epochs"),
+        (TrainConfig { late_collision_weight: -1.0, ..cfg.clone() }, "late_collision_weight"),
+        (TrainConfig { late_collision_weight: f64::NAN, ..cfg }, "late_collision_weight"),
+    ]);
 }
 
 #[test]

@@ -126,6 +126,8 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// reference fixed by where that axis points, the last joint predicted relative to the
 /// target's roll) / roll_input (with it, (cos β, sin β) as inputs too), lr_decay,
 /// collision_weight / collision_margin (self-collision term of generated rows),
+/// late_collision_epochs / late_collision_weight (the last epochs train that term at the
+/// late weight),
 /// limit_weight (squared angle of generated rows outside the joint limits),
 /// finetune_epochs / finetune_lr / finetune_wta_weight / finetune_newton_weight /
 /// finetune_beta1 (the last epochs train on accuracy: no adversarial term, Adam restarted,

@@ -227,6 +227,21 @@ def test_limit_weight_is_a_keyword_with_a_default_and_a_check(setup):
         cfg.replace(limit_weight=-1.0)
 
 
+def test_late_collision_weight_is_a_keyword_with_a_default_and_a_check(setup):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=2, seed=0, mode="gan", collision_weight=1.0, collision_margin=1.0)
+    assert gp.TrainConfig().late_collision_epochs == 0 and gp.TrainConfig().late_collision_weight == 0.0
+    a = gp.train(robot, ds, cfg, progress=False)
+    late = cfg.replace(late_collision_epochs=1, late_collision_weight=500.0)
+    b = gp.train(robot, ds, late, progress=False)
+    assert (b.config.late_collision_epochs, b.config.late_collision_weight) == (1, 500.0)
+    assert not np.array_equal(a.predict(test.x, n_samples=4, seed=3), b.predict(test.x, n_samples=4, seed=3))
+    with pytest.raises(gp.ConfigError, match="late_collision_epochs"):
+        cfg.replace(late_collision_epochs=3)
+    with pytest.raises(gp.ConfigError, match="late_collision_weight"):
+        cfg.replace(late_collision_weight=-1.0)
+
+
 def test_anneal_epochs_ramp_the_last_epochs_down(setup):
     robot, ds, _, _, test = setup
     cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", finetune_epochs=2)
