@@ -59,23 +59,25 @@ impl Frame {
     }
 
     /// Reads a row-major homogeneous matrix; checks that the bottom row is (0,0,0,1) and
-    /// the rotation orthonormal with determinant +1 (to 1e-9).
+    /// the rotation orthonormal with determinant +1 (both to 1e-9).
     pub fn from_row_major(what: &str, m: &[f64]) -> crate::Result<Frame> {
         Self::from_row_major_within(what, m, 1e-9)
     }
 
-    /// [`Frame::from_row_major`] with the orthonormality tolerance `tol` (largest entry of
-    /// RᵀR − I), e.g. the looser one of user-given target poses.
+    /// [`Frame::from_row_major`] with the tolerance `tol` (largest entry of RᵀR − I, and of
+    /// the bottom row's difference from (0,0,0,1): a matrix computed in floating point, an
+    /// inverse say, is off by rounding there), e.g. the looser one of user-given target poses.
     pub fn from_row_major_within(what: &str, m: &[f64], tol: f64) -> crate::Result<Frame> {
         if m.len() != 16 {
             return Err(crate::Error::shape(what, "(4, 4)", format!("{} values", m.len())));
         }
         crate::error::ensure_finite(what, m)?;
         let bottom = [m[12], m[13], m[14], m[15]];
-        if bottom != [0.0, 0.0, 0.0, 1.0] {
+        let off = bottom.iter().zip([0.0, 0.0, 0.0, 1.0]).fold(0.0f64, |a, (b, w)| a.max((b - w).abs()));
+        if off > tol {
             return Err(crate::Error::invalid(
                 what,
-                format!("bottom row must be [0, 0, 0, 1], got {bottom:?}"),
+                format!("bottom row must be [0, 0, 0, 1] (within {tol:.0e}), got {bottom:?}"),
             ));
         }
         let rot = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);

@@ -57,7 +57,7 @@ pub fn pose_error(target: &Frame, pose: &Frame) -> (f64, f64) {
 }
 
 /// A target pose from a row-major 4×4 matrix (`what` names it in errors): finite, bottom row
-/// (0, 0, 0, 1), rotation orthonormal within [`ROTATION_TOL`] with determinant +1.
+/// (0, 0, 0, 1) and rotation orthonormal within [`ROTATION_TOL`], determinant +1.
 pub fn pose_from_matrix(what: &str, m: &[f64]) -> Result<Frame> {
     Frame::from_row_major_within(what, m, ROTATION_TOL)
 }

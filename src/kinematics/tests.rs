@@ -607,6 +607,16 @@ fn pose_targets_are_validated() {
     mirror[10] = -1.0;
     let e = pose_from_matrix("pose 1", &mirror).unwrap_err().to_string();
     assert!(e.contains("reflection") && e.contains("pose 1"), "{e}");
+    // The bottom row is held to the same tolerance: rounding there (a matrix computed in
+    // floating point) passes, more does not.
+    for (k, off, ok) in [(12, 1e-17, true), (15, 1e-9, true), (13, 2e-6, false), (15, 1e-3, false)] {
+        let mut b = m;
+        b[k] += off;
+        match pose_from_matrix("pose 2", &b) {
+            Ok(f) => assert!(ok && (f.pos - Vector3::new(0.1, 0.2, 0.3)).norm() == 0.0, "{k} {off}"),
+            Err(e) => assert!(!ok && e.to_string().contains("bottom row"), "{k} {off}: {e}"),
+        }
+    }
 }
 
 #[test]

@@ -119,6 +119,14 @@ def test_pose_targets_all_forms_and_kind_errors(pose_model):
     bad[2, 0, 0] += 0.01
     with pytest.raises(gp.InvalidValueError, match="row 2"):
         pose_model.solve(bad)
+    # a pose computed in floating point (here through an inverse) has rounding in its bottom row
+    inv = np.linalg.inv(np.linalg.inv(T[:2]))
+    inv[:, 3, :3] += 1e-17
+    assert pose_model.solve(inv, n_solutions=2).reachable.all()
+    off = T[:1].copy()
+    off[0, 3, 3] = 1.001
+    with pytest.raises(gp.InvalidValueError, match="bottom row"):
+        pose_model.solve(off)
     zq = np.zeros((1, 7))
     with pytest.raises(gp.InvalidValueError, match="zero"):
         pose_model.solve(zq)
