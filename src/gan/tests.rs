@@ -909,12 +909,9 @@ fn canonical_roll_needs_pose_targets() {
 
 #[test]
 fn a_negative_or_nan_limit_weight_is_a_config_error() {
-    for w in [-1.0, f64::NAN] {
-        match (TrainConfig { limit_weight: w, ..TrainConfig::default() }).validate() {
-            Err(Error::Config { key, .. }) => assert_eq!(key, "limit_weight"),
-            other => panic!("expected a config error, got {other:?}"),
-        }
-    }
+    expect_config_errors(
+        [-1.0, f64::NAN].map(|w| (TrainConfig { limit_weight: w, ..TrainConfig::default() }, "limit_weight")),
+    );
 }
 
 #[test]
