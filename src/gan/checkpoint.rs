@@ -209,7 +209,7 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     let gen_net = |prefix: &str| {
         Mlp::from_tensors(
             template.generator.sizes(),
-            act,
+            config.generator_act(),
             Activation::Identity,
             &read_tensors(&st, prefix, path)?,
         )

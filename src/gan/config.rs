@@ -26,6 +26,16 @@ crate::error::named_enum! {
     }
 }
 
+crate::error::named_enum! {
+    /// The generator's hidden-layer activation (the discriminator keeps LeakyReLU).
+    pub enum GeneratorActivation("generator_activation") {
+        /// LeakyReLU with `leaky_slope`, He-initialised (the paper's; older models).
+        LeakyRelu = "leaky_relu",
+        /// tanh, Xavier-initialised: a smooth network, for the fine accuracy of pose targets.
+        Tanh = "tanh",
+    }
+}
+
 /// A config error for `key` unless `v` is finite and > 0.
 fn pos(key: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
@@ -57,6 +67,8 @@ pub struct TrainConfig {
     pub hidden: Vec<usize>,
     /// LeakyReLU slope (paper: 0.1).
     pub leaky_slope: f64,
+    /// The generator's hidden activation: `leaky_relu` (default; older models) or `tanh`.
+    pub generator_activation: GeneratorActivation,
     /// Adam learning rate of the generator.
     pub lr: f64,
     /// Adam learning rate of the discriminator (None = `lr`).
@@ -187,6 +199,7 @@ impl Default for TrainConfig {
             seed: 0,
             hidden: vec![64, 64, 64],
             leaky_slope: 0.1,
+            generator_activation: GeneratorActivation::LeakyRelu,
             lr: 1e-3,
             lr_d: None,
             beta1: 0.5,
@@ -243,6 +256,23 @@ impl TrainConfig {
             pull_weight: 10.0,
             refine_fraction: 1.0,
             ..TrainConfig::default()
+        }
+    }
+
+    /// The generator's hidden activation (`generator_activation`, `leaky_slope`).
+    pub(crate) fn generator_act(&self) -> crate::nn::Activation {
+        match self.generator_activation {
+            GeneratorActivation::LeakyRelu => crate::nn::Activation::LeakyRelu(self.leaky_slope),
+            GeneratorActivation::Tanh => crate::nn::Activation::Tanh,
+        }
+    }
+
+    /// The generator's initialisation: He for LeakyReLU, Xavier for tanh (whose slope at 0 is
+    /// 1, so He's doubled variance would start its units near saturation).
+    pub(crate) fn generator_init(&self) -> crate::nn::Init {
+        match self.generator_activation {
+            GeneratorActivation::LeakyRelu => crate::nn::Init::He,
+            GeneratorActivation::Tanh => crate::nn::Init::Xavier,
         }
     }
 

@@ -223,7 +223,13 @@ impl IkModel {
         Ok(IkModel {
             robot: robot.clone(),
             config: config.clone(),
-            generator: Generator::shared(Mlp::new(&gs, act, Activation::Identity, Init::He, &mut rg)?),
+            generator: Generator::shared(Mlp::new(
+                &gs,
+                config.generator_act(),
+                Activation::Identity,
+                config.generator_init(),
+                &mut rg,
+            )?),
             discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
             history: History::default(),
             canon,

@@ -1061,3 +1061,46 @@ fn expert_tensors_the_config_does_not_announce_are_refused() {
         other => panic!("{:?}", other.map(|_| ())),
     }
 }
+
+#[test]
+fn a_tanh_generator_is_xavier_initialised_trains_and_loads_as_tanh() {
+    use crate::nn::Activation;
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let leaky = quick_cfg(2, Mode::Gan);
+    let cfg = TrainConfig { generator_activation: GeneratorActivation::Tanh, ..leaky.clone() };
+    // Xavier: every weight within ±sqrt(6 / (fan_in + fan_out)) of its layer; He's normal
+    // weights of the first layer (std sqrt(2 / fan_in)) reach past the widest of those bounds.
+    let s = IkModel::new(&robot, &cfg).unwrap().generator.sizes().to_vec();
+    let bound = s.windows(2).map(|w| (6.0 / (w[0] + w[1]) as f64).sqrt()).fold(0.0, f64::max);
+    let biggest = |c: &TrainConfig| {
+        IkModel::new(&robot, c)
+            .unwrap()
+            .generator
+            .params()
+            .iter()
+            .fold(0.0f64, |m, &p| m.max((p as f64).abs()))
+    };
+    assert!(biggest(&cfg) <= bound, "{} > {bound}", biggest(&cfg));
+    assert!(biggest(&leaky) > bound, "{} <= {bound}", biggest(&leaky));
+    let m = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    assert_eq!(m.generator.net(0).hidden_activation(), Activation::Tanh);
+    assert_eq!(m.discriminator.hidden_activation(), Activation::LeakyRelu(cfg.leaky_slope));
+    let p = tmp("tanh.safetensors");
+    save(&m, None, &p).unwrap();
+    let (back, _) = load(&p).unwrap();
+    assert_eq!(back.config.generator_activation, GeneratorActivation::Tanh);
+    assert_eq!(back.generator.net(0).hidden_activation(), Activation::Tanh);
+    let x = &small.x[..300];
+    assert_eq!(m.predict(x, 4, 7).unwrap(), back.predict(x, 4, 7).unwrap());
+    let l = train(&robot, &small, &leaky, &mut |_| true).unwrap();
+    assert_ne!(l.predict(x, 4, 7).unwrap(), m.predict(x, 4, 7).unwrap());
+    // A config written before the option (no such key) reads as LeakyReLU; a bad name is an
+    // error listing the valid ones.
+    let mut old = serde_json::to_value(&leaky).unwrap();
+    old.as_object_mut().unwrap().remove("generator_activation").unwrap();
+    let old: TrainConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(old.generator_activation, GeneratorActivation::LeakyRelu);
+    let e = serde_json::from_str::<TrainConfig>(r#"{"generator_activation": "relu"}"#).unwrap_err();
+    assert!(e.to_string().contains("leaky_relu") && e.to_string().contains("tanh"), "{e}");
+}

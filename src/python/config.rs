@@ -113,7 +113,9 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// LeakyReLU 0.1, 50 particles, 5 000 epochs) plus this project's mode codes with
 /// winner-takes-all and the FK-consistency term; `TrainConfig.paper()` is the published recipe
 /// (configs/paper.toml). Keywords are the fields: epochs, batch_size, seed, hidden,
-/// leaky_slope, lr, lr_d, beta1, noise_dim, codes, wta_weight, d_steps, mode ("gan" |
+/// leaky_slope, generator_activation ("leaky_relu" | "tanh": the generator's hidden layers;
+/// tanh is Xavier-initialised; the discriminator keeps LeakyReLU), lr, lr_d, beta1,
+/// noise_dim, codes, wta_weight, d_steps, mode ("gan" |
 /// "gan-pso"), adv_weight, fk_weight, pull_weight, newton_weight (pull towards one
 /// Gauss–Newton step on each row's own FK residual), d_sees_refined, refine_fraction, refine
 /// (dict; `refine.pso` is the refinement swarm), val_fraction, val_samples, grad_clip, target

@@ -242,6 +242,23 @@ def test_late_collision_weight_is_a_keyword_with_a_default_and_a_check(setup):
         cfg.replace(late_collision_weight=-1.0)
 
 
+def test_generator_activation_is_a_keyword_saved_with_the_model(setup, tmp_path):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=2, seed=0, mode="gan")
+    assert cfg.generator_activation == "leaky_relu"
+    a = gp.train(robot, ds, cfg, progress=False)
+    b = gp.train(robot, ds, cfg.replace(generator_activation="tanh"), progress=False)
+    assert b.config.generator_activation == "tanh"
+    pa, pb = a.predict(test.x, n_samples=4, seed=3), b.predict(test.x, n_samples=4, seed=3)
+    assert np.isfinite(pb).all() and not np.array_equal(pa, pb)
+    b.save(str(tmp_path / "tanh.safetensors"))
+    back = gp.IkModel.load(str(tmp_path / "tanh.safetensors"))
+    assert back.config.generator_activation == "tanh"
+    assert np.array_equal(back.predict(test.x, n_samples=4, seed=3), pb)
+    with pytest.raises(gp.ConfigError, match="generator_activation.*leaky_relu"):
+        cfg.replace(generator_activation="relu")
+
+
 def test_anneal_epochs_ramp_the_last_epochs_down(setup):
     robot, ds, _, _, test = setup
     cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", finetune_epochs=2)
