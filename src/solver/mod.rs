@@ -213,11 +213,12 @@ impl SolveConfig {
 /// `reachable = false`; a NaN target is an error.
 pub fn solve(model: &IkModel, x: &[f64], cfg: &SolveConfig) -> Result<Solutions> {
     let n = check_batch("x", x, 3)?;
-    if n == 0 {
-        return Err(Error::shape("x", "(N, 3) with N >= 1", "(0, 3)"));
-    }
     cfg.validate()?;
     model.expect_target(crate::gan::Target::Position)?;
+    if n == 0 {
+        // No targets, no work: an empty result, as `predict` and `fk` give for an empty batch.
+        return Ok(collect(Vec::new(), model.dof(), cfg));
+    }
     check_solve_bytes(model, n, cfg, cfg.samples())?;
     let search = Search::new(model, cfg)?;
     if n == 1 {

@@ -11,7 +11,7 @@ use crate::kinematics::{dls_pose, into_limits, pose_error, project_null_space, F
 use crate::refine::{RefineConfig, Refiner};
 use crate::rng::{normal, stream, tag, uniform};
 use crate::robot::Robot;
-use crate::{Error, Result};
+use crate::Result;
 use rayon::prelude::*;
 
 /// Restarts tried (after the seeds) when no seed polished to a valid solution…
@@ -52,13 +52,14 @@ fn default_seeds(n_solutions: usize) -> usize {
 /// Solves IK for pose targets. An unreachable pose yields NaN rows and `reachable = false`
 /// after a bounded search (seeds + [`FALLBACK_TRIES`] restarts).
 pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Result<Solutions> {
-    if poses.is_empty() {
-        return Err(Error::shape("poses", "N >= 1 poses", "none (N = 0)"));
-    }
     cfg.validate()?;
     cfg.validate_pose()?;
     if cfg.seeds == Seeds::Generator {
         model.expect_target(Target::Pose)?;
+    }
+    if poses.is_empty() {
+        // No targets, no work: an empty result, as `predict` and `fk` give for an empty batch.
+        return Ok(collect(Vec::new(), model.dof(), cfg));
     }
     let rc = cfg.refine_config.as_ref().unwrap_or(&model.config.refine);
     // Validated here; the swarm itself is built only for a target that needs it.

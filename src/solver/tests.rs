@@ -299,3 +299,24 @@ fn with_robot_solves_around_an_added_obstacle() {
     let e = model.with_robot(&ur5).unwrap_err().to_string();
     assert!(e.contains("differs from the model's"), "{e}");
 }
+
+#[test]
+fn an_empty_batch_solves_to_an_empty_result_and_options_are_still_checked() {
+    use crate::gan::{Mode, Target, TrainConfig};
+    let m = trained();
+    let sol = solve(m, &[], &SolveConfig { n_solutions: 4, ..Default::default() }).unwrap();
+    assert_eq!((sol.n, sol.k, sol.dof), (0, 4, 3));
+    assert!(sol.q.is_empty() && sol.valid.is_empty() && sol.reachable.is_empty());
+    assert_eq!(sol.evaluations, 0);
+    // A bad option or the wrong target kind is still an error with no targets to solve.
+    assert!(solve(m, &[], &SolveConfig { tol: f64::NAN, ..Default::default() }).is_err());
+    assert!(solve_poses(m, &[], &SolveConfig::default()).is_err());
+    let robot = crate::robot::preset("panda").unwrap();
+    let cfg =
+        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
+    let p = IkModel::new(&robot, &cfg).unwrap();
+    let sol = solve_poses(&p, &[], &SolveConfig::default()).unwrap();
+    assert_eq!((sol.n, sol.dof), (0, 7));
+    assert!(sol.q.is_empty() && sol.rot_error.is_empty());
+    assert!(solve(&p, &[], &SolveConfig::default()).is_err());
+}

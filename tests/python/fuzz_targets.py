@@ -452,10 +452,11 @@ def _check_solutions(model, targets, sol, n_solutions, tol=1e-6, tol_rot=1e-6):
     t = np.asarray(targets, dtype=float)
     single = t.ndim == 1 or (t.ndim == 2 and t.shape == (4, 4))
     n = 1 if single else t.shape[0]
-    q = sol.q.reshape(n, -1, model.dof)
     check(sol.q.shape == ((n_solutions, model.dof) if single else (n, n_solutions, model.dof)),
           f"solution shape {sol.q.shape}")
-    valid = np.asarray(sol.valid).reshape(n, -1)
+    # Explicit sizes: an empty batch (n = 0) solves to empty arrays, which -1 cannot reshape.
+    q = sol.q.reshape(n, n_solutions, model.dof)
+    valid = np.asarray(sol.valid).reshape(n, n_solutions)
     for i in range(n):
         for k in np.nonzero(valid[i])[0][:2]:
             qi = q[i, k]

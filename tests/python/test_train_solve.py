@@ -77,6 +77,22 @@ def test_solve_contract(setup):
     assert raw.position_error[~np.isnan(raw.position_error)].min() > 0
 
 
+def test_an_empty_batch_solves_to_empty_arrays_like_predict(setup):
+    model = setup[3]
+    sol = model.solve(np.zeros((0, 3)), n_solutions=4)
+    assert sol.q.shape == (0, 4, 3) and sol.position_error.shape == (0, 4)
+    assert sol.reachable.shape == (0,) and sol.valid.shape == (0, 4)
+    assert model.predict(np.zeros((0, 3))).shape[0] == 0
+    # The options and the target kind are still checked.
+    with pytest.raises(gp.InvalidValueError, match="tol"):
+        model.solve(np.zeros((0, 3)), tol=-1.0)
+    with pytest.raises(gp.GanpsoError, match="target"):
+        model.solve(np.zeros((0, 7)))
+    panda = gp.IkModel.pretrained("panda")
+    sol = panda.solve(np.zeros((0, 4, 4)), n_solutions=2)
+    assert sol.q.shape == (0, 2, 7) and sol.orientation_error.shape == (0, 2)
+
+
 def test_save_load_round_trip(setup, tmp_path):
     robot, ds, cfg, model, test = setup
     p = tmp_path / "m.safetensors"
