@@ -203,13 +203,14 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     let history: History = serde_json::from_str(get("history")?).map_err(|e| bad_json("history", e))?;
     let robot = Robot::from_spec(&spec).map_err(|e| Error::file(path, format!("robot metadata: {e}")))?;
     config.validate().map_err(|e| Error::file(path, format!("config metadata: {e}")))?;
+    // The template is what `IkModel::new` builds for this config: its networks' sizes and
+    // activations are the ones the tensors must be read into.
     let template = IkModel::new(&robot, &config)?;
-    let act = Activation::LeakyRelu(config.leaky_slope);
     let wrap = |e: Error| Error::file(path, e.to_string());
     let gen_net = |prefix: &str| {
         Mlp::from_tensors(
             template.generator.sizes(),
-            config.generator_act(),
+            template.generator.net(0).hidden_activation(),
             Activation::Identity,
             &read_tensors(&st, prefix, path)?,
         )
@@ -242,7 +243,7 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     };
     let discriminator = Mlp::from_tensors(
         template.discriminator.sizes(),
-        act,
+        template.discriminator.hidden_activation(),
         Activation::Identity,
         &read_tensors(&st, "discriminator", path)?,
     )
