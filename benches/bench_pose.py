@@ -13,6 +13,8 @@ and pyswarms (global-best PSO on the same pose cost), and whether the peer's res
 this project's capsules). Published anchors (cited, not measured): IKFlow raw 5.4 mm / 2.0°,
 1 000 solutions 34 ms (GPU), +LM ≈ 0.19 s; PAIK 2.9 mm / 1.5°; TRAC-IK Panda 99.88 % in
 0.37 ms mean (1e-5, 5 ms timeout, no collisions); cuRobo v2 ≈ 37 000 collision-free IK/s (GPU).
+The peers that draw random restarts are seeded from --seed (`ikine_LM` per pose, pyswarms through
+NumPy's global generator), so two runs give the same peer rows; the C++ `ik_LM` takes no seed.
 """
 import argparse
 import json
@@ -33,16 +35,18 @@ MANY_DISTINCT = (0.1, 0.005)
 MANY_POSES = 20
 
 
-def pyswarms_peer(robot, poses, length=0.2, particles=50, iters=300):
+def pyswarms_peer(robot, poses, seed, length=0.2, particles=50, iters=300):
     """pyswarms' global-best PSO on this solver's pose cost |dp|^2 + (L w)^2 (the cost of
-    the polish), FK by this package; success as for ours (1e-6 m / 1e-6 rad, collision-free)."""
+    the polish), FK by this package; success as for ours (1e-6 m / 1e-6 rad, collision-free).
+    pyswarms draws from NumPy's global generator: it is seeded with `seed + k` before pose k,
+    so two runs give the same swarms."""
     try:
         import pyswarms as ps
     except ImportError:
         return None
     lim = np.asarray(robot.joint_limits)
     ok, times = 0, []
-    for T in poses:
+    for k, T in enumerate(poses):
         def cost(x):
             F = robot.fk(x)
             dp = F[:, :3, 3] - T[:3, 3]
@@ -51,6 +55,7 @@ def pyswarms_peer(robot, poses, length=0.2, particles=50, iters=300):
             return (dp ** 2).sum(1) + (length * ang) ** 2
         opt = ps.single.GlobalBestPSO(n_particles=particles, dimensions=lim.shape[0],
                                       options={"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=(lim[:, 0], lim[:, 1]))
+        np.random.seed(seed + k)
         t = time.perf_counter()
         _, q = opt.optimize(cost, iters=iters, verbose=False)
         times.append((time.perf_counter() - t) * 1e6)
@@ -96,7 +101,7 @@ def ours(model, poses, n_timed):
     return out
 
 
-def rtb_peer(robot_name, q, n_timed, method="ik_LM"):
+def rtb_peer(robot_name, q, n_timed, seed, method="ik_LM"):
     try:
         import roboticstoolbox as rtb
     except ImportError:
@@ -110,7 +115,10 @@ def rtb_peer(robot_name, q, n_timed, method="ik_LM"):
     sols = []
     for i, T in enumerate(Ts):
         t = time.perf_counter()
-        r = getattr(peer, method)(T.A, tol=1e-12, joint_limits=True)
+        # ikine_LM's restarts draw from a generator it is given the seed of (pose i:
+        # seed + i); the C++ ik_LM takes no seed.
+        kw = {"seed": seed + i} if method == "ikine_LM" else {}
+        r = getattr(peer, method)(T.A, tol=1e-12, joint_limits=True, **kw)
         dt = (time.perf_counter() - t) * 1e6
         if i < n_timed:
             times.append(dt)
@@ -144,13 +152,13 @@ def main():
     res["raw_generator"] = ev["raw"]
     # The C++ LM on up to 2 000 poses, the Python ikine_LM (ms per pose) on up to 200.
     for key, method, n_peer in [("peer", "ik_LM", 2000), ("peer_ikine", "ikine_LM", 200)]:
-        peer = rtb_peer(a.robot, q[: min(a.n, n_peer)], a.timed, method)
+        peer = rtb_peer(a.robot, q[: min(a.n, n_peer)], a.timed, a.seed, method)
         if peer is not None:
             sols = peer.pop("solutions")
             peer["colliding_share"] = float(robot.in_collision(sols).mean()) if len(sols) else float("nan")
             peer["poses"] = min(a.n, n_peer)
             res[key] = peer
-    swarm = pyswarms_peer(robot, poses[: a.pyswarms]) if a.pyswarms > 0 else None
+    swarm = pyswarms_peer(robot, poses[: a.pyswarms], a.seed) if a.pyswarms > 0 else None
     if swarm is not None:
         res["pyswarms"] = swarm
     if a.json:
