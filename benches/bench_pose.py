@@ -53,9 +53,10 @@ def pyswarms_peer(robot, poses, seed, length=0.2, particles=50, iters=300):
             R = np.einsum("ij,njk->nik", T[:3, :3].T, F[:, :3, :3])
             ang = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1))
             return (dp ** 2).sum(1) + (length * ang) ** 2
+        # The constructor draws the initial swarm, so the seed goes before it.
+        np.random.seed(seed + k)
         opt = ps.single.GlobalBestPSO(n_particles=particles, dimensions=lim.shape[0],
                                       options={"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=(lim[:, 0], lim[:, 1]))
-        np.random.seed(seed + k)
         t = time.perf_counter()
         _, q = opt.optimize(cost, iters=iters, verbose=False)
         times.append((time.perf_counter() - t) * 1e6)
