@@ -36,10 +36,14 @@ pub mod tag {
 
     /// The allowed-collision pass over random configurations of a URDF robot.
     pub const NEVER_COLLIDING: u64 = 0xAC_3000;
+    /// Training's end with `order_codes`: the targets the codes are ranked on, dataset
+    /// stream `(seed ^ CODE_ORDER, block, DATASET)`, and their samples' noise.
+    pub const CODE_ORDER: u64 = 0xC0DE_0DE5;
 
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 18] = [
+    pub const ALL: [u64; 19] = [
         SOLVE_SWARM,
+        CODE_ORDER,
         NEVER_COLLIDING,
         DATASET,
         INIT_GENERATOR,

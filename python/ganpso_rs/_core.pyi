@@ -214,6 +214,13 @@ class IkModel:
     @property
     def history(self) -> dict[str, FloatArray]: ...
     @property
+    def code_order(self) -> list[int]:
+        """With ``order_codes``: the training-time number of each code, best first; [] if the
+        codes were not reordered."""
+    @property
+    def code_error_median(self) -> FloatArray:
+        """With ``order_codes``: each code's median raw position error (m), ascending."""
+    @property
     def robot(self) -> Robot:
         """A copy of the model's robot (each access makes one): changing it does not change
         the model — pass it to ``with_robot`` for that."""

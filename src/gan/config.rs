@@ -189,6 +189,13 @@ pub struct TrainConfig {
     /// (the same time per sample), but each code gets the whole network instead of a share.
     /// Needs `codes >= 2`. 0 = one shared network throughout (older models: 0).
     pub expert_epochs: usize,
+    /// At the end of training, renumber the mode codes by their raw accuracy: code 0 becomes
+    /// the one with the smallest median position error on a fixed set of reachable targets,
+    /// and so on (ties keep their order), so `predict(x, 1)` and the solver's first samples
+    /// come from the most accurate code. The weights are permuted, not changed: the model's
+    /// samples over every code are the same set. Checkpoints keep the training order (a
+    /// resumed run reorders at its own end). Needs `codes >= 2`; false for older models.
+    pub order_codes: bool,
 }
 
 impl Default for TrainConfig {
@@ -239,6 +246,7 @@ impl Default for TrainConfig {
             canonical_roll: false,
             roll_input: true,
             expert_epochs: 0,
+            order_codes: false,
         }
     }
 }
@@ -441,6 +449,9 @@ impl TrainConfig {
                 "expert_epochs",
                 format!("one network per code needs codes >= 2, got {}", self.codes),
             );
+        }
+        if self.order_codes && self.codes < 2 {
+            return bad("order_codes", format!("ordering the codes needs codes >= 2, got {}", self.codes));
         }
         if self.finetune_wta_weight > 0.0 && self.codes == 0 {
             return bad("finetune_wta_weight", "winner-takes-all needs codes > 0".into());

@@ -105,6 +105,19 @@ impl Generator {
         true
     }
 
+    /// Renumbers the mode codes: afterwards code `k` gives, bit for bit, what code
+    /// `order[k]` gave (for the same input otherwise). The one-hot block starts at input
+    /// `code_start`; with experts the networks are reordered as well.
+    pub(crate) fn reorder_codes(&mut self, order: &[usize], code_start: usize) {
+        if self.nets.len() > 1 {
+            debug_assert_eq!(self.nets.len(), order.len());
+            self.nets = order.iter().map(|&c| self.nets[c].clone()).collect();
+        }
+        for net in &mut self.nets {
+            net.permute_inputs(code_start, order);
+        }
+    }
+
     /// Number of expert networks (0 = one shared network).
     pub fn experts(&self) -> usize {
         if self.nets.len() > 1 {

@@ -18,8 +18,8 @@ pub(crate) use model::decode_turned;
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{
-    raw_errors, split_for_training, train, train_checkpointed, train_from, train_resumable, Checkpointing,
-    EpochReport,
+    order_codes, raw_errors, split_for_training, train, train_checkpointed, train_from, train_resumable,
+    Checkpointing, EpochReport, CODE_ORDER_TARGETS,
 };
 
 #[cfg(test)]

@@ -32,6 +32,14 @@ pub struct History {
     /// Seconds since the start of training at the end of each epoch.
     #[serde(with = "nan_as_null")]
     pub time: Vec<f64>,
+    /// With `order_codes`: `code_order[k]` is the training-time number of what is now code
+    /// k (empty: the codes were not reordered).
+    #[serde(default)]
+    pub code_order: Vec<usize>,
+    /// With `order_codes`: the median raw position error (m) of each code (in the new order)
+    /// on the targets it was ranked on.
+    #[serde(default, with = "nan_as_null")]
+    pub code_error_median: Vec<f64>,
 }
 
 /// JSON has no NaN: non-finite entries are written as null and read back as NaN.

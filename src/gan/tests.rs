@@ -1104,3 +1104,106 @@ fn a_tanh_generator_is_xavier_initialised_trains_and_loads_as_tanh() {
     let e = serde_json::from_str::<TrainConfig>(r#"{"generator_activation": "relu"}"#).unwrap_err();
     assert!(e.to_string().contains("leaky_relu") && e.to_string().contains("tanh"), "{e}");
 }
+
+/// Generator outputs of `rows` random input rows with code `code_of(k)` in row k's one-hot
+/// block (the rest fixed by k), through the one-row path.
+fn outputs_with_codes(m: &IkModel, rows: usize, code_of: impl Fn(usize) -> usize) -> Vec<Vec<Float>> {
+    let (din, c0, k) = (m.generator.input_dim(), m.config.gen_cond_dim(), m.config.codes);
+    let mut ws = m.generator.workspace1();
+    (0..rows)
+        .map(|r| {
+            let mut x: Vec<Float> =
+                (0..din).map(|i| (((r * 31 + i * 17) % 97) as Float) / 48.0 - 1.0).collect();
+            x[c0..c0 + k].fill(0.0);
+            x[c0 + code_of(r)] = 1.0;
+            m.generator.forward_one(&x, code_of(r), &mut ws).to_vec()
+        })
+        .collect()
+}
+
+#[test]
+fn ordered_codes_are_the_same_networks_renumbered_best_first() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    for expert_epochs in [0, 2] {
+        let cfg = TrainConfig { expert_epochs, ..quick_cfg(3, Mode::Gan) };
+        let plain = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+        let ord_cfg = TrainConfig { order_codes: true, ..cfg.clone() };
+        let ordered = train(&robot, &small, &ord_cfg, &mut |_| true).unwrap();
+        let (order, med) = (&ordered.history.code_order, &ordered.history.code_error_median);
+        let k = cfg.codes;
+        let mut sorted = order.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..k).collect::<Vec<_>>(), "a permutation: {order:?}");
+        assert_ne!(order, &sorted, "the seeds give an order that is not the identity");
+        assert!(med.len() == k && med.windows(2).all(|w| w[0] <= w[1]), "best first: {med:?}");
+        assert!(plain.history.code_order.is_empty() && plain.history.val_error == ordered.history.val_error);
+        // Code j of the ordered model is, bit for bit, code order[j] of the plain one.
+        let n = 5 * k;
+        assert_eq!(
+            outputs_with_codes(&ordered, n, |r| r % k),
+            outputs_with_codes(&plain, n, |r| order[r % k]),
+            "experts {expert_epochs}"
+        );
+        // The medians are the codes' own, on the ranking's targets and noise.
+        let targets =
+            Dataset::generate(&robot, CODE_ORDER_TARGETS, cfg.seed ^ crate::rng::tag::CODE_ORDER, true)
+                .unwrap();
+        let errs = raw_errors(&plain, &targets.x, cfg.seed ^ crate::rng::tag::CODE_ORDER).unwrap();
+        for (j, &c) in order.iter().enumerate() {
+            let mut e: Vec<f64> = errs.iter().skip(c).step_by(k).copied().collect();
+            e.sort_by(f64::total_cmp);
+            let m =
+                if e.len() % 2 == 1 { e[e.len() / 2] } else { 0.5 * (e[e.len() / 2 - 1] + e[e.len() / 2]) };
+            assert_eq!(m, med[j], "code {j} (trained as {c})");
+        }
+        // Ordering again composes with the first order (the history keeps training numbers).
+        let mut again = ordered.clone();
+        let second = order_codes(&mut again).unwrap();
+        let composed: Vec<usize> = second.iter().map(|&j| order[j]).collect();
+        assert_eq!(again.history.code_order, composed);
+    }
+}
+
+#[test]
+fn a_checkpointed_run_orders_its_result_but_checkpoints_the_training_order() {
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = TrainConfig { order_codes: true, expert_epochs: 1, ..quick_cfg(2, Mode::Gan) };
+    let direct = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    let p = tmp("ordered.ckpt.safetensors");
+    let _ = std::fs::remove_file(&p);
+    let (m, st) = train_checkpointed(&robot, &small, &cfg, &p, 1, &mut |_| true).unwrap();
+    assert_eq!(st.epoch, 2);
+    assert_eq!(m.generator, direct.generator);
+    assert_eq!(m.history.code_order, direct.history.code_order);
+    let (back, _) = load(&p).unwrap();
+    assert!(back.history.code_order.is_empty(), "the checkpoint is in training order");
+    let plain =
+        train(&robot, &small, &TrainConfig { order_codes: false, ..cfg.clone() }, &mut |_| true).unwrap();
+    assert_eq!(back.generator, plain.generator);
+    // A run stopped early is not ordered (it has not finished).
+    let stopped = train(&robot, &small, &cfg, &mut |r| r.epoch < 1).unwrap();
+    assert!(stopped.history.code_order.is_empty());
+    // A model saved ordered loads with its order.
+    let q = tmp("ordered.safetensors");
+    save(&m, None, &q).unwrap();
+    let (o, _) = load(&q).unwrap();
+    assert!(o.generator == m.generator, "the saved weights");
+    assert_eq!(
+        (&o.history.code_order, &o.history.code_error_median),
+        (&m.history.code_order, &m.history.code_error_median)
+    );
+    expect_config_errors([(
+        TrainConfig { codes: 1, wta_weight: 0.0, expert_epochs: 0, ..cfg.clone() },
+        "order_codes",
+    )]);
+    let mut one = train(
+        &robot,
+        &small,
+        &TrainConfig { codes: 0, wta_weight: 0.0, ..quick_cfg(1, Mode::Gan) },
+        &mut |_| true,
+    )
+    .unwrap();
+    assert!(matches!(order_codes(&mut one), Err(Error::InvalidValue { .. })));
+}

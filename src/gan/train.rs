@@ -95,7 +95,49 @@ pub fn train(
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
+    if state.epoch == cfg.epochs {
+        finish(&mut model)?;
+    }
     Ok(model)
+}
+
+/// Targets the codes are ranked on with `order_codes`: FK of this many random in-limit,
+/// collision-free configurations.
+pub const CODE_ORDER_TARGETS: usize = 2000;
+
+/// What a finished run does last: with `order_codes`, [`order_codes`].
+fn finish(model: &mut IkModel) -> Result<()> {
+    if model.config.order_codes {
+        order_codes(model)?;
+    }
+    Ok(())
+}
+
+/// Renumbers `model`'s mode codes by accuracy (`TrainConfig::order_codes`): ranks them by
+/// the median raw position error of one sample per code on [`CODE_ORDER_TARGETS`] targets
+/// drawn from the config's seed (so the order is a function of the trained weights and the
+/// seed alone), smallest first, ties by code; permutes the generator's weights so that code k
+/// is the k-th best; records the order and the medians in the history. Returns the order.
+pub fn order_codes(model: &mut IkModel) -> Result<Vec<usize>> {
+    let cfg = model.config.clone();
+    let k = cfg.codes;
+    if k < 2 {
+        return Err(Error::invalid("order_codes", format!("ordering the codes needs codes >= 2, got {k}")));
+    }
+    let seed = cfg.seed ^ tag::CODE_ORDER;
+    let targets = Dataset::generate(&model.robot, CODE_ORDER_TARGETS, seed, true)?;
+    let x = conditioning(&model.robot, &targets, &cfg);
+    let errs = raw_errors(model, &x, seed)?;
+    let medians: Vec<f64> =
+        (0..k).map(|c| median(&errs.iter().skip(c).step_by(k).copied().collect::<Vec<f64>>())).collect();
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| medians[a].total_cmp(&medians[b]).then(a.cmp(&b)));
+    model.generator.reorder_codes(&order, cfg.gen_cond_dim());
+    // Ordering an already ordered model composes: the history keeps the training numbers.
+    let before = std::mem::take(&mut model.history.code_order);
+    model.history.code_order = order.iter().map(|&c| if before.len() == k { before[c] } else { c }).collect();
+    model.history.code_error_median = order.iter().map(|&c| medians[c]).collect();
+    Ok(order)
 }
 
 /// Splits `data` into (train, validation) as `train` does.
@@ -576,6 +618,9 @@ pub fn train_checkpointed(
         }
         stopped = !keep_going;
         super::checkpoint::save(&model, Some(&state), checkpoint)?;
+    }
+    if state.epoch == total {
+        finish(&mut model)?;
     }
     Ok((model, state))
 }

@@ -283,6 +283,29 @@ impl<T: Scalar> Mlp<T> {
         Ok(())
     }
 
+    /// Permutes a block of the first layer's inputs: afterwards input `start + j` has the
+    /// weights input `start + perm[j]` had (`perm` a permutation of `0..perm.len()`), so the
+    /// network maps an input with that block permuted as before. Used to renumber the mode
+    /// codes (a one-hot block) of a trained generator.
+    ///
+    /// # Panics
+    /// If the block does not fit the input or `perm` is not a permutation (callers build it).
+    pub fn permute_inputs(&mut self, start: usize, perm: &[usize]) {
+        let dout = self.sizes[1];
+        assert!(start + perm.len() <= self.sizes[0], "input block out of range");
+        let mut seen = vec![false; perm.len()];
+        assert!(
+            perm.iter().all(|&p| p < perm.len() && !std::mem::replace(&mut seen[p], true)),
+            "not a permutation"
+        );
+        let off = self.offsets[0];
+        let old: Vec<T> = self.params[off + start * dout..off + (start + perm.len()) * dout].to_vec();
+        for (j, &p) in perm.iter().enumerate() {
+            let dst = off + (start + j) * dout;
+            self.params[dst..dst + dout].copy_from_slice(&old[p * dout..(p + 1) * dout]);
+        }
+    }
+
     /// The same network in another element type (values rounded through f64).
     pub fn cast<U: Scalar>(&self) -> Mlp<U> {
         let mut params = Aligned::zeros(self.params.len());

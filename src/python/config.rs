@@ -137,7 +137,9 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// rates down linearly, to 1/(anneal_epochs + 1) of the schedule's in the last),
 /// wta_free_epochs (the last fine-tuning epochs without the winner-takes-all pull),
 /// expert_epochs (the last epochs train one generator network per code, each begun as a
-/// copy of the shared one; needs codes >= 2) — and `pso` (PsoConfig or dict), short for
+/// copy of the shared one; needs codes >= 2), order_codes (at the end of training, renumber
+/// the codes best first by their median raw position error: `predict(x, 1)` then samples
+/// the most accurate code; the weights are permuted, not changed) — and `pso` (PsoConfig or dict), short for
 /// `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]

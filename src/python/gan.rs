@@ -360,6 +360,20 @@ impl PyIkModel {
         }
         Ok(d)
     }
+    /// With `order_codes` (TrainConfig): the training-time number of each code, best first
+    /// (code k of `predict` / `solve` was code `code_order[k]` in training); [] if the codes
+    /// were not reordered.
+    #[getter]
+    fn code_order(&self) -> Vec<usize> {
+        self.inner.history.code_order.clone()
+    }
+    /// With `order_codes`: each code's median raw position error (m) on the targets it was
+    /// ranked on, in the model's code order (ascending); empty if not reordered.
+    #[getter]
+    fn code_error_median<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = &self.inner.history.code_error_median;
+        to_array(py, v.clone(), &[v.len()])
+    }
     /// A copy of the model's robot (each access makes one): changing it does not change the
     /// model — pass it to `with_robot` for that.
     #[getter]

@@ -286,3 +286,25 @@ def test_anneal_epochs_ramp_the_last_epochs_down(setup):
     assert not np.array_equal(a.predict(test.x, n_samples=4, seed=3), b.predict(test.x, n_samples=4, seed=3))
     with pytest.raises(gp.ConfigError, match="anneal_epochs"):
         cfg.replace(anneal_epochs=5)
+
+
+def test_order_codes_renumbers_the_codes_best_first(setup, tmp_path):
+    robot, ds, _, _, test = setup
+    cfg = gp.TrainConfig(epochs=4, seed=0, mode="gan", expert_epochs=2)
+    assert gp.TrainConfig().order_codes is False
+    plain = gp.train(robot, ds, cfg, progress=False)
+    ordered = gp.train(robot, ds, cfg.replace(order_codes=True), progress=False)
+    assert plain.code_order == [] and plain.code_error_median.shape == (0,)
+    order, med = ordered.code_order, ordered.code_error_median
+    assert sorted(order) == list(range(cfg.codes)) and med.shape == (cfg.codes,)
+    assert (np.diff(med) >= 0).all() and np.isfinite(med).all()
+    # The same weights, renumbered: the training history is the plain run's.
+    np.testing.assert_array_equal(ordered.history["val_error"], plain.history["val_error"])
+    path = tmp_path / "ordered.safetensors"
+    ordered.save(path)
+    back = gp.IkModel.load(path)
+    assert back.code_order == order and back.config.order_codes
+    np.testing.assert_array_equal(back.code_error_median, med)
+    np.testing.assert_array_equal(back.predict(test.x, n_samples=8, seed=3), ordered.predict(test.x, n_samples=8, seed=3))
+    with pytest.raises(gp.ConfigError, match="order_codes"):
+        gp.TrainConfig(codes=1, wta_weight=0.0, order_codes=True)

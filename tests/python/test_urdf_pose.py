@@ -258,3 +258,18 @@ def test_with_robot_gives_the_shipped_panda_an_obstacle_to_avoid(tmp_path):
     assert len(back.robot.obstacles) == 1
     with pytest.raises(gp.InvalidValueError, match="differs from the model's"):
         m.with_robot(gp.Robot.preset("ur5"))
+
+
+def test_the_shipped_panda_samples_its_most_accurate_code_first():
+    m = gp.IkModel.pretrained("panda")
+    order, med = m.code_order, m.code_error_median
+    assert sorted(order) == list(range(m.config.codes)) and (np.diff(med) >= 0).all()
+    # On poses the ranking never saw, code 0 (what predict(pose, 1) returns) is more accurate
+    # than the codes taken together.
+    poses = m.robot.fk(gp.generate_dataset(m.robot, 400, seed=2024).q)
+    k = m.config.codes
+    q = m.predict(poses, n_samples=k, seed=5)
+    err = np.linalg.norm(m.robot.fk(q.reshape(-1, 7))[:, :3, 3].reshape(len(poses), k, 3) - poses[:, None, :3, 3], axis=-1)
+    per_code = np.median(err, axis=0)
+    assert per_code[0] < np.median(err), per_code
+    assert per_code[0] <= np.sort(per_code)[2], per_code
