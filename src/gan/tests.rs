@@ -1171,6 +1171,11 @@ fn a_checkpointed_run_orders_its_result_but_checkpoints_the_training_order() {
     let small = data().slice(0, 1000);
     let cfg = TrainConfig { order_codes: true, expert_epochs: 1, ..quick_cfg(2, Mode::Gan) };
     let direct = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    let one = on_threads(1, || train(&robot, &small, &cfg, &mut |_| true).unwrap());
+    assert!(
+        one.generator == direct.generator && one.history.code_order == direct.history.code_order,
+        "1 thread"
+    );
     let p = tmp("ordered.ckpt.safetensors");
     let _ = std::fs::remove_file(&p);
     let (m, st) = train_checkpointed(&robot, &small, &cfg, &p, 1, &mut |_| true).unwrap();

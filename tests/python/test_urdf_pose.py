@@ -140,6 +140,7 @@ def test_shipped_pose_models_load_and_solve():
     for name in ["panda"] + (["ur5"] if (pathlib.Path(gp.__file__).parent / "models/ur5-pose.safetensors").exists() else []):
         m = gp.IkModel.pretrained(name)
         assert m.target == "pose" and m.robot.name == name
+        assert sorted(m.code_order) == list(range(m.config.codes)), "shipped with order_codes"
         poses = m.robot.fk(gp.generate_dataset(m.robot, 20, seed=77).q)
         sol = m.solve(poses, n_solutions=4)
         assert sol.reachable.mean() >= 0.95
