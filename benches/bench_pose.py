@@ -169,7 +169,8 @@ def main():
     r = res["raw_generator"]
     print(f"raw generator ({r['samples_per_pose']} samples per pose, one per code): median {r['median_mm']:.1f} mm / "
           f"{r['median_deg']:.2f} deg, outside the limits (clamped) {100 * r['outside_limits']:.1f} %, "
-          f"colliding {100 * r['colliding']:.1f} %")
+          f"colliding {100 * r['colliding']:.1f} %; code 0 alone (predict(pose, 1)) {r['code0_median_mm']:.1f} mm / "
+          f"{r['code0_median_deg']:.2f} deg")
     print("| solver | success | first median µs | first p99 µs | batch /s |")
     print("|---|---|---|---|---|")
     for k, v in res["ours"].items():

@@ -118,6 +118,12 @@ pub struct PoseRaw {
     pub outside_limits: f64,
     /// Share of raw samples in collision (self, ground or obstacles).
     pub colliding: f64,
+    /// Medians of code 0's samples alone (sample 0 of each pose: what `predict(pose, 1)`
+    /// returns and the solver tries first; with `order_codes` the most accurate code).
+    #[serde(default)]
+    pub code0_median_mm: f64,
+    #[serde(default)]
+    pub code0_median_deg: f64,
 }
 
 /// One seeding of the pose solver: success, diversity, time to the first solution.
@@ -208,6 +214,7 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     }
     let n = ep.len() as f64;
     let (sp, sr) = (error_stats(&ep), error_stats(&er));
+    let first = |v: &[f64]| error_stats(&v.iter().step_by(k).copied().collect::<Vec<f64>>()).median;
     Ok(PoseRaw {
         samples_per_pose: k,
         mean_mm: sp.mean,
@@ -216,6 +223,8 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         median_deg: sr.median,
         outside_limits: outside as f64 / n,
         colliding: colliding as f64 / n,
+        code0_median_mm: first(&ep),
+        code0_median_deg: first(&er),
     })
 }
 
@@ -434,6 +443,14 @@ mod tests {
         }
         assert_eq!(raw.outside_limits, outside as f64 / (poses.len() * cfg.codes) as f64);
         assert!(raw.outside_limits > 0.3, "{}", raw.outside_limits);
+        // Code 0's medians are those of one sample per pose (sample 0 has code 0).
+        let one = model.predict_poses(&poses, 1, 5).unwrap();
+        let errs: Vec<(f64, f64)> =
+            one.chunks_exact(7).zip(&poses).map(|(q, t)| pose_error(t, &panda.fk(q))).collect();
+        let mm: Vec<f64> = errs.iter().map(|e| e.0 * 1e3).collect();
+        let deg: Vec<f64> = errs.iter().map(|e| e.1.to_degrees()).collect();
+        assert_eq!(raw.code0_median_mm, error_stats(&mm).median);
+        assert_eq!(raw.code0_median_deg, error_stats(&deg).median);
         // The UR5's joints cover ±2π: nothing to clamp.
         let ur5 = preset("ur5").unwrap();
         let m5 = IkModel::new(&ur5, &cfg).unwrap();

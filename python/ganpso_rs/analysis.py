@@ -281,6 +281,7 @@ def pose_table(report: Mapping[str, Any]) -> str:
          f"IKFlow {A['ikflow_raw']['position_mm']} mm (GPU-trained); PAIK {A['paik_raw']['position_mm']} mm"),
         ("raw generator rotation error, median / mean", f"{raw['median_deg']:.1f} / {raw['mean_deg']:.1f}°",
          f"IKFlow {A['ikflow_raw']['rotation_deg']}°; PAIK {A['paik_raw']['rotation_deg']}°"),
+        ("raw generator, code 0 alone (what predict(pose, 1) returns), median", f"{raw.get('code0_median_mm', float('nan')):.1f} mm / {raw.get('code0_median_deg', float('nan')):.1f}°", "—"),
         ("raw samples the network put outside the joint limits (clamped onto them)", _pct(raw["outside_limits"]), "—"),
         ("raw samples colliding (self, ground, obstacles)", _pct(raw["colliding"]), "IKFlow 3–6 % self-colliding"),
         (f"success, generator seeds ({n} poses; 1e-6 m, 1e-6 rad, in limits, collision-free)", _pct(g["success"]),

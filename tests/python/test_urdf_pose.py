@@ -132,6 +132,7 @@ def test_pose_targets_all_forms_and_kind_errors(pose_model):
         pose_model.solve(zq)
     ev = gp.evaluate(pose_model, n=30, seed=4, n_solutions=4)
     assert ev["generator"]["unflagged_invalid"] == 0 and ev["uniform"]["unflagged_invalid"] == 0
+    assert np.isfinite(ev["raw"]["code0_median_mm"]) and np.isfinite(ev["raw"]["code0_median_deg"])
     # the UR5's joints cover +-2 pi: no raw sample is clamped into the limits
     assert 0.0 <= ev["generator"]["success"] <= 1.0 and ev["raw"]["outside_limits"] == 0.0
 
