@@ -217,6 +217,9 @@ class IkModel:
     def code_order(self) -> list[int]:
         """With ``order_codes``: the training-time number of each code, best first; [] if the
         codes were not reordered."""
+    def with_codes_ordered(self) -> "IkModel":
+        """This model with its codes renumbered best first (as ``order_codes=True`` ends
+        training); the model itself is unchanged."""
     @property
     def code_error_median(self) -> FloatArray:
         """With ``order_codes``: each code's median raw position error (m), ascending."""

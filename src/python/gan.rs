@@ -386,6 +386,17 @@ impl PyIkModel {
     fn with_robot(&self, robot: &PyRobot) -> PyResult<PyIkModel> {
         Ok(PyIkModel { inner: self.inner.with_robot(&robot.inner)? })
     }
+    /// This model with its mode codes renumbered best first, as training with
+    /// `order_codes=True` ends (for a model trained without it): the codes are ranked by their
+    /// median raw position error on 2 000 reachable targets of the config's seed and the
+    /// generator's weights permuted, so code 0 (what `predict(x, 1)` returns) is the most
+    /// accurate; `code_order` then says which training code each one was. The model itself is
+    /// unchanged. InvalidValueError for a model with fewer than 2 codes.
+    fn with_codes_ordered(&self, py: Python<'_>) -> PyResult<PyIkModel> {
+        let mut m = self.inner.clone();
+        interruptible(py, false, || gan::order_codes(&mut m))??;
+        Ok(PyIkModel { inner: m })
+    }
     /// "position" or "pose": what the model's targets are.
     #[getter]
     fn target(&self) -> &'static str {

@@ -306,5 +306,12 @@ def test_order_codes_renumbers_the_codes_best_first(setup, tmp_path):
     assert back.code_order == order and back.config.order_codes
     np.testing.assert_array_equal(back.code_error_median, med)
     np.testing.assert_array_equal(back.predict(test.x, n_samples=8, seed=3), ordered.predict(test.x, n_samples=8, seed=3))
+    # Ordering a model trained without it gives the model trained with it.
+    late = plain.with_codes_ordered()
+    assert plain.code_order == [] and late.code_order == order
+    np.testing.assert_array_equal(late.predict(test.x, n_samples=8, seed=3), ordered.predict(test.x, n_samples=8, seed=3))
+    one = gp.train(robot, ds, gp.TrainConfig(epochs=1, seed=0, mode="gan", codes=0, wta_weight=0.0), progress=False)
+    with pytest.raises(gp.InvalidValueError, match="codes"):
+        one.with_codes_ordered()
     with pytest.raises(gp.ConfigError, match="order_codes"):
         gp.TrainConfig(codes=1, wta_weight=0.0, order_codes=True)
