@@ -192,9 +192,12 @@ pub struct TrainConfig {
     /// At the end of training, renumber the mode codes by their raw accuracy: code 0 becomes
     /// the one with the smallest median position error on a fixed set of reachable targets,
     /// and so on (ties keep their order), so `predict(x, 1)` and the solver's first samples
-    /// come from the most accurate code. The weights are permuted, not changed: the model's
-    /// samples over every code are the same set. Checkpoints keep the training order (a
-    /// resumed run reorders at its own end). Needs `codes >= 2`; false for older models.
+    /// come from the most accurate code. The weights are permuted, not changed: code k
+    /// computes what code `code_order[k]` did for the same input (bit for bit when the first
+    /// hidden width is a multiple of 8, else to rounding); a sample's noise still follows its
+    /// index, so figures over every code move by their noise, and ranking an ordered model
+    /// again may reorder it. Checkpoints keep the training order (a resumed run reorders at
+    /// its own end). Needs `codes >= 2`; false for older models.
     pub order_codes: bool,
 }
 

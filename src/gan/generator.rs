@@ -105,9 +105,11 @@ impl Generator {
         true
     }
 
-    /// Renumbers the mode codes: afterwards code `k` gives, bit for bit, what code
-    /// `order[k]` gave (for the same input otherwise). The one-hot block starts at input
-    /// `code_start`; with experts the networks are reordered as well.
+    /// Renumbers the mode codes: afterwards code `k` gives what code `order[k]` gave (for the
+    /// same input otherwise; bit for bit when the first hidden width is a multiple of 8 — the
+    /// products' lanes then add the one-hot term in the same place —, else to rounding). The
+    /// one-hot block starts at input `code_start`; with experts the networks are reordered as
+    /// well.
     pub(crate) fn reorder_codes(&mut self, order: &[usize], code_start: usize) {
         if self.nets.len() > 1 {
             debug_assert_eq!(self.nets.len(), order.len());

@@ -37,7 +37,8 @@ pub struct History {
     #[serde(default)]
     pub code_order: Vec<usize>,
     /// With `order_codes`: the median raw position error (m) of each code (in the new order)
-    /// on the targets it was ranked on.
+    /// on the targets it was ranked on, when it was ranked (training the model further does
+    /// not update it).
     #[serde(default, with = "nan_as_null")]
     pub code_error_median: Vec<f64>,
 }

@@ -1,7 +1,7 @@
 use super::testing::{data, quick_cfg, tmp, trained};
 use super::*;
 use crate::dataset::Dataset;
-use crate::nn::Float;
+use crate::nn::{Float, Mlp};
 use crate::robot::preset;
 use crate::Error;
 
@@ -1157,11 +1157,63 @@ fn ordered_codes_are_the_same_networks_renumbered_best_first() {
                 if e.len() % 2 == 1 { e[e.len() / 2] } else { 0.5 * (e[e.len() / 2 - 1] + e[e.len() / 2]) };
             assert_eq!(m, med[j], "code {j} (trained as {c})");
         }
-        // Ordering again composes with the first order (the history keeps training numbers).
-        let mut again = ordered.clone();
+        // Ordering a model whose codes were renumbered before composes with that numbering
+        // (the history keeps training numbers): before = a 3-cycle, the order found non-trivial.
+        let mut again = plain.clone();
+        let before = vec![1, 2, 0, 3];
+        again.history.code_order = before.clone();
         let second = order_codes(&mut again).unwrap();
-        let composed: Vec<usize> = second.iter().map(|&j| order[j]).collect();
+        assert_eq!(&second, order);
+        let composed: Vec<usize> = second.iter().map(|&j| before[j]).collect();
         assert_eq!(again.history.code_order, composed);
+        assert_ne!(
+            composed,
+            before.iter().map(|&j| second[j]).collect::<Vec<_>>(),
+            "the two compositions differ"
+        );
+        // A 3-cycle (not its own inverse) through the permutation itself.
+        let cycle = [1, 2, 0, 3];
+        let mut g = plain.clone();
+        g.generator.reorder_codes(&cycle, cfg.gen_cond_dim());
+        assert_eq!(outputs_with_codes(&g, n, |r| r % k), outputs_with_codes(&plain, n, |r| cycle[r % k]));
+        assert_ne!(
+            outputs_with_codes(&g, n, |r| r % k),
+            outputs_with_codes(&plain, n, |r| [2, 0, 1, 3][r % k])
+        );
+    }
+}
+
+#[test]
+fn a_permuted_one_hot_block_gives_the_same_outputs_at_any_width() {
+    use crate::nn::{Activation, Init};
+    let mut r = crate::rng::stream(3, 0, 0);
+    for width in [5, 12, 60, 64] {
+        let net =
+            Mlp::<Float>::new(&[9, width, 4], Activation::Tanh, Activation::Identity, Init::Xavier, &mut r)
+                .unwrap();
+        let mut p = net.clone();
+        let perm = [2, 0, 3, 1];
+        p.permute_inputs(3, &perm);
+        let mut ws = net.workspace1();
+        for row in 0..50 {
+            // A one-hot block (a code), as the generator's input has.
+            let mut x: Vec<Float> =
+                (0..9).map(|i| (((row * 13 + i * 7) % 23) as Float) / 11.0 - 1.0).collect();
+            x[3..7].fill(0.0);
+            x[3 + row % 4] = 1.0;
+            let mut xp = x.clone();
+            for (j, &s) in perm.iter().enumerate() {
+                xp[3 + j] = x[3 + s];
+            }
+            let a = net.forward_one(&x, &mut ws).to_vec();
+            let b = p.forward_one(&xp, &mut ws).to_vec();
+            for (u, v) in a.iter().zip(&b) {
+                assert!((u - v).abs() <= 1e-5 * (1.0 + u.abs()), "width {width}: {a:?} vs {b:?}");
+            }
+            if width % 8 == 0 {
+                assert_eq!(a, b, "width {width}: the same bits");
+            }
+        }
     }
 }
 

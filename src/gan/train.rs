@@ -577,6 +577,10 @@ pub fn train_resumable(
 /// from `checkpoint` when it exists — its config must equal `cfg` except for `epochs` —,
 /// writes it every `every` epochs (0 = only at the end) and whenever `progress` stops the
 /// run or it is cancelled ([`crate::cancel`]; the unfinished epoch is not kept). Returns the model and state; `state.epoch < cfg.epochs` means it was stopped.
+/// With `order_codes` a finished run's model is ordered ([`order_codes`]) after the last
+/// checkpoint is written, while the returned state (its Adam moments) and the checkpoint
+/// stay in training order: continue training from the checkpoint file, not from the
+/// returned pair.
 pub fn train_checkpointed(
     robot: &Robot,
     data: &Dataset,

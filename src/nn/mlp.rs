@@ -285,8 +285,10 @@ impl<T: Scalar> Mlp<T> {
 
     /// Permutes a block of the first layer's inputs: afterwards input `start + j` has the
     /// weights input `start + perm[j]` had (`perm` a permutation of `0..perm.len()`), so the
-    /// network maps an input with that block permuted as before. Used to renumber the mode
-    /// codes (a one-hot block) of a trained generator.
+    /// network maps an input with that block permuted as before (the same sums; the same bits
+    /// when the first hidden width is a multiple of 8, else the kernel's partial sums may
+    /// group them differently: equal to rounding). Used to renumber the mode codes (a one-hot
+    /// block) of a trained generator.
     ///
     /// # Panics
     /// If the block does not fit the input or `perm` is not a permutation (callers build it).
