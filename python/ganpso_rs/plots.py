@@ -513,8 +513,8 @@ def plot_pose_errors(
     anchors: Optional[Mapping[str, tuple[float, float]]] = None,
     title: str = "Raw generator error over the evaluated poses",
 ) -> str:
-    """Histograms (log x) of the raw generator's per-pose position error (mm) and rotation
-    error (deg), medians marked; ``anchors``: label -> (mm, deg) published values, drawn as
+    """Histograms (log x) of the raw generator's per-sample position error (mm) and rotation
+    error (deg; a pose model's samples: one per code of each pose), medians marked; ``anchors``: label -> (mm, deg) published values, drawn as
     dashed lines (cited, not measured)."""
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(13, 4.6))
@@ -522,14 +522,14 @@ def plot_pose_errors(
         v = np.asarray(v, dtype=float).ravel()
         fin = v[np.isfinite(v)]
         pts = np.concatenate([fin, [a[k] for a in (anchors or {}).values()]])
-        ax.hist(np.clip(fin, 1e-9, None), bins=_log_bins(pts), color=_COLORS[k], alpha=0.8, label=f"ours, raw ({len(fin)} poses)")
+        ax.hist(np.clip(fin, 1e-9, None), bins=_log_bins(pts), color=_COLORS[k], alpha=0.8, label=f"ours, raw ({len(fin)} samples)")
         if len(fin):
             med = float(np.median(fin))
             ax.axvline(med, color="k", lw=1.4, label=f"ours, median {med:.2f} {unit}")
         for i, (label, a) in enumerate((anchors or {}).items()):
             ax.axvline(a[k], color=_COLORS[(i + 2) % len(_COLORS)], lw=1.4, ls="--", label=f"{label}: {a[k]:g} {unit} (published)")
         ax.set_xscale("log")
-        ax.set(xlabel=f"{'position' if k == 0 else 'rotation'} error ({unit})", ylabel="poses",
+        ax.set(xlabel=f"{'position' if k == 0 else 'rotation'} error ({unit})", ylabel="samples",
                title="position error" if k == 0 else "rotation error")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)

@@ -669,8 +669,9 @@ def _pose_figures(out, report, pos_mm, rot_deg, first, counts, k) -> dict[str, s
     figs = {}
     figs["raw_errors"] = plots.plot_pose_errors(
         os.path.join(out, POSE_FIGURES["raw_errors"]), pos_mm, rot_deg,
-        anchors={"IKFlow": (A["ikflow_raw"]["position_mm"], A["ikflow_raw"]["rotation_deg"]),
-                 "PAIK": (A["paik_raw"]["position_mm"], A["paik_raw"]["rotation_deg"])},
+        # IKFlow's and PAIK's raw figures are of the Panda: labelled so on another robot's plot.
+        anchors={f"IKFlow{'' if 'panda' in robot.lower() else ' (Panda)'}": (A["ikflow_raw"]["position_mm"], A["ikflow_raw"]["rotation_deg"]),
+                 f"PAIK{'' if 'panda' in robot.lower() else ' (Panda)'}": (A["paik_raw"]["position_mm"], A["paik_raw"]["rotation_deg"])},
         title=f"Raw generator error, {robot}, {report['n']} random reachable poses (seed {report['seed']})",
     )
     anchor = ("TRAC-IK Panda 0.37 ms mean", A["tracik_panda"]["mean_ms"] * 1e3) if "panda" in robot.lower() else None
