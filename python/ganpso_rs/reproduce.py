@@ -666,15 +666,16 @@ def _pose_figures(out, report, pos_mm, rot_deg, first, counts, k) -> dict[str, s
 
     A = analysis.POSE_ANCHORS
     robot = report["robot"]
+    panda = "panda" in robot.lower()
     figs = {}
     figs["raw_errors"] = plots.plot_pose_errors(
         os.path.join(out, POSE_FIGURES["raw_errors"]), pos_mm, rot_deg,
         # IKFlow's and PAIK's raw figures are of the Panda: labelled so on another robot's plot.
-        anchors={f"IKFlow{'' if 'panda' in robot.lower() else ' (Panda)'}": (A["ikflow_raw"]["position_mm"], A["ikflow_raw"]["rotation_deg"]),
-                 f"PAIK{'' if 'panda' in robot.lower() else ' (Panda)'}": (A["paik_raw"]["position_mm"], A["paik_raw"]["rotation_deg"])},
+        anchors={f"{name}{'' if panda else ' (Panda)'}": (A[key]["position_mm"], A[key]["rotation_deg"])
+                 for name, key in (("IKFlow", "ikflow_raw"), ("PAIK", "paik_raw"))},
         title=f"Raw generator error, {robot}, {report['n']} random reachable poses (seed {report['seed']})",
     )
-    anchor = ("TRAC-IK Panda 0.37 ms mean", A["tracik_panda"]["mean_ms"] * 1e3) if "panda" in robot.lower() else None
+    anchor = ("TRAC-IK Panda 0.37 ms mean", A["tracik_panda"]["mean_ms"] * 1e3) if panda else None
     figs["first_solution"] = plots.plot_first_solution(
         os.path.join(out, POSE_FIGURES["first_solution"]),
         {"generator seeds": first["generator"]["samples_us"], "uniform seeds (ablation)": first["uniform"]["samples_us"]},

@@ -1151,11 +1151,8 @@ fn ordered_codes_are_the_same_networks_renumbered_best_first() {
                 .unwrap();
         let errs = raw_errors(&plain, &targets.x, cfg.seed ^ crate::rng::tag::CODE_ORDER).unwrap();
         for (j, &c) in order.iter().enumerate() {
-            let mut e: Vec<f64> = errs.iter().skip(c).step_by(k).copied().collect();
-            e.sort_by(f64::total_cmp);
-            let m =
-                if e.len() % 2 == 1 { e[e.len() / 2] } else { 0.5 * (e[e.len() / 2 - 1] + e[e.len() / 2]) };
-            assert_eq!(m, med[j], "code {j} (trained as {c})");
+            let e: Vec<f64> = errs.iter().skip(c).step_by(k).copied().collect();
+            assert_eq!(super::train::median(&e), med[j], "code {j} (trained as {c})");
         }
         // Ordering a model whose codes were renumbered before composes with that numbering
         // (the history keeps training numbers): before = a 3-cycle, the order found non-trivial.

@@ -70,7 +70,7 @@ fn conditioning(robot: &Robot, data: &Dataset, cfg: &TrainConfig) -> Vec<f64> {
     }
 }
 
-fn median(v: &[f64]) -> f64 {
+pub(super) fn median(v: &[f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -95,9 +95,7 @@ pub fn train(
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
-    if state.epoch == cfg.epochs {
-        finish(&mut model)?;
-    }
+    finish(&mut model, &state)?;
     Ok(model)
 }
 
@@ -105,9 +103,10 @@ pub fn train(
 /// collision-free configurations.
 pub const CODE_ORDER_TARGETS: usize = 2000;
 
-/// What a finished run does last: with `order_codes`, [`order_codes`].
-fn finish(model: &mut IkModel) -> Result<()> {
-    if model.config.order_codes {
+/// What a run does last if it finished (trained all its epochs, not stopped): with
+/// `order_codes`, [`order_codes`].
+fn finish(model: &mut IkModel, state: &TrainState) -> Result<()> {
+    if model.config.order_codes && state.epoch == model.config.epochs {
         order_codes(model)?;
     }
     Ok(())
@@ -623,8 +622,6 @@ pub fn train_checkpointed(
         stopped = !keep_going;
         super::checkpoint::save(&model, Some(&state), checkpoint)?;
     }
-    if state.epoch == total {
-        finish(&mut model)?;
-    }
+    finish(&mut model, &state)?;
     Ok((model, state))
 }
