@@ -18,7 +18,7 @@
 //! same for every target the two turns relate. Everything outside the generator — losses, limits,
 //! the discriminator, the solver — sees the robot's own frame.
 
-use super::config::TrainConfig;
+use super::config::{TrainConfig, WRIST_FEATURES};
 use crate::kinematics::Frame;
 use crate::nn::Float;
 use crate::robot::Robot;
@@ -51,6 +51,14 @@ pub(crate) struct RollAxis {
     v: Vector3<f64>,
 }
 
+/// The two points of `wrist_input`: `shoulder` in the base's (world) frame, `local` (the
+/// wrist) in the hand's frame.
+#[derive(Clone, Debug)]
+struct Wrist {
+    shoulder: Vector3<f64>,
+    local: Vector3<f64>,
+}
+
 /// What a model's generator input is turned by, derived from its config and robot.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Canon {
@@ -58,6 +66,53 @@ pub(crate) struct Canon {
     azimuth_input: bool,
     roll: Option<RollAxis>,
     roll_input: bool,
+    wrist: Option<Wrist>,
+}
+
+/// The point of line (`o`, `z`) nearest line (`o2`, `z2`) (unit directions); `o` itself when
+/// the lines are parallel.
+fn nearest_on(o: &Vector3<f64>, z: &Vector3<f64>, o2: &Vector3<f64>, z2: &Vector3<f64>) -> Vector3<f64> {
+    let b = z.dot(z2);
+    let den = 1.0 - b * b;
+    if den < 1e-12 {
+        return *o;
+    }
+    let w = o - o2;
+    let (d, e) = (z.dot(&w), z2.dot(&w));
+    o + z * ((b * e - d) / den)
+}
+
+impl Wrist {
+    /// The shoulder and wrist points of `robot` (at the first probe configuration; they do not
+    /// depend on it — checked at the others, to 1e-9), or `None` when one of the first two or
+    /// last two joints is not revolute or the points move.
+    fn of(robot: &Robot) -> Option<Wrist> {
+        let n = robot.dof();
+        let types = robot.joint_types();
+        if n < 3 || ![0, 1, n - 2, n - 1].iter().all(|&j| types[j].is_angle()) {
+            return None;
+        }
+        let points = |q: &[f64]| {
+            let mut frames = vec![Frame::identity(); n + 1];
+            robot.chain().frames(q, &mut frames);
+            let axis = |j: usize| {
+                let (z, o, _) = robot.chain().joint_axis(j, &frames);
+                (o, z)
+            };
+            let ((o0, z0), (o1, z1)) = (axis(0), axis(1));
+            let ((om, zm), (on, zn)) = (axis(n - 2), axis(n - 1));
+            let hand = robot.fk(q);
+            let wrist = nearest_on(&on, &zn, &om, &zm);
+            (nearest_on(&o0, &z0, &o1, &z1), hand.rot.transpose() * (wrist - hand.pos))
+        };
+        let qs = probe_configs(robot);
+        let (shoulder, local) = points(&qs[0]);
+        let same = qs[1..].iter().all(|q| {
+            let (s, l) = points(q);
+            (s - shoulder).norm() < 1e-9 && (l - local).norm() < 1e-9
+        });
+        same.then_some(Wrist { shoulder, local })
+    }
 }
 
 /// The smallest rotation taking unit `a` to unit `b`; for opposite vectors the half-turn
@@ -199,17 +254,30 @@ impl Canon {
         } else {
             None
         };
+        let wrist = if cfg.wrist_input {
+            Some(Wrist::of(robot).ok_or_else(|| Error::Config {
+                key: "wrist_input".into(),
+                reason: format!(
+                    "needs the first two and the last two joints of robot {:?} to be revolute, \
+                     with a shoulder and a wrist point that do not move; they are not",
+                    robot.name()
+                ),
+            })?)
+        } else {
+            None
+        };
         Ok(Canon {
             yaw: cfg.canonical_yaw,
             azimuth_input: cfg.azimuth_input,
             roll,
             roll_input: cfg.roll_input,
+            wrist,
         })
     }
 
-    /// Whether the input is turned at all.
+    /// Whether the input is turned or extended at all.
     pub fn active(&self) -> bool {
-        self.yaw || self.roll.is_some()
+        self.yaw || self.roll.is_some() || self.wrist.is_some()
     }
 
     /// Writes the canonical conditioning vector of `x` (position, then rotation columns) into
@@ -259,9 +327,11 @@ impl Canon {
         self.canonical(x, &mut [0.0; 12])
     }
 
-    /// Writes the (cos, sin) inputs of `turn` that the config asks for into `row`; returns how
-    /// many (0, 2 or 4).
-    pub fn write_extra(&self, turn: Turn, row: &mut [Float]) -> usize {
+    /// Writes the (cos, sin) inputs of `turn` that the config asks for into `row`, then with
+    /// `wrist_input` the shoulder-to-wrist vector of the canonical conditioning vector `t`
+    /// (scaled by `scale`, as the position), its length (scaled) and its direction in the
+    /// hand's frame; returns how many.
+    pub fn write_extra(&self, turn: Turn, t: &[f64], scale: f64, row: &mut [Float]) -> usize {
         let mut k = 0;
         for (on, a) in
             [(self.yaw && self.azimuth_input, turn.yaw), (self.roll.is_some() && self.roll_input, turn.roll)]
@@ -272,6 +342,20 @@ impl Canon {
                 row[k + 1] = s as Float;
                 k += 2;
             }
+        }
+        if let Some(w) = &self.wrist {
+            let f = cond_frame(t);
+            let d = f.pos + f.rot * w.local - w.shoulder;
+            for (v, x) in row[k..k + 3].iter_mut().zip(d.iter()) {
+                *v = (x * scale) as Float;
+            }
+            let len = d.norm();
+            row[k + 3] = (len * scale) as Float;
+            let h = f.rot.transpose() * d / len.max(1e-9);
+            for (v, x) in row[k + 4..k + 7].iter_mut().zip(h.iter()) {
+                *v = *x as Float;
+            }
+            k += WRIST_FEATURES;
         }
         k
     }

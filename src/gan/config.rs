@@ -54,6 +54,10 @@ fn nonneg(key: &str, v: f64) -> Result<()> {
     }
 }
 
+/// Generator inputs `wrist_input` adds: the shoulder-to-wrist vector (3), its length, and
+/// its direction in the hand's frame (3).
+pub(crate) const WRIST_FEATURES: usize = 7;
+
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -199,6 +203,15 @@ pub struct TrainConfig {
     /// again may reorder it. Checkpoints keep the training order (a resumed run reorders at
     /// its own end). Needs `codes >= 2`; false for older models.
     pub order_codes: bool,
+    /// Pose targets: seven more generator inputs, the wrist seen from the shoulder: the vector
+    /// from the shoulder (the point of joint 1's axis nearest joint 2's) to the wrist (the
+    /// point of the last joint's axis nearest the joint before it's, fixed in the hand's
+    /// frame), scaled by 1 / reach like the position, its length, and its direction in the
+    /// hand's frame. Both points come from the kinematics; the length (what the elbow angle
+    /// follows) and the direction (what the wrist joints follow) are a square root and a
+    /// product the network would otherwise have to approximate. Needs revolute first two and
+    /// last two joints; false for older models.
+    pub wrist_input: bool,
 }
 
 impl Default for TrainConfig {
@@ -250,6 +263,7 @@ impl Default for TrainConfig {
             roll_input: true,
             expert_epochs: 0,
             order_codes: false,
+            wrist_input: false,
         }
     }
 }
@@ -298,11 +312,13 @@ impl TrainConfig {
 
     /// Length of the generator's conditioning input: the conditioning vector, plus
     /// (cos φ, sin φ) of the target's azimuth with `canonical_yaw` and `azimuth_input`, and
-    /// (cos β, sin β) of its roll with `canonical_roll` and `roll_input`.
+    /// (cos β, sin β) of its roll with `canonical_roll` and `roll_input`, and the wrist's
+    /// seven with `wrist_input`.
     pub fn gen_cond_dim(&self) -> usize {
         self.cond_dim()
             + if self.canonical_yaw && self.azimuth_input { 2 } else { 0 }
             + if self.canonical_roll && self.roll_input { 2 } else { 0 }
+            + if self.wrist_input { WRIST_FEATURES } else { 0 }
     }
 
     /// Whether epoch `e` (0-based) is one of the last `k` of `epochs` (never for k = 0): the
@@ -516,6 +532,12 @@ impl TrainConfig {
         nonneg("limit_weight", self.limit_weight)?;
         if self.canonical_roll && self.target != Target::Pose {
             return bad("canonical_roll", "turns the hand's rotation: needs target = \"pose\"".into());
+        }
+        if self.wrist_input && self.target != Target::Pose {
+            return bad(
+                "wrist_input",
+                "the wrist point needs the hand's rotation: needs target = \"pose\"".into(),
+            );
         }
         if !(2..=3).contains(&self.rot_columns) {
             return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));

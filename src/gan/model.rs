@@ -75,7 +75,7 @@ pub(crate) fn fill_row(
         let mut t = [0.0; 12];
         let turn = canon.canonical(x, &mut t);
         write_cond(row, &t[..c], scale);
-        c += canon.write_extra(turn, &mut row[c..]);
+        c += canon.write_extra(turn, &t[..c], scale, &mut row[c..]);
         turn
     } else {
         write_cond(row, x, scale);

@@ -790,6 +790,61 @@ fn ur5_offset_tool() -> crate::robot::Robot {
 }
 
 #[test]
+fn wrist_input_is_the_shoulder_to_wrist_vector_its_length_and_its_direction_in_the_hand() {
+    // The Panda (modified DH): the shoulder is where joints 1 and 2 meet, (0, 0, 0.333), and the
+    // wrist the origin of frame 7 (on joint 7's axis, at the foot of the common normal from
+    // joint 6's). The inputs are their difference over the reach, its length, and its direction
+    // in the hand's frame. With both turns on, the difference is turned about z with the target
+    // (height and length kept) and the hand's direction about the last joint's axis (the
+    // hand's z axis: its z component kept).
+    use crate::kinematics::Frame;
+    use nalgebra::Vector3;
+    let robot = preset("panda").unwrap();
+    let ds = Dataset::generate(&robot, 30, 3, false).unwrap();
+    for turned in [false, true] {
+        let cfg = TrainConfig { wrist_input: true, ..roll_cfg(1, turned, false) };
+        let cfg = TrainConfig { canonical_roll: turned, ..cfg };
+        let m = IkModel::new(&robot, &cfg).unwrap();
+        let c0 = cfg.gen_cond_dim() - super::config::WRIST_FEATURES;
+        assert_eq!(c0, 9, "no (cos, sin) inputs in this config");
+        let mut row = vec![0.0; m.generator.input_dim()];
+        for q in ds.q.chunks_exact(7) {
+            let mut frames = vec![Frame::identity(); 8];
+            robot.chain().frames(q, &mut frames);
+            let hand = robot.fk(q);
+            let d = frames[7].pos - Vector3::new(0.0, 0.0, 0.333);
+            let h = hand.rot.transpose() * d.normalize();
+            let mut r = crate::rng::stream(1, 2, 3);
+            m.fill_input(&super::model::pose_cond(&hand)[..9], 0, &mut r, &mut row);
+            let got: Vec<f64> = row[c0..c0 + 7].iter().map(|&v| f64::from(v)).collect();
+            let v = Vector3::new(got[0], got[1], got[2]) / m.x_scale();
+            let (len, hg) = (got[3] / m.x_scale(), Vector3::new(got[4], got[5], got[6]));
+            assert!((len - d.norm()).abs() < 1e-5, "length {len} vs {}", d.norm());
+            assert!((v.norm() - d.norm()).abs() < 1e-5);
+            assert!((hg.norm() - 1.0).abs() < 1e-5);
+            if turned {
+                assert!((v.z - d.z).abs() < 1e-5, "the yaw turn keeps the height: {} vs {}", v.z, d.z);
+                assert!((hg.z - h.z).abs() < 1e-5, "the roll keeps the axis component: {} vs {}", hg.z, h.z);
+            } else {
+                assert!((v - d).norm() < 1e-5, "{v} vs {d}");
+                assert!((hg - h).norm() < 1e-5, "{hg} vs {h}");
+            }
+        }
+    }
+    let bad = TrainConfig { wrist_input: true, target: Target::Position, ..TrainConfig::default() };
+    assert!(matches!(bad.validate(), Err(Error::Config { key, .. }) if key == "wrist_input"));
+    // A chain whose second joint slides has no fixed shoulder point: a config error naming the key.
+    let slide = crate::robot::Robot::from_chain(crate::kinematics::tests::prismatic_chain());
+    let cfg = TrainConfig { wrist_input: true, ..yaw_cfg(1, false, false) };
+    match IkModel::new(&slide, &cfg) {
+        Err(Error::Config { key, reason }) => {
+            assert!(key == "wrist_input" && reason.contains("revolute"), "{reason}")
+        }
+        other => panic!("expected a config error, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
 fn canonical_roll_generator_is_equivariant_about_the_last_joint() {
     use crate::kinematics::wrap_angle;
     // Turning the hand about the last joint's axis by α (the target FK(q + α·eₙ) for the

@@ -28,4 +28,4 @@ pub use presets::{preset_chain, PRESETS};
 pub use ur::{is_ur_structure, ur_ik};
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

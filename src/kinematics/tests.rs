@@ -383,7 +383,7 @@ fn general_joints_reproduce_standard_dh_fk_and_jacobian() {
     }
 }
 
-fn prismatic_chain() -> Chain {
+pub(crate) fn prismatic_chain() -> Chain {
     let t = |x: f64, y: f64, z: f64| {
         let mut m = vec![0.0; 16];
         Frame::translation(x, y, z).write_row_major(&mut m);

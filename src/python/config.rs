@@ -139,7 +139,9 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// expert_epochs (the last epochs train one generator network per code, each begun as a
 /// copy of the shared one; needs codes >= 2), order_codes (at the end of training, renumber
 /// the codes best first by their median raw position error: `predict(x, 1)` then samples
-/// the most accurate code; the weights are permuted, not changed) — and `pso` (PsoConfig or dict), short for
+/// the most accurate code; the weights are permuted, not changed), wrist_input (pose: the
+/// shoulder-to-wrist vector, its length and its direction in the hand's frame as seven more
+/// generator inputs) — and `pso` (PsoConfig or dict), short for
 /// `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]

@@ -185,6 +185,17 @@ def _two_joint_urdf(name, axis1, type2, origin2, axis2, limits2):
         <axis xyz="{axis2}"/><limit lower="{limits2[0]}" upper="{limits2[1]}" effort="1" velocity="1"/></joint></robot>"""
 
 
+def _assert_joint_1_turns_with_the_target(m, T, a):
+    """A UR5 pose model's samples of Rz(a)·T: joint 1 turned by a, the rest as for T (its
+    joint 1 covers ±2π: nothing is clamped). Returns the samples of T."""
+    Rz = np.array([[np.cos(a), -np.sin(a), 0, 0], [np.sin(a), np.cos(a), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    qa = m.predict(T, n_samples=2, seed=4).reshape(-1, 6)
+    qb = m.predict(Rz @ T, n_samples=2, seed=4).reshape(-1, 6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, 0] - qa[:, 0] - a))), 0.0, atol=1e-4)
+    np.testing.assert_allclose(qb[:, 1:], qa[:, 1:], atol=1e-4)
+    return qa
+
+
 def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_path):
     ur5 = gp.Robot.preset("ur5")
     data = gp.generate_dataset(ur5, 600, seed=2)
@@ -193,13 +204,7 @@ def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_pa
     m = gp.train(ur5, data, cfg, progress=False)
     assert m.config.canonical_yaw and not m.config.azimuth_input
     T = ur5.fk(data.q[:50])
-    a = 0.8
-    Rz = np.array([[np.cos(a), -np.sin(a), 0, 0], [np.sin(a), np.cos(a), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
-    qa = m.predict(T, n_samples=2, seed=4).reshape(-1, 6)
-    qb = m.predict(Rz @ T, n_samples=2, seed=4).reshape(-1, 6)
-    # The UR5's joint 1 covers ±2π: nothing is clamped, joint 1 turns by a, the rest stays.
-    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, 0] - qa[:, 0] - a))), 0.0, atol=1e-4)
-    np.testing.assert_allclose(qb[:, 1:], qa[:, 1:], atol=1e-4)
+    qa = _assert_joint_1_turns_with_the_target(m, T, 0.8)
     m.save(tmp_path / "yaw.safetensors")
     back = gp.IkModel.load(tmp_path / "yaw.safetensors")
     assert back.config.canonical_yaw
@@ -208,6 +213,33 @@ def test_canonical_yaw_turns_joint_1_with_the_target_and_checks_the_robot(tmp_pa
     tilt = gp.Robot.from_urdf(_two_joint_urdf("tilt", "1 0 0", "revolute", "0 0 0.3", "0 1 0", (-2, 2)))
     with pytest.raises(gp.ConfigError, match="canonical_yaw"):
         gp.train(tilt, gp.generate_dataset(tilt, 100, seed=0), gp.TrainConfig(epochs=1, canonical_yaw=True), progress=False)
+
+
+def test_wrist_input_keeps_the_yaw_turn_is_saved_and_checks_the_robot(tmp_path):
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 600, seed=2)
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=4, epochs=1, hidden=[32, 32], canonical_yaw=True, azimuth_input=False)
+    assert cfg.wrist_input is False
+    plain = gp.train(ur5, data, cfg, progress=False)
+    m = gp.train(ur5, data, cfg.replace(wrist_input=True), progress=False)
+    assert m.config.wrist_input
+    T = ur5.fk(data.q[:50])
+    qa = m.predict(T, n_samples=2, seed=4).reshape(-1, 6)
+    assert not np.allclose(qa, plain.predict(T, n_samples=2, seed=4).reshape(-1, 6)), "the inputs reach the network"
+    # The wrist inputs are taken in the target's canonical frame: turning the target about
+    # the base z axis still turns joint 1 alone.
+    _assert_joint_1_turns_with_the_target(m, T, -1.3)
+    m.save(tmp_path / "wrist.safetensors")
+    back = gp.IkModel.load(tmp_path / "wrist.safetensors")
+    assert back.config.wrist_input
+    np.testing.assert_array_equal(back.predict(T, n_samples=2, seed=4).reshape(-1, 6), qa)
+    with pytest.raises(gp.ConfigError, match="wrist_input"):
+        gp.TrainConfig(wrist_input=True)  # position targets
+    # Two joints: no joint before the last one's to find the wrist point by.
+    two = gp.Robot.from_urdf(_two_joint_urdf("two", "0 0 1", "revolute", "0 0 0.3", "0 1 0", (-2, 2)))
+    with pytest.raises(gp.ConfigError, match="wrist_input"):
+        gp.train(two, gp.generate_dataset(two, 100, seed=0), gp.TrainConfig(epochs=1, target="pose", wrist_input=True), progress=False)
+    assert gp.IkModel.pretrained("panda").config.wrist_input, "the shipped Panda model has the wrist inputs"
 
 
 def test_canonical_roll_turns_the_last_joint_with_the_hand_and_checks_the_robot(tmp_path):
