@@ -44,9 +44,14 @@ const ESCAPE_ASCENT_STEPS: usize = 8;
 const WALK_MIN_STEP: f64 = 0.01;
 
 /// Seeds per target when `candidates = 0`: four per solution asked, at most 64 — the
-/// self-motion walk, not more seeds, supplies a large `n_solutions` on a redundant arm.
-fn default_seeds(n_solutions: usize) -> usize {
-    4 * n_solutions.clamp(1, 16)
+/// self-motion walk, not more seeds, supplies a large `n_solutions` on a redundant arm — and
+/// with generator seeds at least one per mode code (`codes`; 0 otherwise). The seeds are
+/// drawn and polished one by one until enough are solved, so the extra codes cost nothing on
+/// a pose the first ones solve; on a pose near a limit, where the first codes' sections of
+/// the self-motion lie outside it, the other codes come before any seed's long polish
+/// (Panda, 3 000 poses, one at a time: over 50 µs 0.90 % against 1.57 % of them with 4 seeds).
+fn default_seeds(n_solutions: usize, codes: usize) -> usize {
+    (4 * n_solutions.clamp(1, 16)).max(codes)
 }
 
 /// Solves IK for pose targets. An unreachable pose yields NaN rows and `reachable = false`
@@ -65,7 +70,8 @@ pub fn solve_poses(model: &IkModel, poses: &[Frame], cfg: &SolveConfig) -> Resul
     // Validated here; the swarm itself is built only for a target that needs it.
     let wide = global_swarm(rc, 1e-3, 60);
     wide.validate()?;
-    let samples = if cfg.candidates == 0 { default_seeds(cfg.n_solutions) } else { cfg.candidates };
+    let codes = if cfg.seeds == Seeds::Generator { model.codes() } else { 0 };
+    let samples = if cfg.candidates == 0 { default_seeds(cfg.n_solutions, codes) } else { cfg.candidates };
     super::check_solve_bytes(model, poses.len(), cfg, samples)?;
     let search = PoseSearch {
         robot: &model.robot,
@@ -446,6 +452,15 @@ impl PoseSearch<'_> {
 mod tests {
     use super::*;
     use crate::rng::{stream, uniform};
+
+    #[test]
+    fn default_seeds_are_four_per_solution_and_at_least_one_per_code() {
+        assert_eq!(default_seeds(1, 0), 4);
+        assert_eq!(default_seeds(1, 8), 8, "every code of an 8-code model");
+        assert_eq!(default_seeds(3, 8), 12);
+        assert_eq!(default_seeds(1000, 8), 64, "the walk, not more seeds, gives many solutions");
+        assert_eq!(default_seeds(1, 64), 64);
+    }
 
     /// Colliding configurations of the Panda, their own poses as targets: the escape along
     /// the self-motion returns exact, in-limit, collision-free solutions for many of them
