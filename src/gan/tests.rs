@@ -802,8 +802,7 @@ fn wrist_input_is_the_shoulder_to_wrist_vector_its_length_and_its_direction_in_t
     let robot = preset("panda").unwrap();
     let ds = Dataset::generate(&robot, 30, 3, false).unwrap();
     for turned in [false, true] {
-        let cfg = TrainConfig { wrist_input: true, ..roll_cfg(1, turned, false) };
-        let cfg = TrainConfig { canonical_roll: turned, ..cfg };
+        let cfg = TrainConfig { wrist_input: true, canonical_roll: turned, ..roll_cfg(1, turned, false) };
         let m = IkModel::new(&robot, &cfg).unwrap();
         let c0 = cfg.gen_cond_dim() - super::config::WRIST_FEATURES;
         assert_eq!(c0, 9, "no (cos, sin) inputs in this config");

@@ -118,20 +118,19 @@ fn finish(model: &mut IkModel, state: &TrainState) -> Result<()> {
 /// seed alone), smallest first, ties by code; permutes the generator's weights so that code k
 /// is the k-th best; records the order and the medians in the history. Returns the order.
 pub fn order_codes(model: &mut IkModel) -> Result<Vec<usize>> {
-    let cfg = model.config.clone();
-    let k = cfg.codes;
+    let k = model.config.codes;
     if k < 2 {
         return Err(Error::invalid("order_codes", format!("ordering the codes needs codes >= 2, got {k}")));
     }
-    let seed = cfg.seed ^ tag::CODE_ORDER;
+    let seed = model.config.seed ^ tag::CODE_ORDER;
     let targets = Dataset::generate(&model.robot, CODE_ORDER_TARGETS, seed, true)?;
-    let x = conditioning(&model.robot, &targets, &cfg);
+    let x = conditioning(&model.robot, &targets, &model.config);
     let errs = raw_errors(model, &x, seed)?;
     let medians: Vec<f64> =
         (0..k).map(|c| median(&errs.iter().skip(c).step_by(k).copied().collect::<Vec<f64>>())).collect();
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by(|&a, &b| medians[a].total_cmp(&medians[b]).then(a.cmp(&b)));
-    model.generator.reorder_codes(&order, cfg.gen_cond_dim());
+    model.generator.reorder_codes(&order, model.config.gen_cond_dim());
     // Ordering an already ordered model composes: the history keeps the training numbers.
     let before = std::mem::take(&mut model.history.code_order);
     model.history.code_order = order.iter().map(|&c| if before.len() == k { before[c] } else { c }).collect();
