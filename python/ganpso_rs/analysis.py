@@ -278,7 +278,8 @@ def pose_table(report: Mapping[str, Any]) -> str:
     rows: list[tuple[str, str, str]] = [
         (f"raw generator position error, median / mean ({raw.get('samples_per_pose', 1)} samples per pose: one per mode code)",
          f"{raw['median_mm']:.1f} / {raw['mean_mm']:.1f} mm",
-         f"IKFlow {A['ikflow_raw']['position_mm']} mm (GPU-trained); PAIK {A['paik_raw']['position_mm']} mm (both Panda)"),
+         f"IKFlow {A['ikflow_raw']['position_mm']} mm (GPU-trained; its evaluation script reports the mean); "
+         f"PAIK {A['paik_raw']['position_mm']} mm (both Panda)"),
         ("raw generator rotation error, median / mean", f"{raw['median_deg']:.1f} / {raw['mean_deg']:.1f}°",
          f"IKFlow {A['ikflow_raw']['rotation_deg']}°; PAIK {A['paik_raw']['rotation_deg']}°"),
         ("raw generator, code 0 alone (what predict(pose, 1) returns), median", f"{raw.get('code0_median_mm', float('nan')):.1f} mm / {raw.get('code0_median_deg', float('nan')):.1f}°", "—"),

@@ -78,7 +78,7 @@ def test_panda_report_table_cites_anchors(panda_report):
     rep, _ = panda_report
     t = rep["table"]
     assert t.startswith("| measure | ours (measured here, CPU) | published anchor (cited, not measured here) |")
-    for s in ("IKFlow 5.4 mm", "PAIK 2.9 mm", "IKFlow 2.0°", "PAIK 1.5°", "TRAC-IK Panda 99.88 %",
+    for s in ("IKFlow 5.4 mm", "its evaluation script reports the mean", "PAIK 2.9 mm", "IKFlow 2.0°", "PAIK 1.5°", "TRAC-IK Panda 99.88 %",
               "0.37 ms mean", "cuRobo v2 ≈ 37 000", "IKFlow + LM ≈ 0.19 s"):
         assert s in t, s
     assert "UR5 99.17" not in t
