@@ -67,6 +67,8 @@ pub(crate) struct Canon {
     roll: Option<RollAxis>,
     roll_input: bool,
     wrist: Option<Wrist>,
+    /// First joints `k` of the triples whose Euler flip leaves the FK unchanged ([`euler_flips`]).
+    flips: Vec<usize>,
 }
 
 /// The point of line (`o`, `z`) nearest line (`o2`, `z2`) (unit directions); `o` itself when
@@ -196,6 +198,36 @@ impl RollAxis {
     }
 }
 
+/// The first joints `k` of the revolute triples (k, k + 1, k + 2) of `robot` whose Euler
+/// flip (q_k + π, −q_{k+1}, q_{k+2} + π) leaves the hand's pose unchanged: three axes that meet
+/// in a point, the middle one normal to the others (the Panda's shoulder, joints 1–3, where
+/// joint 1 and 2 meet on joint 3's axis; a spherical wrist). Checked on the FK at the probe
+/// configurations, to 1e-9 m / rad.
+pub(crate) fn euler_flips(robot: &Robot) -> Vec<usize> {
+    let (n, types) = (robot.dof(), robot.joint_types());
+    let qs = probe_configs(robot);
+    (0..n.saturating_sub(2))
+        .filter(|&k| types[k..k + 3].iter().all(|t| t.is_angle()))
+        .filter(|&k| {
+            qs.iter().all(|q| {
+                let mut f = q.clone();
+                flip(&mut f[k..k + 3]);
+                let (a, b) = (robot.fk(q), robot.fk(&f));
+                (a.pos - b.pos).norm() < 1e-9 && (a.rot - b.rot).norm() < 1e-9
+            })
+        })
+        .collect()
+}
+
+/// The Euler flip of a triple of angles, in place: (a + π, −b, c + π), wrapped into (−π, π].
+#[inline]
+pub(crate) fn flip(t: &mut [f64]) {
+    use std::f64::consts::PI;
+    t[0] = crate::kinematics::wrap_angle(t[0] + PI);
+    t[1] = -t[1];
+    t[2] = crate::kinematics::wrap_angle(t[2] + PI);
+}
+
 /// Three spread configurations inside the limits (the symmetry checks' probes).
 fn probe_configs(robot: &Robot) -> Vec<Vec<f64>> {
     [0.2, 0.5, 0.8]
@@ -272,7 +304,13 @@ impl Canon {
             roll,
             roll_input: cfg.roll_input,
             wrist,
+            flips: euler_flips(robot),
         })
+    }
+
+    /// The Euler-flip triples of the robot ([`euler_flips`]) that decoding may take.
+    pub fn flips(&self) -> &[usize] {
+        &self.flips
     }
 
     /// Whether the input is turned or extended at all.

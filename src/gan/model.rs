@@ -164,17 +164,47 @@ pub(super) fn angle_into(a: f64, l: [f64; 2]) -> f64 {
     }
 }
 
-/// Joint angles from raw (cos, sin) pairs, put into the joint limits ([`angle_into`]).
+/// Joint angles from raw (cos, sin) pairs, put into the joint limits ([`angle_into`]). It
+/// knows no robot, so it takes no Euler flip ([`IkModel::predict`] does).
 #[inline]
 pub fn decode_q(raw: &[Float], limits: &[[f64; 2]], out: &mut [f64]) {
-    decode_turned(raw, Turn::default(), limits, out);
+    decode_turned(raw, Turn::default(), limits, &[], out);
 }
 
 /// [`decode_q`] of a generator row in the canonical frame of `turn` (its pairs turned as by
-/// [`turn_output`] before they are read).
+/// [`turn_output`] before they are read), taking the Euler flips `flips` ([`flip_into`]).
 #[inline]
-pub(crate) fn decode_turned(raw: &[Float], turn: Turn, limits: &[[f64; 2]], out: &mut [f64]) {
-    decode_with(raw, turn, limits, out, angle_into);
+pub(crate) fn decode_turned(
+    raw: &[Float],
+    turn: Turn,
+    limits: &[[f64; 2]],
+    flips: &[usize],
+    out: &mut [f64],
+) {
+    decode_with(raw, turn, limits, flips, out, angle_into);
+}
+
+/// Whether angle `a` lies inside the limits `l`, or does after a whole turn.
+#[inline]
+fn inside(a: f64, l: [f64; 2]) -> bool {
+    let a = angle_turned_in(a, l);
+    a >= l[0] && a <= l[1]
+}
+
+/// The Euler flip of the triple `t` (angles in (−π, π]) when one of its angles lies outside
+/// its limits `l` and all three flipped ones lie inside: the same hand pose (the robot's
+/// kinematics, checked by [`super::canon::euler_flips`]) inside the limits instead of a
+/// clamped one off the target. Otherwise `t` stays as it is.
+#[inline]
+fn flip_into(t: &mut [f64], l: &[[f64; 2]]) {
+    if t.iter().zip(l).all(|(&a, &l)| inside(a, l)) {
+        return;
+    }
+    let mut f = [t[0], t[1], t[2]];
+    super::canon::flip(&mut f);
+    if f.iter().zip(l).all(|(&a, &l)| inside(a, l)) {
+        t.copy_from_slice(&f);
+    }
 }
 
 /// [`decode_turned`] with `into(angle, limits)` putting each angle into its limits.
@@ -183,11 +213,12 @@ fn decode_with(
     raw: &[Float],
     turn: Turn,
     limits: &[[f64; 2]],
+    flips: &[usize],
     out: &mut [f64],
     into: fn(f64, [f64; 2]) -> f64,
 ) {
     let last = limits.len() - 1;
-    for (j, l) in limits.iter().enumerate() {
+    for (j, o) in out.iter_mut().enumerate().take(limits.len()) {
         let (mut c, mut s) = (raw[2 * j], raw[2 * j + 1]);
         if j == 0 {
             (c, s) = turned_pair(c, s, turn.yaw);
@@ -195,7 +226,13 @@ fn decode_with(
         if j == last {
             (c, s) = turned_pair(c, s, turn.roll);
         }
-        out[j] = into((s as f64).atan2(c as f64), *l);
+        *o = (s as f64).atan2(c as f64);
+    }
+    for &k in flips {
+        flip_into(&mut out[k..k + 3], &limits[k..k + 3]);
+    }
+    for (o, l) in out.iter_mut().zip(limits) {
+        *o = into(*o, *l);
     }
 }
 
@@ -435,7 +472,7 @@ impl IkModel {
             .zip(turns.par_chunks(chunk))
             .for_each(|((oc, rc), tc)| {
                 for ((o, r), t) in oc.chunks_exact_mut(d).zip(rc.chunks_exact(dout)).zip(tc) {
-                    decode_with(r, *t, lim, o, into);
+                    decode_with(r, *t, lim, self.canon.flips(), o, into);
                 }
             });
     }

@@ -661,16 +661,23 @@ fn canonical_yaw_generator_is_equivariant_about_joint_1() {
             .map(|f| crate::kinematics::Frame { rot: rz.matrix() * f.rot, pos: rz * f.pos })
             .collect();
         let (a, b) = (m.predict_poses(&targets, 4, 7).unwrap(), m.predict_poses(&turned, 4, 7).unwrap());
-        let lim = robot.limits()[0];
+        let lim = robot.limits();
+        let strictly_inside = |q: &[f64]| q.iter().zip(lim).take(3).all(|(&a, l)| a > l[0] && a < l[1]);
         let mut compared = 0;
         for (qa, qb) in a.chunks_exact(d).zip(b.chunks_exact(d)) {
-            for j in 1..d {
+            // Joints 4.. as they were (the shoulder's Euler flip, which decoding takes on the
+            // Panda, touches joints 1-3 only).
+            for j in 3..d {
                 assert!((qa[j] - qb[j]).abs() < 1e-4, "{name} joint {}: {} vs {}", j + 1, qa[j], qb[j]);
             }
-            // Joint 1 turns with the target, unless the clamp into its limits cut it.
-            let want = wrap_angle(qa[0] + alpha);
-            if qa[0] > lim[0] && qa[0] < lim[1] && want > lim[0] && want < lim[1] {
-                assert!(wrap_angle(qb[0] - want).abs() < 1e-4, "{name} joint 1: {} vs {want}", qb[0]);
+            // Joint 1 turns with the target and joints 2-3 stay, unless a clamp into the
+            // limits cut one of them; up to the flip when one side took it.
+            if strictly_inside(qa) && strictly_inside(qb) {
+                let want = [wrap_angle(qa[0] + alpha), qa[1], qa[2]];
+                let mut flipped = want;
+                super::canon::flip(&mut flipped);
+                let near = |w: &[f64; 3]| w.iter().zip(qb).all(|(x, y)| wrap_angle(x - y).abs() < 1e-4);
+                assert!(near(&want) || near(&flipped), "{name} joints 1-3: {:?} vs {want:?}", &qb[..3]);
                 compared += 1;
             }
         }
@@ -1029,11 +1036,76 @@ fn decoding_puts_angles_past_pi_into_a_range_that_reaches_there() {
     encode_q(&[-3.0, 0.1, 0.2, 0.3, 0.4, 0.5], &mut raw6);
     let mut o6 = [0.0; 6];
     let turn = super::canon::Turn { yaw: 0.5, roll: -1.0 };
-    super::model::decode_turned(&raw6, turn, ur5.limits(), &mut o6);
+    super::model::decode_turned(&raw6, turn, ur5.limits(), &[], &mut o6);
     assert!((crate::kinematics::wrap_angle(o6[0] - (-2.5))).abs() < 1e-6, "{o6:?}");
     // The roll turns the last joint: 0.5 − 1.0.
     assert!((crate::kinematics::wrap_angle(o6[5] - (-0.5))).abs() < 1e-6, "{o6:?}");
     assert!(o6[1..5].iter().zip([0.1, 0.2, 0.3, 0.4]).all(|(a, b)| (a - b).abs() < 1e-6), "{o6:?}");
+}
+
+#[test]
+fn euler_flips_are_found_where_the_fk_allows_them_and_nowhere_else() {
+    use super::canon::{euler_flips, flip};
+    use rand::{RngExt, SeedableRng};
+    // The Panda's shoulder (joints 1-3 meet at one point); its wrist has the 8.8 cm offset of
+    // joint 7, so no flip there. The UR5's parallel shoulder and elbow and its offset wrist
+    // have none. The Puma 560's spherical wrist (joints 4-6) has one.
+    let expect = [("panda", vec![0]), ("ur5", vec![]), ("puma560", vec![3]), ("paper-arm", vec![])];
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
+    for (name, want) in expect {
+        let robot = preset(name).unwrap();
+        let got = euler_flips(&robot);
+        assert_eq!(got, want, "{name}");
+        // Each flip found leaves the pose alone at random configurations; a triple not found
+        // moves it.
+        let n = robot.dof();
+        for k in 0..n.saturating_sub(2) {
+            let q: Vec<f64> = robot.limits().iter().map(|l| rng.random_range(l[0]..l[1])).collect();
+            let mut f = q.clone();
+            flip(&mut f[k..k + 3]);
+            let (a, b) = (robot.fk(&q), robot.fk(&f));
+            let moved = (a.pos - b.pos).norm() + (a.rot - b.rot).norm();
+            assert_eq!(moved < 1e-9, got.contains(&k), "{name} joints {k}..{}: {moved}", k + 3);
+        }
+    }
+}
+
+#[test]
+fn decoding_takes_the_shoulder_flip_when_joint_1_is_past_its_limit() {
+    let panda = preset("panda").unwrap();
+    let (lim, flips) = (panda.limits(), super::canon::euler_flips(&panda));
+    let decode = |q: &[f64]| {
+        let mut raw = vec![0.0 as Float; 14];
+        encode_q(q, &mut raw);
+        let mut out = [0.0; 7];
+        super::model::decode_turned(&raw, super::canon::Turn::default(), lim, &flips, &mut out);
+        out
+    };
+    // Joint 1 at 3.0 rad, past its 2.8973 limit: (3.0 - pi, -0.5, 1.2 - pi) is inside every
+    // limit and reaches the same pose, where the clamp to 2.8973 missed it.
+    let q = [3.0, 0.5, 1.2, -2.0, 0.4, 1.0, 0.1];
+    let out = decode(&q);
+    let pi = std::f64::consts::PI;
+    let want = [3.0 - pi, -0.5, 1.2 - pi];
+    assert!(out[..3].iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{out:?}");
+    assert!(out[3..].iter().zip(&q[3..]).all(|(a, b)| (a - b).abs() < 1e-6), "{out:?}");
+    assert!(panda.check_limits(&out).is_ok());
+    let (a, b) = (panda.fk(&q), panda.fk(&out));
+    assert!((a.pos - b.pos).norm() < 1e-6 && (a.rot - b.rot).norm() < 1e-6);
+    // Joint 3 at 0.1: flipped it would be 0.1 - pi, past -2.8973, so the clamp stays.
+    let out = decode(&[3.0, 0.5, 0.1, -2.0, 0.4, 1.0, 0.1]);
+    assert_eq!(out[0], lim[0][1]);
+    assert!((out[1] - 0.5).abs() < 1e-6 && (out[2] - 0.1).abs() < 1e-6, "{out:?}");
+    // Inside the limits: never flipped.
+    let inside = [2.5, 0.5, 1.2, -2.0, 0.4, 1.0, 0.1];
+    let out = decode(&inside);
+    assert!(out.iter().zip(&inside).all(|(a, b)| (a - b).abs() < 1e-6), "{out:?}");
+    // decode_q knows no robot and takes no flip.
+    let mut raw = vec![0.0 as Float; 14];
+    encode_q(&q, &mut raw);
+    let mut plain = [0.0; 7];
+    decode_q(&raw, lim, &mut plain);
+    assert_eq!(plain[0], lim[0][1]);
 }
 
 #[test]

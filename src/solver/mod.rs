@@ -304,6 +304,7 @@ impl<'a> Sampler<'a> {
             self.model.generator.forward_one(&self.input, s, &mut self.ws),
             turn,
             self.model.robot.limits(),
+            self.model.canon.flips(),
             q,
         );
     }

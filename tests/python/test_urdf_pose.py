@@ -307,3 +307,24 @@ def test_the_shipped_panda_samples_its_most_accurate_code_first():
     per_code = np.median(err, axis=0)
     assert per_code[0] < np.median(err), per_code
     assert per_code[0] <= np.sort(per_code)[2], per_code
+
+
+def test_the_shipped_panda_decodes_joint_1_past_its_limit_by_the_shoulder_flip():
+    # Joint 1 is predicted relative to the target's azimuth, so some codes put it in the gap
+    # behind the Panda's +-2.8973 rad. Decoding takes (q1 + pi, -q2, q3 + pi) there, the same
+    # pose, so few samples end clamped on joint 1 (7.3 % of them before the flip), and the
+    # samples are no less accurate than the network's unclamped rows would be.
+    m = gp.IkModel.pretrained("panda")
+    r = m.robot
+    poses = r.fk(gp.generate_dataset(r, 400, seed=31).q)
+    q = m.predict(poses, n_samples=m.config.codes, seed=3).reshape(-1, 7)
+    lim = np.asarray(r.joint_limits)
+    assert ((q >= lim[:, 0]) & (q <= lim[:, 1])).all()
+    at_1 = np.isclose(q[:, 0], lim[0, 0], atol=1e-9) | np.isclose(q[:, 0], lim[0, 1], atol=1e-9)
+    assert at_1.mean() < 0.04, at_1.mean()
+    # The flip itself: the same hand pose from the other side of the shoulder.
+    f = q.copy()
+    f[:, 0] += np.pi
+    f[:, 1] *= -1
+    f[:, 2] += np.pi
+    np.testing.assert_allclose(r.fk(f), r.fk(q), atol=1e-9)
