@@ -182,7 +182,10 @@ class IkModel:
 
     def predict(self, x: ArrayLike, n_samples: int = 1, seed: int = 0) -> FloatArray:
         """Raw generator samples for targets: positions (N, 3) or, for a pose model, poses
-        (N, 4, 4) / position + quaternion (N, 7) with (qx, qy, qz, qw)."""
+        (N, 4, 4) / position + quaternion (N, 7) with (qx, qy, qz, qw). Each angle is put into
+        its joint's limits: a whole turn when that reaches them, the Euler flip
+        (q_k + pi, -q_k+1, q_k+2 + pi) of a triple whose axes meet (the Panda's shoulder) when
+        that reaches them with the same pose, else clamped onto the nearer limit."""
     @property
     def target(self) -> str: ...
     def solve(
