@@ -112,9 +112,9 @@ pub struct PoseRaw {
     pub mean_mm: f64,
     pub median_deg: f64,
     pub mean_deg: f64,
-    /// Share of raw samples the generator put outside the joint limits: decoding clamps
-    /// them onto the nearer limit (the errors above are of the clamped samples, what
-    /// `predict` returns).
+    /// Share of raw samples still outside the joint limits after decoding's whole turn and
+    /// Euler flip: decoding clamps them onto the nearer limit (the errors above are of the
+    /// clamped samples, what `predict` returns).
     pub outside_limits: f64,
     /// Share of raw samples in collision (self, ground or obstacles).
     pub colliding: f64,

@@ -184,7 +184,7 @@ class IkModel:
         """Raw generator samples for targets: positions (N, 3) or, for a pose model, poses
         (N, 4, 4) / position + quaternion (N, 7) with (qx, qy, qz, qw). Each angle is put into
         its joint's limits: a whole turn when that reaches them, the Euler flip
-        (q_k + pi, -q_k+1, q_k+2 + pi) of a triple whose axes meet (the Panda's shoulder) when
+        (q[k] + pi, -q[k+1], q[k+2] + pi) of a triple whose axes meet (the Panda's shoulder) when
         that reaches them with the same pose, else clamped onto the nearer limit."""
     @property
     def target(self) -> str: ...

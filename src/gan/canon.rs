@@ -202,7 +202,9 @@ impl RollAxis {
 /// flip (q_k + π, −q_{k+1}, q_{k+2} + π) leaves the hand's pose unchanged: three axes that meet
 /// in a point, the middle one normal to the others (the Panda's shoulder, joints 1–3, where
 /// joint 1 and 2 meet on joint 3's axis; a spherical wrist). Checked on the FK at the probe
-/// configurations, to 1e-9 m / rad.
+/// configurations, to 1e-9 m / rad: a URDF whose angles are rounded (an rpy of 1.5708 for
+/// π/2) gets none. The hand's pose is the same; the links between the flipped joints turn
+/// (the Panda's links 1–2), so a flipped sample's collisions are its own, checked as any.
 pub(crate) fn euler_flips(robot: &Robot) -> Vec<usize> {
     let (n, types) = (robot.dof(), robot.joint_types());
     let qs = probe_configs(robot);
@@ -219,7 +221,8 @@ pub(crate) fn euler_flips(robot: &Robot) -> Vec<usize> {
         .collect()
 }
 
-/// The Euler flip of a triple of angles, in place: (a + π, −b, c + π), wrapped into (−π, π].
+/// The Euler flip of a triple of angles, in place: (a + π, −b, c + π), a + π and c + π
+/// wrapped into (−π, π].
 #[inline]
 pub(crate) fn flip(t: &mut [f64]) {
     use std::f64::consts::PI;

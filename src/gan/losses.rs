@@ -243,8 +243,9 @@ pub(super) fn joint_limits(b: &Batch, fake: &Fake, gq: &mut [f64], loss: &mut f6
 }
 
 /// `Σⱼ δⱼ²` of one generated row, δⱼ the signed angle from joint j's value put into its
-/// limits ([`angle_into`], what `predict` returns) to the value itself (0 inside the limits);
-/// adds `weight ×` its gradient `2·δⱼ` to `g`.
+/// limits ([`angle_into`]: a whole turn or the clamp) to the value itself (0 inside the
+/// limits); adds `weight ×` its gradient `2·δⱼ` to `g`. It does not credit the Euler flip
+/// that `predict` also takes (the README: a retrain with that credit was not kept).
 pub(super) fn limits_row(lim: &[[f64; 2]], q: &[f64], weight: f64, g: &mut [f64]) -> f64 {
     let mut sum = 0.0;
     for ((&a, gj), l) in q.iter().zip(g).zip(lim) {

@@ -391,9 +391,10 @@ impl IkModel {
         self.predict_decoded(x, n_samples, seed, angle_into)
     }
 
-    /// [`IkModel::predict_poses`] with the angles as the network gave them (only moved by a
-    /// whole turn into the limits, [`angle_turned_in`]), not clamped: the rows that differ
-    /// from `predict_poses`' (same seed) are the ones the generator put outside the limits.
+    /// [`IkModel::predict_poses`] with the angles as the network gave them, only moved by a
+    /// whole turn into the limits ([`angle_turned_in`]) or by an Euler flip ([`flip_into`]),
+    /// not clamped: the rows that differ from `predict_poses`' (same seed) are the ones
+    /// decoding clamped, still outside the limits after the turn and the flip.
     pub(crate) fn predict_poses_unclamped(
         &self,
         poses: &[Frame],

@@ -19,8 +19,8 @@ use pyo3::prelude::*;
 /// reachable_fraction, mean_solutions, unflagged_collisions, solve_seconds (wall clock).
 /// A pose model's dict (held-out poses: FK of the samples) has instead: targets,
 /// n_solutions, raw (samples_per_pose — one per mode code —, median_mm, mean_mm, median_deg,
-/// mean_deg, outside_limits — the share of raw samples the network put outside the limits,
-/// clamped onto them —, colliding, code0_median_mm / code0_median_deg — code 0's samples
+/// mean_deg, outside_limits — the share of raw samples still outside the limits after
+/// decoding's whole turn and Euler flip, clamped onto them —, colliding, code0_median_mm / code0_median_deg — code 0's samples
 /// alone, what predict(pose, 1) returns),
 /// generator and uniform (the solver seeded by the generator / by uniform draws: success,
 /// mean_solutions, first_median_us, first_p99_us, batch_per_s, unflagged_invalid),

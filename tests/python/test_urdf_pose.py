@@ -312,8 +312,7 @@ def test_the_shipped_panda_samples_its_most_accurate_code_first():
 def test_the_shipped_panda_decodes_joint_1_past_its_limit_by_the_shoulder_flip():
     # Joint 1 is predicted relative to the target's azimuth, so some codes put it in the gap
     # behind the Panda's +-2.8973 rad. Decoding takes (q1 + pi, -q2, q3 + pi) there, the same
-    # pose, so few samples end clamped on joint 1 (7.3 % of them before the flip), and the
-    # samples are no less accurate than the network's unclamped rows would be.
+    # pose, so few samples end clamped on joint 1 (7.3 % of them before the flip).
     m = gp.IkModel.pretrained("panda")
     r = m.robot
     poses = r.fk(gp.generate_dataset(r, 400, seed=31).q)
@@ -322,7 +321,8 @@ def test_the_shipped_panda_decodes_joint_1_past_its_limit_by_the_shoulder_flip()
     assert ((q >= lim[:, 0]) & (q <= lim[:, 1])).all()
     at_1 = np.isclose(q[:, 0], lim[0, 0], atol=1e-9) | np.isclose(q[:, 0], lim[0, 1], atol=1e-9)
     assert at_1.mean() < 0.04, at_1.mean()
-    # The flip itself: the same hand pose from the other side of the shoulder.
+    # The premise, on this robot: the flip reaches the same hand pose from the other side of
+    # the shoulder (what src/gan/canon.rs's euler_flips checks before decoding takes it).
     f = q.copy()
     f[:, 0] += np.pi
     f[:, 1] *= -1
