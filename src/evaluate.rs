@@ -199,13 +199,20 @@ fn quantile(v: &mut [f64], p: f64) -> f64 {
 fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     let d = model.dof();
     let k = model.config.codes.max(1);
-    let q = model.predict_poses(poses, k, seed)?;
+    // One generator pass: the unclamped rows, put into the limits here as `predict` does.
     let unclamped = model.predict_poses_unclamped(poses, k, seed)?;
+    let lim = model.robot.limits();
     let targets = poses.iter().flat_map(|t| std::iter::repeat_n(t, k));
-    let (mut ep, mut er) = (Vec::with_capacity(q.len() / d), Vec::with_capacity(q.len() / d));
+    let rows = unclamped.len() / d;
+    let (mut ep, mut er) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
     // Errors in mm and degrees; statistics by the project's one definition (`error_stats`).
     let (mut outside, mut colliding) = (0usize, 0usize);
-    for ((qi, ui), t) in q.chunks_exact(d).zip(unclamped.chunks_exact(d)).zip(targets) {
+    let mut qi = vec![0.0; d];
+    for (ui, t) in unclamped.chunks_exact(d).zip(targets) {
+        for ((q, &u), l) in qi.iter_mut().zip(ui).zip(lim) {
+            *q = crate::gan::angle_into(u, *l);
+        }
+        let qi = &qi[..];
         let (p, r) = pose_error(t, &model.robot.fk(qi));
         ep.push(p * 1e3);
         er.push(r.to_degrees());

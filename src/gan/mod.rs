@@ -14,7 +14,7 @@ mod train;
 pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{GeneratorActivation, Mode, Target, TrainConfig};
 pub use generator::{GenCache, GenGrads, Generator};
-pub(crate) use model::decode_turned;
+pub(crate) use model::{angle_into, decode_turned};
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{

@@ -153,7 +153,7 @@ fn angle_turned_in(a: f64, l: [f64; 2]) -> f64 {
 /// round the circle (3.8 rad on the Panda's joint 6, read as 3.8 − 2π, at 3.75, not at its
 /// lower limit −0.02).
 #[inline]
-pub(super) fn angle_into(a: f64, l: [f64; 2]) -> f64 {
+pub(crate) fn angle_into(a: f64, l: [f64; 2]) -> f64 {
     let a = angle_turned_in(a, l);
     if a >= l[0] && a <= l[1] {
         a
@@ -393,8 +393,9 @@ impl IkModel {
 
     /// [`IkModel::predict_poses`] with the angles as the network gave them, only moved by a
     /// whole turn into the limits ([`angle_turned_in`]) or by an Euler flip ([`flip_into`]),
-    /// not clamped: the rows that differ from `predict_poses`' (same seed) are the ones
-    /// decoding clamped, still outside the limits after the turn and the flip.
+    /// not clamped: [`angle_into`] of each angle gives `predict_poses`' rows (same seed), and
+    /// the rows it changes are the ones decoding clamped, still outside the limits after the
+    /// turn and the flip.
     pub(crate) fn predict_poses_unclamped(
         &self,
         poses: &[Frame],
