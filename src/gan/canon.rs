@@ -59,6 +59,110 @@ struct Wrist {
     local: Vector3<f64>,
 }
 
+/// The point the lead stage of a two-stage generator (`TrainConfig::lead_hidden`) places:
+/// the point of the second-to-last joint's axis nearest the axis of the joint before it (the
+/// Panda's O6, where joints 5 and 6 meet). It is fixed in the last joint's parent link, so in
+/// the hand's frame it turns with the last joint alone: once the lead network has given the
+/// last joint's angle, where the point lies follows from the target exactly, and the main
+/// network solves the other joints for it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LeadPoint {
+    /// 1 / reach: the generator's position scale.
+    scale: f64,
+    /// The shoulder (as `wrist_input`'s) in the base's frame.
+    shoulder: Vector3<f64>,
+    /// The point in the hand's frame at last joint angle 0.
+    x0: Vector3<f64>,
+    /// The last joint's axis in the hand's frame (through `p` along `u`).
+    u: Vector3<f64>,
+    p: Vector3<f64>,
+}
+
+/// Generator inputs the lead stage gives the main network: the last joint's (cos, sin), the
+/// shoulder-to-point vector (scaled by 1 / reach), its length (scaled), its direction in a
+/// frame of the last joint's parent link, and that frame's first two columns (the hand's
+/// rotation at last joint angle 0).
+pub(crate) const LEAD_FEATURES: usize = 15;
+
+impl LeadPoint {
+    /// The point of `robot`, or `None` when its first two or last three joints are not
+    /// revolute, its last joint does not turn the hand about a fixed axis ([`RollAxis`]) or
+    /// the point moves in the parent link (checked at the probe configurations, to 1e-9).
+    pub(crate) fn of(robot: &Robot) -> Option<LeadPoint> {
+        let n = robot.dof();
+        let types = robot.joint_types();
+        if n < 4 || ![0, 1, n - 3, n - 2, n - 1].iter().all(|&j| types[j].is_angle()) {
+            return None;
+        }
+        let roll = RollAxis::of(robot)?;
+        let (u, p) = (roll.u, roll.p);
+        let points = |q: &[f64]| {
+            let (shoulder, x) = shoulder_and_point(robot, q, n - 2, n - 3);
+            // Back to last joint angle 0: x(θ) = R(u, −θ)(x(0) − p) + p.
+            let r = Rotation3::from_axis_angle(&Unit::new_unchecked(u), q[n - 1]);
+            (shoulder, r * (x - p) + p)
+        };
+        let qs = probe_configs(robot);
+        let (shoulder, x0) = points(&qs[0]);
+        let same = qs[1..].iter().all(|q| {
+            let (s, x) = points(q);
+            (s - shoulder).norm() < 1e-9 && (x - x0).norm() < 1e-9
+        });
+        same.then_some(LeadPoint { scale: 1.0 / robot.reach(), shoulder, x0, u, p })
+    }
+
+    /// Writes the [`LEAD_FEATURES`] inputs into `out`: `row` is a generator input row (its
+    /// first 9 entries the scaled position and the first two rotation columns of the target,
+    /// in the canonical frame) and `pair` the lead network's (cos, sin) of the last joint
+    /// (in the same frame).
+    pub(crate) fn features(&self, row: &[Float], pair: &[Float], out: &mut [Float]) {
+        let f = self.features64(row, f64::from(pair[0]), f64::from(pair[1]));
+        for (o, v) in out.iter_mut().zip(f) {
+            *o = v as Float;
+        }
+    }
+
+    /// [`LeadPoint::features`] in f64, of the pair (`co`, `si`).
+    fn features64(&self, row: &[Float], co: f64, si: f64) -> [f64; LEAD_FEATURES] {
+        let mut out = [0.0; LEAD_FEATURES];
+        let mut c = [0.0f64; 9];
+        for (v, x) in c.iter_mut().zip(row) {
+            *v = f64::from(*x);
+        }
+        for v in &mut c[..3] {
+            *v /= self.scale;
+        }
+        let f = cond_frame(&c);
+        let norm = co.hypot(si).max(1e-9);
+        let (co, si) = (co / norm, si / norm);
+        // R(u, −θ) applied to v: Rodrigues with sin −θ.
+        let turn =
+            |v: Vector3<f64>, s: f64| v * co + self.u.cross(&v) * s + self.u * (self.u.dot(&v) * (1.0 - co));
+        let local = turn(self.x0 - self.p, -si) + self.p;
+        let d = f.pos + f.rot * local - self.shoulder;
+        let len = d.norm();
+        // The direction in the parent link's frame: the hand's turned back by R(u, θ).
+        let h = turn(f.rot.transpose() * d / len.max(1e-9), si);
+        out[0] = co;
+        out[1] = si;
+        for (v, x) in out[2..5].iter_mut().zip(d.iter()) {
+            *v = x * self.scale;
+        }
+        out[5] = len * self.scale;
+        for (v, x) in out[6..9].iter_mut().zip(h.iter()) {
+            *v = *x;
+        }
+        // The parent link's frame: the hand's rotation times R(u, −θ).
+        for (k, e) in [Vector3::x(), Vector3::y()].into_iter().enumerate() {
+            let col = f.rot * turn(e, -si);
+            for (v, x) in out[9 + 3 * k..12 + 3 * k].iter_mut().zip(col.iter()) {
+                *v = *x;
+            }
+        }
+        out
+    }
+}
+
 /// What a model's generator input is turned by, derived from its config and robot.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Canon {
@@ -94,19 +198,7 @@ impl Wrist {
         if n < 3 || ![0, 1, n - 2, n - 1].iter().all(|&j| types[j].is_angle()) {
             return None;
         }
-        let points = |q: &[f64]| {
-            let mut frames = vec![Frame::identity(); n + 1];
-            robot.chain().frames(q, &mut frames);
-            let axis = |j: usize| {
-                let (z, o, _) = robot.chain().joint_axis(j, &frames);
-                (o, z)
-            };
-            let ((o0, z0), (o1, z1)) = (axis(0), axis(1));
-            let ((om, zm), (on, zn)) = (axis(n - 2), axis(n - 1));
-            let hand = robot.fk(q);
-            let wrist = nearest_on(&on, &zn, &om, &zm);
-            (nearest_on(&o0, &z0, &o1, &z1), hand.rot.transpose() * (wrist - hand.pos))
-        };
+        let points = |q: &[f64]| shoulder_and_point(robot, q, n - 1, n - 2);
         let qs = probe_configs(robot);
         let (shoulder, local) = points(&qs[0]);
         let same = qs[1..].iter().all(|q| {
@@ -115,6 +207,22 @@ impl Wrist {
         });
         same.then_some(Wrist { shoulder, local })
     }
+}
+
+/// At configuration `q` of `robot`: the shoulder (the point of joint 1's axis nearest joint
+/// 2's, in the base's frame) and the point of joint `j`'s axis nearest joint `k`'s, in the
+/// hand's frame (0-based joints).
+fn shoulder_and_point(robot: &Robot, q: &[f64], j: usize, k: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let mut frames = vec![Frame::identity(); robot.dof() + 1];
+    robot.chain().frames(q, &mut frames);
+    let axis = |j: usize| {
+        let (z, o, _) = robot.chain().joint_axis(j, &frames);
+        (o, z)
+    };
+    let ((o0, z0), (o1, z1)) = (axis(0), axis(1));
+    let ((oj, zj), (ok, zk)) = (axis(j), axis(k));
+    let hand = robot.fk(q);
+    (nearest_on(&o0, &z0, &o1, &z1), hand.rot.transpose() * (nearest_on(&oj, &zj, &ok, &zk) - hand.pos))
 }
 
 /// The smallest rotation taking unit `a` to unit `b`; for opposite vectors the half-turn

@@ -170,6 +170,74 @@ fn f32_of(view: &TensorView<'_>, name: &str, path: &Path) -> Result<Vec<Float>> 
     Ok(view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
 }
 
+/// The generator's networks of a model file, read into the shapes of `template` (what
+/// `IkModel::new` builds for `config`).
+fn read_generator(
+    st: &SafeTensors<'_>,
+    config: &TrainConfig,
+    template: &Generator,
+    path: &Path,
+) -> Result<Generator> {
+    let has_lead = template.lead().is_some();
+    let read_net = |sizes: &[usize], prefix: &str| {
+        let mut tensors = read_tensors(st, prefix, path)?;
+        if has_lead && prefix == "generator" {
+            // The shared main network's tensors; the lead network's are read on their own.
+            tensors.retain(|(name, _, _)| !name.starts_with("lead."));
+        }
+        Mlp::from_tensors(sizes, template.net(0).hidden_activation(), Activation::Identity, &tensors)
+            .map_err(|e| Error::file(path, format!("{prefix}: {e}")))
+    };
+    let gen_net = |prefix: &str| read_net(template.sizes(), prefix);
+    // A generator split into experts (`expert_epochs`) keeps one network per code, under
+    // `generator.expert{c}.`; one shared network is under `generator.` itself. A lead stage
+    // (`lead_hidden`) adds `generator.lead.` or `generator.lead{c}.`.
+    let experts = st.names().iter().any(|n| n.starts_with("generator.expert"));
+    let lead_sizes = template.lead_nets().first().map(|n| n.sizes().to_vec());
+    let lead_net = |prefix: &str| read_net(lead_sizes.as_deref().unwrap_or(&[]), prefix);
+    let groups = if lead_sizes.is_some() { "experts and lead networks" } else { "experts" };
+    let (main, lead) = if experts {
+        if config.generator_nets() < 2 {
+            return Err(Error::file(path, "expert networks in a file whose config has no expert phase"));
+        }
+        let nets = (0..config.codes)
+            .map(|c| gen_net(&format!("generator.expert{c}")))
+            .collect::<Result<Vec<_>>>()?;
+        let lead = match lead_sizes {
+            None => Vec::new(),
+            Some(_) => (0..config.codes)
+                .map(|c| lead_net(&format!("generator.lead{c}")))
+                .collect::<Result<Vec<_>>>()?,
+        };
+        let known = |n: &str| {
+            let of_code = |rest: Option<&str>| {
+                rest.and_then(|r| r.split_once('.'))
+                    .is_some_and(|(c, _)| c.parse::<usize>().is_ok_and(|c| c < config.codes))
+            };
+            of_code(n.strip_prefix("generator.expert"))
+                || (!lead.is_empty() && of_code(n.strip_prefix("generator.lead")))
+        };
+        if let Some(n) = st.names().into_iter().find(|n| n.starts_with("generator.") && !known(n)) {
+            return Err(Error::file(
+                path,
+                format!("tensor {n:?} is not a parameter of the {} {groups}", config.codes),
+            ));
+        }
+        (nets, lead)
+    } else {
+        let lead = match lead_sizes {
+            None => Vec::new(),
+            Some(_) => vec![lead_net("generator.lead")?],
+        };
+        (vec![gen_net("generator")?], lead)
+    };
+    Ok(match template.lead() {
+        Some(point) => Generator::with_lead(main, lead, point.clone()),
+        None if main.len() == 1 => Generator::shared(main.into_iter().next().expect("one network")),
+        None => Generator::from_experts(main),
+    })
+}
+
 /// Loads a model file; also returns the training state when the file is a checkpoint.
 pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     parse(&crate::io::read(path)?, path)
@@ -207,40 +275,7 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     // activations are the ones the tensors must be read into.
     let template = IkModel::new(&robot, &config)?;
     let wrap = |e: Error| Error::file(path, e.to_string());
-    let gen_net = |prefix: &str| {
-        Mlp::from_tensors(
-            template.generator.sizes(),
-            template.generator.net(0).hidden_activation(),
-            Activation::Identity,
-            &read_tensors(&st, prefix, path)?,
-        )
-        .map_err(|e| Error::file(path, format!("{prefix}: {e}")))
-    };
-    // A generator split into experts (`expert_epochs`) keeps one network per code, under
-    // `generator.expert{c}.`; one shared network is under `generator.` itself.
-    let experts = st.names().iter().any(|n| n.starts_with("generator.expert"));
-    let generator = if experts {
-        if config.generator_nets() < 2 {
-            return Err(Error::file(path, "expert networks in a file whose config has no expert phase"));
-        }
-        let nets = (0..config.codes)
-            .map(|c| gen_net(&format!("generator.expert{c}")))
-            .collect::<Result<Vec<_>>>()?;
-        let known = |n: &str| {
-            n.strip_prefix("generator.expert")
-                .and_then(|r| r.split_once('.'))
-                .is_some_and(|(c, _)| c.parse::<usize>().is_ok_and(|c| c < config.codes))
-        };
-        if let Some(n) = st.names().into_iter().find(|n| n.starts_with("generator.") && !known(n)) {
-            return Err(Error::file(
-                path,
-                format!("tensor {n:?} is not a parameter of the {} experts", config.codes),
-            ));
-        }
-        Generator::from_experts(nets)
-    } else {
-        Generator::shared(gen_net("generator")?)
-    };
+    let generator = read_generator(&st, &config, &template.generator, path)?;
     let discriminator = Mlp::from_tensors(
         template.discriminator.sizes(),
         template.discriminator.hidden_activation(),

@@ -212,6 +212,18 @@ pub struct TrainConfig {
     /// product the network would otherwise have to approximate. Needs revolute first two and
     /// last two joints; false for older models.
     pub wrist_input: bool,
+    /// Pose targets: a two-stage generator. A lead network of these hidden widths gives the
+    /// last joint's angle first (from the same input row); then the main network (`hidden`)
+    /// gives the other joints from the row and where that angle puts the last joint's parent
+    /// link: the point of the second-to-last joint's axis nearest the one before it (the
+    /// Panda's O6, where joints 5 and 6 meet), the shoulder-to-point vector, its length and
+    /// its direction in that link's frame ([`super::LeadPoint`]). On a redundant arm the
+    /// last joint's angle chooses the place on the self-motion manifold, and the others are
+    /// then a finite IK the main network solves for that angle, so the two agree instead of
+    /// being guessed in one pass. Each network has its own copy per code with
+    /// `expert_epochs`. Empty (one stage) for older models. Needs revolute first two and last
+    /// three joints, the last one turning the hand about a fixed axis.
+    pub lead_hidden: Vec<usize>,
 }
 
 impl Default for TrainConfig {
@@ -264,6 +276,7 @@ impl Default for TrainConfig {
             expert_epochs: 0,
             order_codes: false,
             wrist_input: false,
+            lead_hidden: Vec::new(),
         }
     }
 }
@@ -399,6 +412,10 @@ impl TrainConfig {
         for &w in &self.hidden {
             check_count("hidden (width)", w, l::MAX_HIDDEN_WIDTH)?;
         }
+        check_count("lead_hidden (layers)", self.lead_hidden.len(), l::MAX_HIDDEN_LAYERS)?;
+        for &w in &self.lead_hidden {
+            check_count("lead_hidden (width)", w, l::MAX_HIDDEN_WIDTH)?;
+        }
         check_count("noise_dim", self.noise_dim, l::MAX_NOISE_DIM)?;
         check_count("batch_size", self.batch_size, l::MAX_BATCH_SIZE)?;
         check_count("epochs", self.epochs, l::MAX_EPOCHS)?;
@@ -406,9 +423,24 @@ impl TrainConfig {
         check_count("val_samples", self.val_samples, l::MAX_DATASET)?;
         let widths =
             std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.hidden.iter().copied());
-        let weights: usize =
-            widths.clone().zip(self.hidden.iter().copied().chain([1])).map(|(a, b)| (a + 1) * b).sum();
-        let widest = widths.max().unwrap_or(1);
+        let lead_widths =
+            std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.lead_hidden.iter().copied());
+        let lead: usize = if self.lead_hidden.is_empty() {
+            0
+        } else {
+            lead_widths
+                .clone()
+                .zip(self.lead_hidden.iter().copied().chain([2]))
+                .map(|(a, b)| (a + 1) * b)
+                .sum()
+        };
+        let weights: usize = widths
+            .clone()
+            .zip(self.hidden.iter().copied().chain([1]))
+            .map(|(a, b)| (a + 1) * b)
+            .sum::<usize>()
+            + lead;
+        let widest = widths.chain(lead_widths).max().unwrap_or(1);
         // G and D, each with gradients and two Adam moments (f32); activations of a batch.
         let nets = 1 + self.generator_nets().min(64);
         let net = l::bytes_of(&[weights, nets], 4 * 4);
@@ -538,6 +570,17 @@ impl TrainConfig {
                 "wrist_input",
                 "the wrist point needs the hand's rotation: needs target = \"pose\"".into(),
             );
+        }
+        if !self.lead_hidden.is_empty() {
+            if self.target != Target::Pose {
+                return bad(
+                    "lead_hidden",
+                    "the lead point needs the hand's rotation: needs target = \"pose\"".into(),
+                );
+            }
+            if self.lead_hidden.contains(&0) {
+                return bad("lead_hidden", format!("no width may be 0, got {:?}", self.lead_hidden));
+            }
         }
         if !(2..=3).contains(&self.rot_columns) {
             return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));

@@ -11,9 +11,10 @@ mod model;
 mod state;
 mod train;
 
+pub use canon::LeadPoint;
 pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{GeneratorActivation, Mode, Target, TrainConfig};
-pub use generator::{GenCache, GenGrads, Generator};
+pub use generator::{GenCache, GenGrads, GenWorkspace, Generator};
 pub(crate) use model::{angle_into, decode_turned};
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;

@@ -1,7 +1,7 @@
 //! The trained IK model: conditional generator G(x, z) → q (and its discriminator), the
 //! robot it belongs to, its config and training history.
 
-use super::canon::{turned_pair, Canon, Turn};
+use super::canon::{turned_pair, Canon, LeadPoint, Turn, LEAD_FEATURES};
 use super::config::{Target, TrainConfig};
 use super::generator::Generator;
 use crate::kinematics::{wrap_angle, Frame};
@@ -266,16 +266,34 @@ impl IkModel {
         ds.push(1);
         let mut rg: Rng = stream(config.seed, 0, tag::INIT_GENERATOR);
         let mut rd: Rng = stream(config.seed, 0, tag::INIT_DISCRIMINATOR);
+        let gen_net = |sizes: &[usize], r: &mut Rng| {
+            Mlp::new(sizes, config.generator_act(), Activation::Identity, config.generator_init(), r)
+        };
+        let generator = if config.lead_hidden.is_empty() {
+            Generator::shared(gen_net(&gs, &mut rg)?)
+        } else {
+            let point = LeadPoint::of(robot).ok_or_else(|| Error::Config {
+                key: "lead_hidden".into(),
+                reason: format!(
+                    "needs the first two and the last three joints of robot {:?} to be revolute, \
+                     the last one turning the hand about a fixed axis; they are not",
+                    robot.name()
+                ),
+            })?;
+            let mut ls = vec![gs[0]];
+            ls.extend(&config.lead_hidden);
+            ls.push(2);
+            let (last, main_out) = (gs.len() - 1, 2 * d - 2);
+            gs[0] += LEAD_FEATURES;
+            gs[last] = main_out;
+            let main = gen_net(&gs, &mut rg)?;
+            let lead = gen_net(&ls, &mut stream(config.seed, 1, tag::INIT_GENERATOR))?;
+            Generator::with_lead(vec![main], vec![lead], point)
+        };
         Ok(IkModel {
             robot: robot.clone(),
             config: config.clone(),
-            generator: Generator::shared(Mlp::new(
-                &gs,
-                config.generator_act(),
-                Activation::Identity,
-                config.generator_init(),
-                &mut rg,
-            )?),
+            generator,
             discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
             history: History::default(),
             canon,

@@ -1387,3 +1387,126 @@ fn a_checkpointed_run_orders_its_result_but_checkpoints_the_training_order() {
     .unwrap();
     assert!(matches!(order_codes(&mut one), Err(Error::InvalidValue { .. })));
 }
+
+#[test]
+fn a_lead_stage_places_the_last_joints_parent_point_from_the_target_and_the_lead_angle() {
+    // The Panda (modified DH): joints 5 and 6 meet at the origin of frames 5 and 6 (O6), a
+    // point of link 6 that moves in the hand's frame with joint 7 alone. Given the target and
+    // joint 7's angle, the lead features are the shoulder-to-O6 vector over the reach, its
+    // length, and its direction in a frame of link 6 (the hand's frame at joint 7 = 0). With
+    // both turns the input is canonical: the lead angle is then relative to the roll, and the
+    // vector turned about z with the target (height and length kept).
+    use crate::kinematics::Frame;
+    use nalgebra::Vector3;
+    let robot = preset("panda").unwrap();
+    let ds = Dataset::generate(&robot, 30, 4, false).unwrap();
+    for turned in [false, true] {
+        let cfg = TrainConfig { lead_hidden: vec![8], ..roll_cfg(1, turned, false) };
+        let cfg = TrainConfig { canonical_roll: turned, ..cfg };
+        let m = IkModel::new(&robot, &cfg).unwrap();
+        let point = m.generator.lead().expect("a lead stage");
+        let mut row = vec![0.0; m.generator.input_dim()];
+        let mut feats = [0.0 as Float; super::canon::LEAD_FEATURES];
+        for q in ds.q.chunks_exact(7) {
+            let mut frames = vec![Frame::identity(); 8];
+            robot.chain().frames(q, &mut frames);
+            assert!((frames[5].pos - frames[6].pos).norm() < 1e-12);
+            let d = frames[6].pos - Vector3::new(0.0, 0.0, 0.333);
+            let mut q0 = q.to_vec();
+            q0[6] = 0.0;
+            let h = robot.fk(&q0).rot.transpose() * d.normalize();
+            let mut r = crate::rng::stream(1, 2, 3);
+            let turn = m.fill_input(&super::model::pose_cond(&robot.fk(q))[..9], 0, &mut r, &mut row);
+            let (s, c) = (q[6] - turn.roll).sin_cos();
+            point.features(&row, &[c as Float, s as Float], &mut feats);
+            let got: Vec<f64> = feats.iter().map(|&v| f64::from(v)).collect();
+            assert!((got[0] - c).abs() < 1e-6 && (got[1] - s).abs() < 1e-6);
+            let v = Vector3::new(got[2], got[3], got[4]) / m.x_scale();
+            let (len, hg) = (got[5] / m.x_scale(), Vector3::new(got[6], got[7], got[8]));
+            assert!((len - d.norm()).abs() < 1e-5, "length {len} vs {}", d.norm());
+            assert!((v.norm() - d.norm()).abs() < 1e-5 && (hg.norm() - 1.0).abs() < 1e-5);
+            if turned {
+                assert!((v.z - d.z).abs() < 1e-5, "the yaw turn keeps the height: {} vs {}", v.z, d.z);
+            } else {
+                assert!((v - d).norm() < 1e-5, "{v} vs {d}");
+                assert!((hg - h).norm() < 1e-5, "{hg} vs {h}");
+                let r0 = robot.fk(&q0).rot;
+                for k in 0..2 {
+                    let col = Vector3::new(got[9 + 3 * k], got[10 + 3 * k], got[11 + 3 * k]);
+                    assert!((col - r0.column(k)).norm() < 1e-5, "column {k}: {col} vs {}", r0.column(k));
+                }
+            }
+        }
+    }
+    expect_config_errors([
+        (
+            TrainConfig { lead_hidden: vec![8], target: Target::Position, ..TrainConfig::default() },
+            "lead_hidden",
+        ),
+        (TrainConfig { lead_hidden: vec![8, 0], ..roll_cfg(1, true, false) }, "lead_hidden"),
+    ]);
+    // A chain whose second joint slides has no shoulder point: a config error naming the key.
+    let slide = crate::robot::Robot::from_chain(crate::kinematics::tests::prismatic_chain());
+    let cfg = TrainConfig { lead_hidden: vec![8], ..yaw_cfg(1, false, false) };
+    match IkModel::new(&slide, &cfg) {
+        Err(Error::Config { key, reason }) => {
+            assert!(key == "lead_hidden" && reason.contains("revolute"), "{reason}")
+        }
+        other => panic!("expected a config error, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn a_two_stage_generator_trains_both_stages_and_agrees_on_every_path_and_thread_count() {
+    let robot = preset("panda").unwrap();
+    let ds = Dataset::generate(&robot, 600, 5, true).unwrap();
+    let cfg = TrainConfig {
+        lead_hidden: vec![16, 16],
+        wrist_input: true,
+        expert_epochs: 1,
+        finetune_epochs: 1,
+        order_codes: true,
+        ..roll_cfg(3, true, false)
+    };
+    let init = IkModel::new(&robot, &cfg).unwrap();
+    assert_eq!(init.generator.lead_nets().len(), 1);
+    assert_eq!(init.generator.output_dim(), 14);
+    assert_eq!(init.generator.sizes()[0], init.generator.input_dim() + super::canon::LEAD_FEATURES);
+    let run = |t: usize| on_threads(t, || train(&robot, &ds, &cfg, &mut |_| true).unwrap());
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.generator.params(), b.generator.params(), "one thread and two");
+    assert_eq!(a.generator.experts(), cfg.codes);
+    assert_eq!(a.generator.lead_nets().len(), cfg.codes);
+    // Both stages learned: no network is its initial copy.
+    let (m0, l0) = (init.generator.nets()[0].params(), init.generator.lead_nets()[0].params());
+    assert!(a.generator.nets().iter().all(|n| n.params() != m0));
+    assert!(a.generator.lead_nets().iter().all(|n| n.params() != l0));
+    // Saved and loaded: the same networks and samples; the batched and one-row paths agree.
+    let p = tmp("lead.safetensors");
+    save(&a, None, &p).unwrap();
+    let (back, _) = load(&p).unwrap();
+    assert_eq!(back.generator, a.generator);
+    let poses: Vec<_> = ds.q.chunks_exact(7).take(40).map(|q| robot.fk(q)).collect();
+    assert_eq!(back.predict_poses(&poses, 8, 3).unwrap(), a.predict_poses(&poses, 8, 3).unwrap());
+    let din = a.generator.input_dim();
+    let rows: Vec<Float> = (0..20 * din).map(|i| ((i * 37 % 101) as Float) / 50.0 - 1.0).collect();
+    let dout = a.generator.output_dim();
+    let mut batch = vec![0.0 as Float; 20 * dout];
+    a.generator.predict_rows(&rows, 20, |k| k * 3 + 1, &mut batch);
+    let mut ws = a.generator.workspace1();
+    for (k, (row, out)) in rows.chunks_exact(din).zip(batch.chunks_exact(dout)).enumerate() {
+        assert_eq!(a.generator.forward_one(row, k * 3 + 1, &mut ws), out, "row {k}");
+    }
+    let mut cache = GenCache::default();
+    let trained_layout: Vec<Float> = rows[..16 * din].to_vec();
+    let fwd = a.generator.forward(&trained_layout, 16, cfg.codes, &mut cache).to_vec();
+    let mut pr = vec![0.0 as Float; 16 * dout];
+    a.generator.predict_rows(&trained_layout, 16, |k| k % cfg.codes, &mut pr);
+    assert_eq!(fwd, pr, "the training forward and inference");
+    // A lead tensor in a file whose config has no lead stage is refused.
+    let mut plain = a.clone();
+    plain.config.lead_hidden.clear();
+    let p2 = tmp("lead-unannounced.safetensors");
+    save(&plain, None, &p2).unwrap();
+    assert!(matches!(load(&p2), Err(Error::File { .. })));
+}

@@ -300,7 +300,7 @@ fn run_epoch(
             n_ref += r.len();
         }
     }
-    let nets = model.generator.nets().iter().map(|n| ("generator", n));
+    let nets = model.generator.all_nets().iter().map(|n| ("generator", n));
     for (net, p) in nets.chain([("discriminator", &model.discriminator)]).map(|(k, n)| (k, n.params())) {
         if let Some(v) = p.iter().find(|v| !v.is_finite()) {
             return Err(diverged(tmpl, &format!("{net} weights"), f64::from(*v)));
@@ -534,7 +534,7 @@ fn generator_step(
     if b.cfg.grad_clip > 0.0 {
         w.gg.clip_norm(b.cfg.grad_clip);
     }
-    state.opt_g.step_many(model.generator.nets_mut(), &w.gg.per, 1.0);
+    state.opt_g.step_many(model.generator.all_nets_mut(), &w.gg.per, 1.0);
     Ok(g_loss)
 }
 

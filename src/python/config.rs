@@ -141,7 +141,10 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// the codes best first by their median raw position error: `predict(x, 1)` then samples
 /// the most accurate code; the weights are permuted, not changed), wrist_input (pose: the
 /// shoulder-to-wrist vector, its length and its direction in the hand's frame as seven more
-/// generator inputs) — and `pso` (PsoConfig or dict), short for
+/// generator inputs), lead_hidden (pose: a two-stage generator — a lead network of these
+/// widths gives the last joint first, then the main network the others given where that
+/// angle puts the last joint's parent link; empty: one stage) — and `pso` (PsoConfig or
+/// dict), short for
 /// `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
 #[derive(Clone)]

@@ -1,10 +1,10 @@
 //! The solver: generator samples → swarm refinement W(G(z)) + polish → collision filter →
 //! distinct solutions sorted by error. Parallel over targets; deterministic per seed.
 
-use crate::gan::{decode_turned, IkModel};
+use crate::gan::{decode_turned, GenWorkspace, IkModel};
 
 use crate::kinematics::check_batch;
-use crate::nn::{Float, Workspace1};
+use crate::nn::Float;
 use crate::refine::{RefineConfig, Refiner};
 use crate::rng::{normal, stream, tag};
 use crate::{Error, Result};
@@ -286,7 +286,7 @@ pub(crate) fn collect(per_target: Vec<(Vec<Cand>, usize)>, d: usize, cfg: &Solve
 pub(crate) struct Sampler<'a> {
     model: &'a IkModel,
     seed: u64,
-    ws: Workspace1<Float>,
+    ws: GenWorkspace,
     input: Vec<Float>,
 }
 
