@@ -328,3 +328,40 @@ def test_the_shipped_panda_decodes_joint_1_past_its_limit_by_the_shoulder_flip()
     f[:, 1] *= -1
     f[:, 2] += np.pi
     np.testing.assert_allclose(r.fk(f), r.fk(q), atol=1e-9)
+
+
+def test_a_two_stage_generator_keeps_both_turns_is_saved_and_checks_the_config(tmp_path):
+    # lead_hidden: a lead network gives the last joint, the main one the others given where
+    # that angle puts the last joint's parent link. The lead features are taken in the
+    # canonical frame, so turning the target about the base z axis still turns joint 1 alone,
+    # and turning the hand about the last joint's axis turns the last joint alone.
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 600, seed=2)
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=4, epochs=1, hidden=[32, 32], canonical_yaw=True,
+                         azimuth_input=False, canonical_roll=True, roll_input=False)
+    assert cfg.lead_hidden == []
+    assert gp.IkModel.pretrained("panda").config.lead_hidden == [64, 64], "the shipped Panda model has a lead stage"
+    plain = gp.train(ur5, data, cfg, progress=False)
+    m = gp.train(ur5, data, cfg.replace(lead_hidden=[16]), progress=False)
+    assert m.config.lead_hidden == [16]
+    T = ur5.fk(data.q[:50])
+    qa = _assert_joint_1_turns_with_the_target(m, T, 0.8)
+    assert not np.allclose(qa, plain.predict(T, n_samples=2, seed=4).reshape(-1, 6))
+    q2 = data.q[:50].copy()
+    q2[:, 5] += -0.9
+    qb = m.predict(ur5.fk(q2), n_samples=2, seed=4).reshape(-1, 6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, 5] - qa[:, 5] + 0.9))), 0.0, atol=1e-4)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (qb[:, :5] - qa[:, :5]))), 0.0, atol=1e-4)
+    m.save(tmp_path / "lead.safetensors")
+    back = gp.IkModel.load(tmp_path / "lead.safetensors")
+    np.testing.assert_array_equal(back.predict(T, n_samples=2, seed=4).reshape(-1, 6), qa)
+    sol = back.solve(T[:10], n_solutions=2)
+    assert (sol.position_error[sol.valid] <= 1e-6).all()
+    with pytest.raises(gp.ConfigError, match="lead_hidden"):
+        gp.TrainConfig(lead_hidden=[8])  # position targets
+    with pytest.raises(gp.ConfigError, match="lead_hidden"):
+        gp.TrainConfig(target="pose", lead_hidden=[8, 0])
+    two = gp.Robot.from_urdf(_two_joint_urdf("two", "0 0 1", "revolute", "0 0 0.3", "0 1 0", (-2, 2)))
+    with pytest.raises(gp.ConfigError, match="lead_hidden"):
+        gp.train(two, gp.generate_dataset(two, 100, seed=0),
+                 gp.TrainConfig(epochs=1, target="pose", lead_hidden=[8]), progress=False)
