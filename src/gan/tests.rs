@@ -1510,3 +1510,66 @@ fn a_two_stage_generator_trains_both_stages_and_agrees_on_every_path_and_thread_
     save(&plain, None, &p2).unwrap();
     assert!(matches!(load(&p2), Err(Error::File { .. })));
 }
+
+#[test]
+fn a_two_stage_generators_gradients_match_central_differences_network_by_network() {
+    // The main networks' outputs (joints 1-6) back to the main networks' weights, the lead
+    // pair (joint 7) back to the lead networks'; the lead inputs pass nothing back, so a loss
+    // on the main outputs leaves the lead networks' gradients at zero (and the reverse).
+    let robot = preset("panda").unwrap();
+    // tanh: smooth, where a LeakyReLU unit near its kink makes a central difference average
+    // its two slopes.
+    let cfg = TrainConfig {
+        lead_hidden: vec![8],
+        hidden: vec![16],
+        generator_activation: GeneratorActivation::Tanh,
+        ..roll_cfg(1, true, false)
+    };
+    let mut m = IkModel::new(&robot, &cfg).unwrap();
+    assert!(m.generator.split(cfg.codes));
+    let g = cfg.codes;
+    let n = 2 * g;
+    let (din, dout) = (m.generator.input_dim(), m.generator.output_dim());
+    let ds = Dataset::generate(&robot, n, 8, true).unwrap();
+    let mut rows = vec![0.0 as Float; n * din];
+    for (r, row) in rows.chunks_exact_mut(din).enumerate() {
+        let c = super::model::pose_cond(&robot.fk(&ds.q[7 * (r / g)..7 * (r / g) + 7]));
+        m.fill_input(&c[..9], r % g, &mut crate::rng::stream(4, r as u64, 0), row);
+    }
+    let weights: Vec<Float> = (0..n * dout).map(|i| ((i * 29 % 17) as Float - 8.0) / 8.0).collect();
+    for lead_part in [false, true] {
+        let w: Vec<Float> = weights
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| if (i % dout >= dout - 2) == lead_part { v } else { 0.0 })
+            .collect();
+        let loss = |gen: &Generator| {
+            let mut cache = GenCache::default();
+            let out = gen.forward(&rows, n, g, &mut cache);
+            out.iter().zip(&w).map(|(o, w)| f64::from(*o) * f64::from(*w)).sum::<f64>()
+        };
+        let mut cache = GenCache::default();
+        m.generator.forward(&rows, n, g, &mut cache);
+        let mut grads = m.generator.zero_grads();
+        m.generator.backward(&cache, &w, &mut grads);
+        let (own, other) = if lead_part { (g + 1, 1) } else { (1, g + 1) };
+        assert!(grads.per[other].as_slice().iter().all(|&v| v == 0.0), "lead part {lead_part}");
+        let mut checked = 0;
+        for p in (0..grads.per[own].len()).step_by(3) {
+            let h = 1e-2 as Float;
+            let mut gen = m.generator.clone();
+            gen.all_nets_mut()[own].params_mut()[p] += h;
+            let up = loss(&gen);
+            gen.all_nets_mut()[own].params_mut()[p] -= 2.0 * h;
+            let down = loss(&gen);
+            let fd = (up - down) / (2.0 * f64::from(h));
+            let an = f64::from(grads.per[own].as_slice()[p]);
+            assert!(
+                (fd - an).abs() <= 2e-3 + 2e-2 * an.abs(),
+                "lead part {lead_part}, param {p}: {fd} vs {an}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 10);
+    }
+}
