@@ -18,7 +18,7 @@
 //! same for every target the two turns relate. Everything outside the generator — losses, limits,
 //! the discriminator, the solver — sees the robot's own frame.
 
-use super::config::{TrainConfig, WRIST_FEATURES};
+use super::config::{TrainConfig, LEAD_FEATURES, WRIST_FEATURES};
 use crate::kinematics::Frame;
 use crate::nn::Float;
 use crate::robot::Robot;
@@ -77,12 +77,6 @@ pub struct LeadPoint {
     u: Vector3<f64>,
     p: Vector3<f64>,
 }
-
-/// Generator inputs the lead stage gives the main network: the last joint's (cos, sin), the
-/// shoulder-to-point vector (scaled by 1 / reach), its length (scaled), its direction in a
-/// frame of the last joint's parent link, and that frame's first two columns (the hand's
-/// rotation at last joint angle 0).
-pub(crate) const LEAD_FEATURES: usize = 15;
 
 impl LeadPoint {
     /// The point of `robot`, or `None` when its first two or last three joints are not

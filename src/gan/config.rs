@@ -58,6 +58,12 @@ fn nonneg(key: &str, v: f64) -> Result<()> {
 /// its direction in the hand's frame (3).
 pub(crate) const WRIST_FEATURES: usize = 7;
 
+/// Generator inputs the lead stage gives the main network: the last joint's (cos, sin), the
+/// shoulder-to-point vector (scaled by 1 / reach), its length (scaled), its direction in a
+/// frame of the last joint's parent link, and that frame's first two columns (the hand's
+/// rotation at last joint angle 0).
+pub(crate) const LEAD_FEATURES: usize = 15;
+
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -421,8 +427,9 @@ impl TrainConfig {
         check_count("epochs", self.epochs, l::MAX_EPOCHS)?;
         check_count("d_steps", self.d_steps, l::MAX_ITERATIONS)?;
         check_count("val_samples", self.val_samples, l::MAX_DATASET)?;
-        let widths =
-            std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.hidden.iter().copied());
+        let lead_in = if self.lead_hidden.is_empty() { 0 } else { LEAD_FEATURES };
+        let widths = std::iter::once(3 + self.codes.min(64) + self.noise_dim + lead_in)
+            .chain(self.hidden.iter().copied());
         let lead_widths =
             std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.lead_hidden.iter().copied());
         let lead: usize = if self.lead_hidden.is_empty() {
@@ -444,8 +451,11 @@ impl TrainConfig {
         // G and D, each with gradients and two Adam moments (f32); activations of a batch.
         let nets = 1 + self.generator_nets().min(64);
         let net = l::bytes_of(&[weights, nets], 4 * 4);
-        let act =
-            l::bytes_of(&[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2)], 4);
+        let lead_layers = if self.lead_hidden.is_empty() { 0 } else { 2 * (self.lead_hidden.len() + 2) };
+        let act = l::bytes_of(
+            &[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2) + lead_layers],
+            4,
+        );
         l::check_bytes("model", net.zip(act).and_then(|(a, b)| a.checked_add(b)))
     }
 

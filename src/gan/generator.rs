@@ -17,7 +17,8 @@
 
 use rayon::prelude::*;
 
-use super::canon::{LeadPoint, LEAD_FEATURES};
+use super::canon::LeadPoint;
+use super::config::LEAD_FEATURES;
 use crate::nn::{Cache, Float, Grads, Mlp, Tensor, Workspace1};
 
 /// One network for all codes, or one per code; with a lead stage, as many lead networks
@@ -350,8 +351,10 @@ impl Generator {
 
     /// Buffers for [`Generator::forward_one`].
     pub fn workspace1(&self) -> GenWorkspace {
+        // The widest layer output (what `Mlp::workspace1` sizes for), not the widest input:
+        // the main networks' inputs are wider, a lead network's hidden layers may be too.
         let widest =
-            self.nets.iter().max_by_key(|n| n.sizes().iter().max().copied()).unwrap_or(&self.nets[0]);
+            self.nets.iter().max_by_key(|n| n.sizes()[1..].iter().max().copied()).unwrap_or(&self.nets[0]);
         GenWorkspace {
             ws: widest.workspace1(),
             main_in: vec![0.0; self.nets[0].input_dim()],

@@ -1,8 +1,8 @@
 //! The trained IK model: conditional generator G(x, z) → q (and its discriminator), the
 //! robot it belongs to, its config and training history.
 
-use super::canon::{turned_pair, Canon, LeadPoint, Turn, LEAD_FEATURES};
-use super::config::{Target, TrainConfig};
+use super::canon::{turned_pair, Canon, LeadPoint, Turn};
+use super::config::{Target, TrainConfig, LEAD_FEATURES};
 use super::generator::Generator;
 use crate::kinematics::{wrap_angle, Frame};
 use crate::nn::{Activation, Float, Init, Mlp};

@@ -1406,7 +1406,7 @@ fn a_lead_stage_places_the_last_joints_parent_point_from_the_target_and_the_lead
         let m = IkModel::new(&robot, &cfg).unwrap();
         let point = m.generator.lead().expect("a lead stage");
         let mut row = vec![0.0; m.generator.input_dim()];
-        let mut feats = [0.0 as Float; super::canon::LEAD_FEATURES];
+        let mut feats = [0.0 as Float; super::config::LEAD_FEATURES];
         for q in ds.q.chunks_exact(7) {
             let mut frames = vec![Frame::identity(); 8];
             robot.chain().frames(q, &mut frames);
@@ -1471,7 +1471,7 @@ fn a_two_stage_generator_trains_both_stages_and_agrees_on_every_path_and_thread_
     let init = IkModel::new(&robot, &cfg).unwrap();
     assert_eq!(init.generator.lead_nets().len(), 1);
     assert_eq!(init.generator.output_dim(), 14);
-    assert_eq!(init.generator.sizes()[0], init.generator.input_dim() + super::canon::LEAD_FEATURES);
+    assert_eq!(init.generator.sizes()[0], init.generator.input_dim() + super::config::LEAD_FEATURES);
     let run = |t: usize| on_threads(t, || train(&robot, &ds, &cfg, &mut |_| true).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!(a.generator.params(), b.generator.params(), "one thread and two");
@@ -1503,6 +1503,19 @@ fn a_two_stage_generator_trains_both_stages_and_agrees_on_every_path_and_thread_
     let mut pr = vec![0.0 as Float; 16 * dout];
     a.generator.predict_rows(&trained_layout, 16, |k| k % cfg.codes, &mut pr);
     assert_eq!(fwd, pr, "the training forward and inference");
+    // A lead network wider than the main one's layers (narrower than its input): the solver's
+    // one-row workspace fits both.
+    let wide = TrainConfig { lead_hidden: vec![24], hidden: vec![16], ..roll_cfg(1, true, false) };
+    let w = IkModel::new(&robot, &wide).unwrap();
+    assert!(w.generator.sizes()[0] > 24 && w.generator.sizes()[1] < 24);
+    let (din, dout) = (w.generator.input_dim(), w.generator.output_dim());
+    let rows: Vec<Float> = (0..4 * din).map(|i| ((i * 37 % 101) as Float) / 50.0 - 1.0).collect();
+    let mut one = vec![0.0 as Float; 4 * dout];
+    w.generator.predict_rows(&rows, 4, |k| k, &mut one);
+    let mut ws = w.generator.workspace1();
+    for (k, (row, out)) in rows.chunks_exact(din).zip(one.chunks_exact(dout)).enumerate() {
+        assert_eq!(w.generator.forward_one(row, k, &mut ws), out, "row {k}");
+    }
     // A lead tensor in a file whose config has no lead stage is refused.
     let mut plain = a.clone();
     plain.config.lead_hidden.clear();
