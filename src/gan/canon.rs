@@ -110,15 +110,7 @@ impl LeadPoint {
     /// in the canonical frame) and `pair` the lead network's (cos, sin) of the last joint
     /// (in the same frame).
     pub(crate) fn features(&self, row: &[Float], pair: &[Float], out: &mut [Float]) {
-        let f = self.features64(row, f64::from(pair[0]), f64::from(pair[1]));
-        for (o, v) in out.iter_mut().zip(f) {
-            *o = v as Float;
-        }
-    }
-
-    /// [`LeadPoint::features`] in f64, of the pair (`co`, `si`).
-    fn features64(&self, row: &[Float], co: f64, si: f64) -> [f64; LEAD_FEATURES] {
-        let mut out = [0.0; LEAD_FEATURES];
+        let (co, si) = (f64::from(pair[0]), f64::from(pair[1]));
         let mut c = [0.0f64; 9];
         for (v, x) in c.iter_mut().zip(row) {
             *v = f64::from(*x);
@@ -137,23 +129,14 @@ impl LeadPoint {
         let len = d.norm();
         // The direction in the parent link's frame: the hand's turned back by R(u, θ).
         let h = turn(f.rot.transpose() * d / len.max(1e-9), si);
-        out[0] = co;
-        out[1] = si;
-        for (v, x) in out[2..5].iter_mut().zip(d.iter()) {
-            *v = x * self.scale;
-        }
-        out[5] = len * self.scale;
-        for (v, x) in out[6..9].iter_mut().zip(h.iter()) {
-            *v = *x;
-        }
         // The parent link's frame: the hand's rotation times R(u, −θ).
-        for (k, e) in [Vector3::x(), Vector3::y()].into_iter().enumerate() {
-            let col = f.rot * turn(e, -si);
-            for (v, x) in out[9 + 3 * k..12 + 3 * k].iter_mut().zip(col.iter()) {
-                *v = *x;
-            }
+        let [c0, c1] = [Vector3::x(), Vector3::y()].map(|e| f.rot * turn(e, -si));
+        let k = self.scale;
+        let vals: [f64; LEAD_FEATURES] =
+            [co, si, d.x * k, d.y * k, d.z * k, len * k, h.x, h.y, h.z, c0.x, c0.y, c0.z, c1.x, c1.y, c1.z];
+        for (o, v) in out[..LEAD_FEATURES].iter_mut().zip(vals) {
+            *o = v as Float;
         }
-        out
     }
 }
 

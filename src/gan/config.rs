@@ -427,31 +427,20 @@ impl TrainConfig {
         check_count("epochs", self.epochs, l::MAX_EPOCHS)?;
         check_count("d_steps", self.d_steps, l::MAX_ITERATIONS)?;
         check_count("val_samples", self.val_samples, l::MAX_DATASET)?;
-        let lead_in = if self.lead_hidden.is_empty() { 0 } else { LEAD_FEATURES };
-        let widths = std::iter::once(3 + self.codes.min(64) + self.noise_dim + lead_in)
-            .chain(self.hidden.iter().copied());
-        let lead_widths =
-            std::iter::once(3 + self.codes.min(64) + self.noise_dim).chain(self.lead_hidden.iter().copied());
-        let lead: usize = if self.lead_hidden.is_empty() {
-            0
-        } else {
-            lead_widths
-                .clone()
-                .zip(self.lead_hidden.iter().copied().chain([2]))
-                .map(|(a, b)| (a + 1) * b)
-                .sum()
+        // Weights of an MLP with these input, hidden and output widths.
+        let mlp = |din: usize, hidden: &[usize], dout: usize| -> usize {
+            let ins = std::iter::once(din).chain(hidden.iter().copied());
+            ins.zip(hidden.iter().copied().chain([dout])).map(|(a, b)| (a + 1) * b).sum()
         };
-        let weights: usize = widths
-            .clone()
-            .zip(self.hidden.iter().copied().chain([1]))
-            .map(|(a, b)| (a + 1) * b)
-            .sum::<usize>()
-            + lead;
-        let widest = widths.chain(lead_widths).max().unwrap_or(1);
+        let din = 3 + self.codes.min(64) + self.noise_dim;
+        let lead = !self.lead_hidden.is_empty();
+        let main_in = din + if lead { LEAD_FEATURES } else { 0 };
+        let weights = mlp(main_in, &self.hidden, 1) + if lead { mlp(din, &self.lead_hidden, 2) } else { 0 };
+        let widest = self.hidden.iter().chain(&self.lead_hidden).copied().chain([main_in]).max().unwrap_or(1);
         // G and D, each with gradients and two Adam moments (f32); activations of a batch.
         let nets = 1 + self.generator_nets().min(64);
         let net = l::bytes_of(&[weights, nets], 4 * 4);
-        let lead_layers = if self.lead_hidden.is_empty() { 0 } else { 2 * (self.lead_hidden.len() + 2) };
+        let lead_layers = if lead { 2 * (self.lead_hidden.len() + 2) } else { 0 };
         let act = l::bytes_of(
             &[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2) + lead_layers],
             4,

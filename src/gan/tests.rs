@@ -839,13 +839,18 @@ fn wrist_input_is_the_shoulder_to_wrist_vector_its_length_and_its_direction_in_t
     }
     let bad = TrainConfig { wrist_input: true, target: Target::Position, ..TrainConfig::default() };
     assert!(matches!(bad.validate(), Err(Error::Config { key, .. }) if key == "wrist_input"));
-    // A chain whose second joint slides has no fixed shoulder point: a config error naming the key.
+    expect_sliding_shoulder_refused(
+        TrainConfig { wrist_input: true, ..yaw_cfg(1, false, false) },
+        "wrist_input",
+    );
+}
+
+/// A chain whose second joint slides has no fixed shoulder point: `cfg` on it is a config
+/// error naming `key` and the revolute joints it needs.
+fn expect_sliding_shoulder_refused(cfg: TrainConfig, key: &str) {
     let slide = crate::robot::Robot::from_chain(crate::kinematics::tests::prismatic_chain());
-    let cfg = TrainConfig { wrist_input: true, ..yaw_cfg(1, false, false) };
     match IkModel::new(&slide, &cfg) {
-        Err(Error::Config { key, reason }) => {
-            assert!(key == "wrist_input" && reason.contains("revolute"), "{reason}")
-        }
+        Err(Error::Config { key: k, reason }) => assert!(k == key && reason.contains("revolute"), "{reason}"),
         other => panic!("expected a config error, got {:?}", other.map(|_| ())),
     }
 }
@@ -1445,15 +1450,10 @@ fn a_lead_stage_places_the_last_joints_parent_point_from_the_target_and_the_lead
         ),
         (TrainConfig { lead_hidden: vec![8, 0], ..roll_cfg(1, true, false) }, "lead_hidden"),
     ]);
-    // A chain whose second joint slides has no shoulder point: a config error naming the key.
-    let slide = crate::robot::Robot::from_chain(crate::kinematics::tests::prismatic_chain());
-    let cfg = TrainConfig { lead_hidden: vec![8], ..yaw_cfg(1, false, false) };
-    match IkModel::new(&slide, &cfg) {
-        Err(Error::Config { key, reason }) => {
-            assert!(key == "lead_hidden" && reason.contains("revolute"), "{reason}")
-        }
-        other => panic!("expected a config error, got {:?}", other.map(|_| ())),
-    }
+    expect_sliding_shoulder_refused(
+        TrainConfig { lead_hidden: vec![8], ..yaw_cfg(1, false, false) },
+        "lead_hidden",
+    );
 }
 
 #[test]
