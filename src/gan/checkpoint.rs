@@ -124,6 +124,9 @@ fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> R
             t.push((format!("{tag}.m"), vec![m.len()], f32_bytes(m)));
             t.push((format!("{tag}.v"), vec![v.len()], f32_bytes(v)));
         }
+        if !s.ema.is_empty() {
+            t.push(("ema".to_string(), vec![s.ema.len()], f32_bytes(&s.ema)));
+        }
     }
     let sums: BTreeMap<&str, u32> = t.iter().map(|(n, _, d)| (n.as_str(), crc32(d))).collect();
     meta.insert(CHECKSUM_KEY.to_string(), js(serde_json::to_string(&sums))?);
@@ -306,7 +309,18 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
                 None => None,
                 Some(c) => Some(c.parse().map_err(|_| Error::file(path, "bad dataset_crc32"))?),
             };
-            Some(TrainState { epoch, opt_g, opt_d, data })
+            let ema = match st.tensor("ema") {
+                Ok(a) => f32_of(&a, "ema", path)?,
+                Err(_) => Vec::new(),
+            };
+            let total: usize = model.generator.all_nets().iter().map(Mlp::num_params).sum();
+            if !ema.is_empty() && ema.len() != total {
+                return Err(Error::file(
+                    path,
+                    format!("tensor \"ema\" has {} weights, the generator {total}", ema.len()),
+                ));
+            }
+            Some(TrainState { epoch, opt_g, opt_d, data, ema })
         }
     };
     Ok((model, state))

@@ -230,6 +230,13 @@ pub struct TrainConfig {
     /// `expert_epochs`. Empty (one stage) for older models. Needs revolute first two and last
     /// three joints, the last one turning the hand about a fixed axis.
     pub lead_hidden: Vec<usize>,
+    /// The fine-tuning phase keeps an exponential moving average of the generator's weights,
+    /// `avg ← ema_decay⁴ · avg + (1 − ema_decay⁴) · w` after every fourth step (`EMA_EVERY`;
+    /// a per-step decay of `ema_decay`), begun from the weights at the phase's first such
+    /// step and again when the networks split into experts, and a
+    /// finished run ends with the average as its generator. The average smooths out the
+    /// wandering a nonzero step size keeps the weights in. In [0, 1); 0 = off (older models).
+    pub ema_decay: f64,
 }
 
 impl Default for TrainConfig {
@@ -283,6 +290,7 @@ impl Default for TrainConfig {
             order_codes: false,
             wrist_input: false,
             lead_hidden: Vec::new(),
+            ema_decay: 0.0,
         }
     }
 }
@@ -437,9 +445,10 @@ impl TrainConfig {
         let main_in = din + if lead { LEAD_FEATURES } else { 0 };
         let weights = mlp(main_in, &self.hidden, 1) + if lead { mlp(din, &self.lead_hidden, 2) } else { 0 };
         let widest = self.hidden.iter().chain(&self.lead_hidden).copied().chain([main_in]).max().unwrap_or(1);
-        // G and D, each with gradients and two Adam moments (f32); activations of a batch.
+        // G and D, each with gradients and two Adam moments (f32), and with `ema_decay` the
+        // average (counted for D too: an over-estimate); activations of a batch.
         let nets = 1 + self.generator_nets().min(64);
-        let net = l::bytes_of(&[weights, nets], 4 * 4);
+        let net = l::bytes_of(&[weights, nets], 4 * (4 + usize::from(self.ema_decay > 0.0)));
         let lead_layers = if lead { 2 * (self.lead_hidden.len() + 2) } else { 0 };
         let act = l::bytes_of(
             &[self.batch_size, self.rows_per_sample(), widest, 2 * (self.hidden.len() + 2) + lead_layers],
@@ -452,6 +461,15 @@ impl TrainConfig {
     fn check_phases(&self) -> Result<()> {
         let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
         pos("finetune_lr", self.finetune_lr)?;
+        if !(0.0..1.0).contains(&self.ema_decay) {
+            return bad("ema_decay", format!("must be in [0, 1), got {}", self.ema_decay));
+        }
+        if self.ema_decay > 0.0 && self.finetune_epochs == 0 {
+            return bad(
+                "ema_decay",
+                "the average is kept in the fine-tuning phase: needs finetune_epochs > 0".into(),
+            );
+        }
         nonneg("finetune_wta_weight", self.finetune_wta_weight)?;
         nonneg("finetune_newton_weight", self.finetune_newton_weight)?;
         if self.finetune_epochs >= self.epochs {

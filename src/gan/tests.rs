@@ -1586,3 +1586,85 @@ fn a_two_stage_generators_gradients_match_central_differences_network_by_network
         assert!(checked > 10);
     }
 }
+
+#[test]
+fn the_weight_average_is_the_recurrence_begins_at_the_split_resumes_and_ends_the_run() {
+    // The recurrence itself, on two small networks, and its restart on another size.
+    let mut rng = crate::rng::stream(3, 0, 0);
+    let new = |r: &mut crate::rng::Rng, w: usize| {
+        use crate::nn::{Activation, Init};
+        Mlp::<Float>::new(&[2, w, 1], Activation::Tanh, Activation::Identity, Init::Xavier, r).unwrap()
+    };
+    let (a, b) = (new(&mut rng, 3), new(&mut rng, 4));
+    let mut st = TrainState::new(&TrainConfig::default());
+    st.average(&[a.clone(), b.clone()], 0.75);
+    let first: Vec<Float> = a.params().iter().chain(b.params()).copied().collect();
+    assert_eq!(st.ema, first, "begun from the weights");
+    let (a2, b2) = (new(&mut rng, 3), new(&mut rng, 4));
+    st.average(&[a2.clone(), b2.clone()], 0.75);
+    let second: Vec<Float> = a2.params().iter().chain(b2.params()).copied().collect();
+    for ((e, x), y) in st.ema.iter().zip(&first).zip(&second) {
+        assert_eq!(*e, 0.75 * x + 0.25 * y);
+    }
+    let mut nets = [a.clone(), b.clone()];
+    st.apply_average(&mut nets).unwrap();
+    assert_eq!(nets[0].params(), &st.ema[..a.num_params()]);
+    assert_eq!(nets[1].params(), &st.ema[a.num_params()..]);
+    st.average(std::slice::from_ref(&b2), 0.75);
+    assert_eq!(st.ema, b2.params(), "another size begins the average again");
+
+    // A run: fine-tuning from epoch 2, experts from epoch 3 (the average begins again there).
+    let robot = preset("paper-arm").unwrap();
+    let small = data().slice(0, 1000);
+    let cfg = TrainConfig { finetune_epochs: 3, expert_epochs: 2, ema_decay: 0.9, ..quick_cfg(5, Mode::Gan) };
+    cfg.validate().unwrap();
+    let p = tmp("ema.ckpt.safetensors");
+    let _ = std::fs::remove_file(&p);
+    let (m, st) = train_checkpointed(&robot, &small, &cfg, &p, 0, &mut |_| true).unwrap();
+    let all: Vec<Float> = m.generator.all_nets().iter().flat_map(|n| n.params().iter().copied()).collect();
+    assert_eq!(st.ema, all, "the run ends with the average");
+    let (live, _) = load(&p).unwrap();
+    assert_ne!(live.generator, m.generator, "the checkpoint keeps the trained weights");
+    let plain = train(&robot, &small, &TrainConfig { ema_decay: 0.0, ..cfg.clone() }, &mut |_| true).unwrap();
+    assert_eq!(live.generator, plain.generator, "averaging does not change the training");
+    let direct = train(&robot, &small, &cfg, &mut |_| true).unwrap();
+    assert_eq!(direct.generator, m.generator);
+    assert_eq!(on_threads(1, || train(&robot, &small, &cfg, &mut |_| true).unwrap()).generator, m.generator);
+    // Stopped before the phase, after the split and one epoch into the experts: resumed
+    // from the file, the same average.
+    for stop in [1, 3, 4] {
+        let q = tmp(&format!("ema-{stop}.ckpt.safetensors"));
+        let _ = std::fs::remove_file(&q);
+        let mut model = IkModel::new(&robot, &cfg).unwrap();
+        let mut state = TrainState::new(&cfg);
+        train_from(&mut model, &mut state, &small, stop, &mut |_| true).unwrap();
+        assert_eq!(state.ema.is_empty(), stop < 3, "stop {stop}");
+        save(&model, Some(&state), &q).unwrap();
+        let (_, back) = load(&q).unwrap();
+        assert_eq!(back.unwrap().ema, state.ema, "stop {stop}");
+        let (r, _) = train_resumable(
+            &robot,
+            &small,
+            &cfg,
+            &Checkpointing { path: &q, every: 0, resume: true },
+            &mut |_| true,
+        )
+        .unwrap();
+        assert_eq!(r.generator, m.generator, "resumed after epoch {stop}");
+    }
+    // An average of another size than the file's generator is a file error, not a restart.
+    let mut state = TrainState::new(&cfg);
+    state.ema = vec![0.5; 7];
+    let q = tmp("ema-bad.ckpt.safetensors");
+    save(&m, Some(&state), &q).unwrap();
+    match load(&q) {
+        Err(Error::File { reason, .. }) => assert!(reason.contains("ema"), "{reason}"),
+        other => panic!("{:?}", other.map(|_| ())),
+    }
+    expect_config_errors([
+        (TrainConfig { ema_decay: 1.0, ..cfg.clone() }, "ema_decay"),
+        (TrainConfig { ema_decay: -0.1, ..cfg.clone() }, "ema_decay"),
+        (TrainConfig { ema_decay: f64::NAN, ..cfg.clone() }, "ema_decay"),
+        (TrainConfig { finetune_epochs: 0, expert_epochs: 0, ..cfg.clone() }, "ema_decay"),
+    ]);
+}

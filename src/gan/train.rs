@@ -99,6 +99,11 @@ pub fn train(
     Ok(model)
 }
 
+/// The weight average (`TrainConfig::ema_decay`) takes every this many steps, with the decay
+/// to that power: the same window for a quarter of the memory traffic (a pass over every
+/// weight each step cost 11 % of a Panda fine-tuning epoch).
+pub const EMA_EVERY: u64 = 4;
+
 /// Targets the codes are ranked on with `order_codes`: FK of this many random in-limit,
 /// collision-free configurations.
 pub const CODE_ORDER_TARGETS: usize = 2000;
@@ -106,7 +111,11 @@ pub const CODE_ORDER_TARGETS: usize = 2000;
 /// What a run does last if it finished (trained all its epochs, not stopped): with
 /// `order_codes`, [`order_codes`].
 fn finish(model: &mut IkModel, state: &TrainState) -> Result<()> {
-    if model.config.order_codes && state.epoch == model.config.epochs {
+    let done = state.epoch == model.config.epochs;
+    if done && model.config.ema_decay > 0.0 {
+        state.apply_average(model.generator.all_nets_mut())?;
+    }
+    if model.config.order_codes && done {
         order_codes(model)?;
     }
     Ok(())
@@ -535,6 +544,9 @@ fn generator_step(
         w.gg.clip_norm(b.cfg.grad_clip);
     }
     state.opt_g.step_many(model.generator.all_nets_mut(), &w.gg.per, 1.0);
+    if b.cfg.ema_decay > 0.0 && b.cfg.in_finetune(b.epoch) && b.step.is_multiple_of(EMA_EVERY) {
+        state.average(model.generator.all_nets(), b.cfg.ema_decay.powi(EMA_EVERY as i32));
+    }
     Ok(g_loss)
 }
 

@@ -365,3 +365,23 @@ def test_a_two_stage_generator_keeps_both_turns_is_saved_and_checks_the_config(t
     with pytest.raises(gp.ConfigError, match="lead_hidden"):
         gp.train(two, gp.generate_dataset(two, 100, seed=0),
                  gp.TrainConfig(epochs=1, target="pose", lead_hidden=[8]), progress=False)
+
+
+def test_the_weight_average_ends_the_run_and_is_checked():
+    # ema_decay: the fine-tuning phase keeps a moving average of the generator's weights and
+    # a finished run ends on it; the training itself is the same (same losses per epoch).
+    ur5 = gp.Robot.preset("ur5")
+    data = gp.generate_dataset(ur5, 600, seed=2)
+    cfg = gp.TrainConfig(target="pose", mode="gan", codes=2, epochs=3, finetune_epochs=2, hidden=[16, 16])
+    assert cfg.ema_decay == 0.0
+    plain = gp.train(ur5, data, cfg, progress=False)
+    avg = gp.train(ur5, data, cfg.replace(ema_decay=0.9), progress=False)
+    assert avg.config.ema_decay == 0.9
+    np.testing.assert_array_equal(avg.history["g_loss"], plain.history["g_loss"])
+    T = ur5.fk(data.q[:20])
+    assert not np.array_equal(avg.predict(T, n_samples=2, seed=1), plain.predict(T, n_samples=2, seed=1))
+    for bad in (1.0, -0.5, float("nan")):
+        with pytest.raises(gp.ConfigError, match="ema_decay"):
+            gp.TrainConfig(target="pose", finetune_epochs=2, epochs=3, ema_decay=bad)
+    with pytest.raises(gp.ConfigError, match="ema_decay"):
+        gp.TrainConfig(target="pose", ema_decay=0.9)  # no fine-tuning phase
