@@ -1630,7 +1630,7 @@ fn the_weight_average_is_the_recurrence_begins_at_the_split_resumes_and_ends_the
     let direct = train(&robot, &small, &cfg, &mut |_| true).unwrap();
     assert_eq!(direct.generator, m.generator);
     assert_eq!(on_threads(1, || train(&robot, &small, &cfg, &mut |_| true).unwrap()).generator, m.generator);
-    // Stopped before the phase, after the split and one epoch into the experts: resumed
+    // Stopped before the phase, just before the split and one epoch into the experts: resumed
     // from the file, the same average.
     for stop in [1, 3, 4] {
         let q = tmp(&format!("ema-{stop}.ckpt.safetensors"));
@@ -1652,6 +1652,29 @@ fn the_weight_average_is_the_recurrence_begins_at_the_split_resumes_and_ends_the
         .unwrap();
         assert_eq!(r.generator, m.generator, "resumed after epoch {stop}");
     }
+    // With `order_codes` the codes of the average are ranked: the same as ordering afterwards.
+    let ordered =
+        train(&robot, &small, &TrainConfig { order_codes: true, ..cfg.clone() }, &mut |_| true).unwrap();
+    let mut by_hand = m.clone();
+    order_codes(&mut by_hand).unwrap();
+    assert_eq!(ordered.generator, by_hand.generator);
+    // Epochs of two minibatches (steps 2e, 2e + 1): the split epoch 5 has no averaged step
+    // (those are the steps 4k). Its checkpoint holds no average of the shared network's size
+    // beside the experts, so it loads, and the run ends on the experts' average (step 12 on).
+    let tiny = data().slice(0, 100);
+    let few = TrainConfig { epochs: 8, finetune_epochs: 5, expert_epochs: 3, ..cfg.clone() };
+    let (mut model, mut state) = (IkModel::new(&robot, &few).unwrap(), TrainState::new(&few));
+    train_from(&mut model, &mut state, &tiny, 6, &mut |_| true).unwrap();
+    assert!(model.generator.experts() > 0 && state.ema.is_empty(), "the split began the average again");
+    let q = tmp("ema-tiny.ckpt.safetensors");
+    save(&model, Some(&state), &q).unwrap();
+    let (_, back) = load(&q).unwrap();
+    assert!(back.unwrap().ema.is_empty());
+    let q2 = tmp("ema-tiny2.ckpt.safetensors");
+    let _ = std::fs::remove_file(&q2);
+    let (t, st) = train_checkpointed(&robot, &tiny, &few, &q2, 1, &mut |_| true).unwrap();
+    let all: Vec<Float> = t.generator.all_nets().iter().flat_map(|n| n.params().iter().copied()).collect();
+    assert_eq!(st.ema, all, "a short run ends on the experts' average");
     // An average of another size than the file's generator is a file error, not a restart.
     let mut state = TrainState::new(&cfg);
     state.ema = vec![0.5; 7];

@@ -222,6 +222,12 @@ pub fn train_from(
             // and the generator's optimiser starts afresh on them (`schedule` sets its lr).
             state.opt_g = Adam::with_params(cfg.lr, cfg.beta1_g(e), 0.999, 1e-8);
             w.gg = model.generator.zero_grads();
+            // The weight average begins again on the experts (at their first averaged step).
+            state.ema.clear();
+        }
+        if !cfg.in_finetune(e) {
+            // No average outside the phase (a resumed run with more epochs moves the phase).
+            state.ema.clear();
         }
         state.schedule(&cfg, e);
         let perm = permutation(n, &mut stream(cfg.seed ^ tag::TRAIN_PERMUTATION, e as u64, 0));

@@ -144,8 +144,8 @@ fn with_kwargs<T: Serialize + DeserializeOwned + Clone>(
 /// generator inputs), lead_hidden (pose: a two-stage generator — a lead network of these
 /// widths gives the last joint first, then the main network the others given where that
 /// angle puts the last joint's parent link; empty: one stage), ema_decay (the fine-tuning
-/// phase averages the generator's weights, `avg = d·avg + (1 − d)·w` after every step, and a
-/// finished run ends on the average; 0 = off) — and `pso` (PsoConfig or
+/// phase averages the generator's weights, `avg = d⁴·avg + (1 − d⁴)·w` every fourth step (a
+/// per-step decay d), and a finished run ends on the average; 0 = off) — and `pso` (PsoConfig or
 /// dict), short for
 /// `refine={"pso": ...}`.
 #[pyclass(name = "TrainConfig", module = "ganpso_rs._core", from_py_object)]
