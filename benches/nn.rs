@@ -3,7 +3,8 @@
 //! `nn_train/panda-pose/*`: the shapes of one minibatch of `configs/panda-pose.toml` (batch
 //! 64 × 8 codes = 512 generator rows [27, 128, 128, 128, 14]; the discriminator
 //! [23, 128, 128, 128, 1] on 64 rows), on the default thread pool: what the training step's
-//! network work costs, and how much of it the two cores share.
+//! network work costs, and how much of it the two cores share; `panda-pose/expert/*` one
+//! expert's 64 rows of the fine-tuning phase.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ganpso_rs::nn::{Activation, Adam, Cache, Float, Grads, Init, Mlp};
 use ganpso_rs::rng::{stream, uniform};
@@ -97,6 +98,17 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             // On a pool thread, as the training epoch runs (`gan::train`).
             rayon::scope(|_| forward_backward(&gen, &xg, &dg_out, &mut gcache, &mut gg));
+            black_box(gg.as_slice()[0])
+        })
+    });
+    // One expert's share in the fine-tuning phase: the same network on its code's 64 rows
+    // (the eight experts of a step run these side by side). Per row, the weights' transposed
+    // copy in the backward pass weighs eight times what it does on 512 rows.
+    let (xe, de_out) = (&xg[..64 * 27], &dg_out[..64 * 14]);
+    g.throughput(Throughput::Elements(64));
+    g.bench_function("panda-pose/expert/forward_backward/64", |b| {
+        b.iter(|| {
+            rayon::scope(|_| forward_backward(&gen, xe, de_out, &mut gcache, &mut gg));
             black_box(gg.as_slice()[0])
         })
     });

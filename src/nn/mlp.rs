@@ -152,6 +152,27 @@ impl<T: Scalar> Grads<T> {
     }
 }
 
+/// `dst = srcᵀ`: `src` is `rows × cols` row-major, `dst` becomes `cols × rows` row-major.
+/// In square tiles, so that each tile's lines stay in L1 while it is written: one element at
+/// a time down the columns of a 128 × 128 layer missed L1 on every store, and the backward
+/// pass's copy of `W` took a fifth of a Panda fine-tuning step (as long as its products).
+pub(super) fn transpose<T: Copy>(src: &[T], rows: usize, cols: usize, dst: &mut [T]) {
+    const TILE: usize = 16;
+    let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
+    for r0 in (0..rows).step_by(TILE) {
+        let r1 = (r0 + TILE).min(rows);
+        for c0 in (0..cols).step_by(TILE) {
+            let c1 = (c0 + TILE).min(cols);
+            for c in c0..c1 {
+                let out = &mut dst[c * rows + r0..c * rows + r1];
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = src[(r0 + k) * cols + c];
+                }
+            }
+        }
+    }
+}
+
 /// `d *= act'(y)` with `y` the activation's output.
 fn act_backward<T: Scalar>(act: Act<T>, y: &[T], d: &mut [T]) {
     match act {
@@ -565,12 +586,7 @@ impl<T: Scalar> Mlp<T> {
             let input_grads = move || {
                 let Some(target) = target else { return };
                 // dX[n×in] = dZ·W with W = (Wᵀ)ᵀ laid out [out][in].
-                let (wt, _) = self.layer(l);
-                for (i, row) in wt.chunks_exact(dout).enumerate() {
-                    for (o, &v) in row.iter().enumerate() {
-                        wl[o * din + i] = v;
-                    }
-                }
+                transpose(self.layer(l).0, din, dout, wl);
                 MatMul {
                     m: n,
                     k: dout,
@@ -609,11 +625,7 @@ impl<T: Scalar> Mlp<T> {
             let (din, dout) = (self.sizes[l], self.sizes[l + 1]);
             let (wt, b) = self.layer(l);
             let mut w = vec![T::ZERO; din * dout];
-            for (i, row) in wt.chunks_exact(dout).enumerate() {
-                for (o, &v) in row.iter().enumerate() {
-                    w[o * din + i] = v;
-                }
-            }
+            transpose(wt, din, dout, &mut w);
             out.push((format!("layers.{l}.weight"), vec![dout, din], w));
             out.push((format!("layers.{l}.bias"), vec![dout], b.to_vec()));
         }

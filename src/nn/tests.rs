@@ -865,3 +865,20 @@ fn tanh_f32_accuracy() {
     assert!(tanh_f32(f32::NAN).is_nan());
     eprintln!("tanh_f32 worst {worst:.2} ulp");
 }
+
+/// The tiled transpose equals the element-by-element one, on sizes that are and are not
+/// multiples of its tile (and a longer `dst` keeps its tail).
+#[test]
+fn the_tiled_transpose_is_the_transpose() {
+    for (rows, cols) in [(1, 1), (3, 40), (16, 16), (17, 35), (128, 128), (128, 14), (31, 128)] {
+        let src: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+        let mut dst = vec![-1.0f32; rows * cols + 3];
+        mlp::transpose(&src, rows, cols, &mut dst);
+        for r in 0..rows {
+            for c in 0..cols {
+                assert_eq!(dst[c * rows + r], src[r * cols + c], "{rows} x {cols} at ({r}, {c})");
+            }
+        }
+        assert_eq!(dst[rows * cols..], [-1.0; 3], "{rows} x {cols}: the tail");
+    }
+}
