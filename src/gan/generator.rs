@@ -81,8 +81,19 @@ impl GenGrads {
 
 /// Rows `c, c + g, c + 2g, ..` of `src` (rows of `width` values): code `c`'s rows of the
 /// training layout, contiguous.
+///
+/// A loop of slice copies into a buffer sized up front: the iterator chain it replaces
+/// (`skip`, `step_by`, `flatten`, `collect`) copied one value at a time and took ~5 % of a
+/// Panda fine-tuning step in a profile.
 fn code_rows(src: &[Float], width: usize, g: usize, c: usize) -> Vec<Float> {
-    src.chunks_exact(width).skip(c).step_by(g).flatten().copied().collect()
+    let rows = src.len() / width;
+    let n = if c < rows { (rows - c).div_ceil(g) } else { 0 };
+    let mut out = Vec::with_capacity(n * width);
+    for k in 0..n {
+        let r = c + k * g;
+        out.extend_from_slice(&src[r * width..(r + 1) * width]);
+    }
+    out
 }
 
 /// Σ v² in f64 on 8 independent accumulators (lane k takes the elements k mod 8), summed in
@@ -469,5 +480,27 @@ impl Generator {
         let (main_g, lead_g) = grads.per.split_at_mut(k);
         group_backward(&self.nets[..k], &cache.per[..k], &gm, main_g);
         group_backward(&self.nets[k..], &cache.per[k..], &gl, lead_g);
+    }
+}
+
+#[cfg(test)]
+mod code_rows_tests {
+    use super::*;
+
+    #[test]
+    fn code_rows_takes_every_gth_row_from_c() {
+        let width = 3;
+        for rows in [0usize, 1, 7, 8, 9, 17] {
+            let src: Vec<Float> = (0..rows * width).map(|v| v as Float).collect();
+            for g in 1..=5 {
+                for c in 0..g + 2 {
+                    let want: Vec<Float> = (0..rows)
+                        .filter(|r| *r >= c && (r - c) % g == 0)
+                        .flat_map(|r| src[r * width..(r + 1) * width].to_vec())
+                        .collect();
+                    assert_eq!(code_rows(&src, width, g, c), want, "rows {rows} g {g} c {c}");
+                }
+            }
+        }
     }
 }

@@ -221,7 +221,7 @@ pub const NO_AVX512_ENV: &str = "GANPSO_NO_AVX512";
 
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn has_avx512() -> bool {
+pub(crate) fn has_avx512() -> bool {
     static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *USE.get_or_init(|| {
         let off = std::env::var_os(NO_AVX512_ENV).is_some_and(|v| v != "0");

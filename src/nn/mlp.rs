@@ -5,6 +5,7 @@ use rayon::prelude::*;
 use super::aligned::Aligned;
 use super::kernel::{Act, MatMul, Path, Start, SPLIT_MIN_MACS};
 use super::scalar::Scalar;
+use super::transpose::transpose;
 use super::{Activation, Float, Init};
 use crate::error::{Error, Result};
 use crate::rng::{normal, uniform, Rng};
@@ -149,27 +150,6 @@ impl<T: Scalar> Grads<T> {
             self.scale(max_norm / norm);
         }
         norm
-    }
-}
-
-/// `dst = srcᵀ`: `src` is `rows × cols` row-major, `dst` becomes `cols × rows` row-major.
-/// In square tiles, so that each tile's lines stay in L1 while it is written: one element at
-/// a time down the columns of a 128 × 128 layer missed L1 on every store, and the backward
-/// pass's copy of `W` took a fifth of a Panda fine-tuning step (as long as its products).
-pub(super) fn transpose<T: Copy>(src: &[T], rows: usize, cols: usize, dst: &mut [T]) {
-    const TILE: usize = 16;
-    let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
-    for r0 in (0..rows).step_by(TILE) {
-        let r1 = (r0 + TILE).min(rows);
-        for c0 in (0..cols).step_by(TILE) {
-            let c1 = (c0 + TILE).min(cols);
-            for c in c0..c1 {
-                let out = &mut dst[c * rows + r0..c * rows + r1];
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = src[(r0 + k) * cols + c];
-                }
-            }
-        }
     }
 }
 

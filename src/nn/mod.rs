@@ -20,6 +20,7 @@ mod loss;
 mod mlp;
 mod optim;
 mod scalar;
+mod transpose;
 
 #[cfg(test)]
 mod tests;

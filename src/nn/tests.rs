@@ -866,19 +866,31 @@ fn tanh_f32_accuracy() {
     eprintln!("tanh_f32 worst {worst:.2} ulp");
 }
 
-/// The tiled transpose equals the element-by-element one, on sizes that are and are not
-/// multiples of its tile (and a longer `dst` keeps its tail).
+/// The blocked transposes (the AVX2 one where the CPU has it, and the portable one) equal
+/// the element-by-element one, in f32 and f64, on sizes that are and are not multiples of the
+/// block (and a longer `dst` keeps its tail).
 #[test]
-fn the_tiled_transpose_is_the_transpose() {
-    for (rows, cols) in [(1, 1), (3, 40), (16, 16), (17, 35), (128, 128), (128, 14), (31, 128)] {
-        let src: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
-        let mut dst = vec![-1.0f32; rows * cols + 3];
-        mlp::transpose(&src, rows, cols, &mut dst);
-        for r in 0..rows {
-            for c in 0..cols {
-                assert_eq!(dst[c * rows + r], src[r * cols + c], "{rows} x {cols} at ({r}, {c})");
+fn the_blocked_transpose_is_the_transpose() {
+    fn check<T: Scalar>(name: &str, f: fn(&[T], usize, usize, &mut [T])) {
+        for (rows, cols) in
+            [(1, 1), (3, 40), (8, 8), (16, 16), (17, 35), (128, 128), (128, 14), (31, 128), (9, 7)]
+        {
+            let src: Vec<T> = (0..rows * cols).map(|i| T::from_f64(i as f64 + 0.25)).collect();
+            let mut dst = vec![T::from_f64(-1.0); rows * cols + 3];
+            f(&src, rows, cols, &mut dst);
+            for r in 0..rows {
+                for c in 0..cols {
+                    assert_eq!(dst[c * rows + r], src[r * cols + c], "{name}: {rows} x {cols} at ({r}, {c})");
+                }
             }
+            assert!(
+                dst[rows * cols..].iter().all(|&v| v == T::from_f64(-1.0)),
+                "{name}: {rows} x {cols}: the tail"
+            );
         }
-        assert_eq!(dst[rows * cols..], [-1.0; 3], "{rows} x {cols}: the tail");
     }
+    check::<f32>("f32", transpose::transpose);
+    check::<f32>("f32 portable", transpose::transpose_portable);
+    check::<f64>("f64", transpose::transpose);
+    check::<f64>("f64 portable", transpose::transpose_portable);
 }
