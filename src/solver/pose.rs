@@ -29,8 +29,12 @@ const QUICK_ITERS: usize = 12;
 /// Uniform seeds per unit of `explore` once the local exploration is done.
 const GLOBAL_PER_EXPLORE: usize = 4;
 
-/// Self-motion step (largest joint change) in units of the `distinct` threshold.
-const WALK_STEP: f64 = 1.5;
+/// Self-motion step (largest joint change) in units of the `distinct` threshold: just over
+/// it, so that a walk puts about one solution per `distinct` of self-motion (the polish back
+/// onto the pose moves a step of a few mrad by far less than the 5 % margin). 20 Panda poses,
+/// 1 000 asked at 0.005: 18 of them reach 1 000, against 10 with steps of 1.5 · `distinct`
+/// and at least 0.01 rad (2 · `distinct` there).
+const WALK_STEP: f64 = 1.05;
 /// Polish iterations of a self-motion step (it starts next to the pose: a step that needs
 /// more is one off the manifold, and ends its walker).
 const WALK_ITERS: usize = 12;
@@ -40,8 +44,8 @@ const ESCAPE_STEPS: usize = 4;
 const ESCAPE_STEP: f64 = 0.15;
 /// Steps up the clearance gradient tried first (see `PoseSearch::escape`).
 const ESCAPE_ASCENT_STEPS: usize = 8;
-/// Smallest self-motion step (rad), for `distinct = 0`.
-const WALK_MIN_STEP: f64 = 0.01;
+/// Smallest self-motion step (rad): for `distinct = 0` and thresholds below about 1 mrad.
+const WALK_MIN_STEP: f64 = 0.001;
 
 /// Seeds per target when `candidates = 0`: four per solution asked, at most 64 — the
 /// self-motion walk, not more seeds, supplies a large `n_solutions` on a redundant arm — and

@@ -233,6 +233,41 @@ fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
     }
 }
 
+/// The walk steps just over the threshold: neighbouring solutions along the self-motion are
+/// about `distinct` apart, not two or more times it (steps of 0.01 rad at 0.005 before).
+#[test]
+fn self_motion_walk_packs_solutions_about_one_threshold_apart() {
+    use crate::gan::{Mode, Target, TrainConfig};
+    let robot = crate::robot::preset("panda").unwrap();
+    let cfg =
+        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
+    let m = IkModel::new(&robot, &cfg).unwrap();
+    let pose = robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]);
+    for delta in [0.005, 0.05] {
+        let cfg = SolveConfig {
+            n_solutions: 200,
+            distinct: Some(delta),
+            explore: 0,
+            seeds: Seeds::Uniform,
+            ..Default::default()
+        };
+        let sol = solve_poses(&m, std::slice::from_ref(&pose), &cfg).unwrap();
+        let rows: Vec<&[f64]> = sol.q.chunks(7).filter(|q| !q[0].is_nan()).collect();
+        assert!(rows.len() > 100, "{delta}: only {} solutions", rows.len());
+        let mut nearest: Vec<f64> = rows
+            .iter()
+            .enumerate()
+            .map(|(a, q)| {
+                let others = rows.iter().enumerate().filter(|(b, _)| *b != a);
+                others.map(|(_, o)| joint_distance(q, o)).fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        nearest.sort_by(f64::total_cmp);
+        let median = nearest[nearest.len() / 2];
+        assert!(median >= delta && median < 1.3 * delta, "{delta}: median neighbour {median}");
+    }
+}
+
 #[test]
 fn raw_pose_samples_are_returned_flagged_with_refine_none() {
     use crate::gan::{Mode, Target, TrainConfig};

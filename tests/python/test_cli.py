@@ -159,7 +159,11 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
     (tmp_path / "long.toml").write_text(SMALL.replace("epochs = 2", "epochs = 100000"))
     p = subprocess.Popen([*console_script(), "--quiet", "--json", "train", "--config", str(tmp_path / "long.toml"),
                           "--out", str(tmp_path / "m.safetensors"), "--checkpoint-every", "0"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         # A child of a background job inherits SIGINT ignored, and Python then
+                         # leaves it ignored (the run would go on to its 100 000 epochs): the
+                         # child starts with the default action, so Python installs its handler.
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(4)  # the interpreter and a few epochs
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
