@@ -345,13 +345,10 @@ mod tests {
 
     #[test]
     fn pose_path_of_a_redundant_arm_is_continuous_exact_and_free() {
-        use crate::gan::{Mode, Target, TrainConfig};
-        let robot = crate::robot::preset("panda").unwrap();
-        let cfg =
-            TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
         // An untrained generator: its seeds are poor, the fallback finds the start; along the
         // path the continuation does the work.
-        let m = IkModel::new(&robot, &cfg).unwrap();
+        let m = crate::gan::testing::untrained_pose_model("panda");
+        let robot = m.robot.clone();
         let start = robot.fk(&[0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.4]);
         let t_n = 60;
         let path: Vec<Frame> = (0..t_n)

@@ -28,3 +28,11 @@ pub(crate) fn trained() -> &'static IkModel {
         train(&preset("paper-arm").unwrap(), data(), &quick_cfg(30, Mode::GanPso), &mut |_| true).unwrap()
     })
 }
+
+/// An untrained pose-target model of a preset (one 8-wide hidden layer, plain GAN mode): its
+/// seeds are poor, so a test of it exercises the polish, fallbacks and walks.
+pub(crate) fn untrained_pose_model(robot: &str) -> IkModel {
+    let cfg =
+        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
+    IkModel::new(&preset(robot).unwrap(), &cfg).unwrap()
+}

@@ -201,11 +201,8 @@ fn distinct_set_answers_as_a_linear_scan() {
 
 #[test]
 fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
-    use crate::gan::{Mode, Target, TrainConfig};
-    let robot = crate::robot::preset("panda").unwrap();
-    let cfg =
-        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
-    let m = IkModel::new(&robot, &cfg).unwrap();
+    let m = crate::gan::testing::untrained_pose_model("panda");
+    let robot = m.robot.clone();
     let poses = [
         robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]),
         robot.fk(&[-0.5, 0.4, -0.3, -1.2, 0.4, 1.4, -0.3]),
@@ -237,11 +234,8 @@ fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
 /// about `distinct` apart, not two or more times it (steps of 0.01 rad at 0.005 before).
 #[test]
 fn self_motion_walk_packs_solutions_about_one_threshold_apart() {
-    use crate::gan::{Mode, Target, TrainConfig};
-    let robot = crate::robot::preset("panda").unwrap();
-    let cfg =
-        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
-    let m = IkModel::new(&robot, &cfg).unwrap();
+    let m = crate::gan::testing::untrained_pose_model("panda");
+    let robot = m.robot.clone();
     let pose = robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]);
     for delta in [0.005, 0.05] {
         let cfg = SolveConfig {
@@ -270,11 +264,8 @@ fn self_motion_walk_packs_solutions_about_one_threshold_apart() {
 
 #[test]
 fn raw_pose_samples_are_returned_flagged_with_refine_none() {
-    use crate::gan::{Mode, Target, TrainConfig};
-    let robot = crate::robot::preset("panda").unwrap();
-    let cfg =
-        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
-    let m = IkModel::new(&robot, &cfg).unwrap();
+    let m = crate::gan::testing::untrained_pose_model("panda");
+    let robot = m.robot.clone();
     let poses = [robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6])];
     let k = 4;
     let cfg = SolveConfig { n_solutions: k, refine: Refine::None, ..Default::default() };
@@ -337,7 +328,6 @@ fn with_robot_solves_around_an_added_obstacle() {
 
 #[test]
 fn an_empty_batch_solves_to_an_empty_result_and_options_are_still_checked() {
-    use crate::gan::{Mode, Target, TrainConfig};
     let m = trained();
     let sol = solve(m, &[], &SolveConfig { n_solutions: 4, ..Default::default() }).unwrap();
     assert_eq!((sol.n, sol.k, sol.dof), (0, 4, 3));
@@ -346,10 +336,7 @@ fn an_empty_batch_solves_to_an_empty_result_and_options_are_still_checked() {
     // A bad option or the wrong target kind is still an error with no targets to solve.
     assert!(solve(m, &[], &SolveConfig { tol: f64::NAN, ..Default::default() }).is_err());
     assert!(solve_poses(m, &[], &SolveConfig::default()).is_err());
-    let robot = crate::robot::preset("panda").unwrap();
-    let cfg =
-        TrainConfig { target: Target::Pose, mode: Mode::Gan, hidden: vec![8], ..TrainConfig::default() };
-    let p = IkModel::new(&robot, &cfg).unwrap();
+    let p = crate::gan::testing::untrained_pose_model("panda");
     let sol = solve_poses(&p, &[], &SolveConfig::default()).unwrap();
     assert_eq!((sol.n, sol.dof), (0, 7));
     assert!(sol.q.is_empty() && sol.rot_error.is_empty());
