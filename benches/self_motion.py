@@ -33,7 +33,7 @@ TOL = 1e-6
 
 
 def rot_log(R):
-    """Rotation vectors of (N, 3, 3) rotations (base frame)."""
+    """Rotation vectors of (N, 3, 3) rotations (base frame), and their angles."""
     tr = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1)
     ang = np.arccos(tr)
     v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
@@ -43,17 +43,11 @@ def rot_log(R):
 
 
 def residual(robot, T, q):
+    """The 6-D residual (position, rotation vector of R_t R^T) of each row, and its angle."""
     F = robot.fk(q)
     dp = T[:3, 3] - F[:, :3, 3]
-    w, _ = rot_log(np.einsum("ij,nkj->nik", T[:3, :3], F[:, :3, :3]))  # R_t R^T
-    return np.concatenate([dp, w], 1), F
-
-
-def pose_errors(T, F):
-    dp = np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1)
-    R = np.einsum("ji,njk->nik", T[:3, :3], F[:, :3, :3])
-    ang = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1))
-    return dp, ang
+    w, ang = rot_log(np.einsum("ij,nkj->nik", T[:3, :3], F[:, :3, :3]))
+    return np.concatenate([dp, w], 1), ang
 
 
 def solve_fixed(robot, T, q, lim, j, iters=150):
@@ -69,8 +63,8 @@ def solve_fixed(robot, T, q, lim, j, iters=150):
         big = np.abs(dq).max(1, keepdims=True)
         dq *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))
         q[:, free] = np.clip(q[:, free] + dq, lim[free, 0], lim[free, 1])
-    dp, ang = pose_errors(T, robot.fk(q))
-    return q, (dp <= TOL) & (ang <= TOL)
+    e, ang = residual(robot, T, q)
+    return q, (np.linalg.norm(e[:, :3], axis=1) <= TOL) & (ang <= TOL)
 
 
 def wrapped_max(a, b):
@@ -109,7 +103,7 @@ def length_estimate(rows, d, step):
     """Sum over neighbouring grid values of the largest joint change between matched points
     (each point to its nearest on the next row, if within a few steps); pieces = unmatched starts."""
     length, pieces = 0.0, 0
-    for a, b in zip(rows, rows[1:] + [np.zeros((0, 7))]):
+    for a, b in zip(rows, rows[1:] + [rows[0][:0]]):
         for x in a:
             if len(b):
                 dist = wrapped_max(b, x)

@@ -348,7 +348,7 @@ mod tests {
         // An untrained generator: its seeds are poor, the fallback finds the start; along the
         // path the continuation does the work.
         let m = crate::gan::testing::untrained_pose_model("panda");
-        let robot = m.robot.clone();
+        let robot = &m.robot;
         let start = robot.fk(&[0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.4]);
         let t_n = 60;
         let path: Vec<Frame> = (0..t_n)

@@ -86,11 +86,9 @@ impl GenGrads {
 /// (`skip`, `step_by`, `flatten`, `collect`) copied one value at a time and took ~5 % of a
 /// Panda fine-tuning step in a profile.
 fn code_rows(src: &[Float], width: usize, g: usize, c: usize) -> Vec<Float> {
-    let rows = src.len() / width;
-    let n = if c < rows { (rows - c).div_ceil(g) } else { 0 };
-    let mut out = Vec::with_capacity(n * width);
-    for k in 0..n {
-        let r = c + k * g;
+    let picked = (c..src.len() / width).step_by(g);
+    let mut out = Vec::with_capacity(picked.len() * width);
+    for r in picked {
         out.extend_from_slice(&src[r * width..(r + 1) * width]);
     }
     out

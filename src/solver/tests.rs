@@ -202,7 +202,7 @@ fn distinct_set_answers_as_a_linear_scan() {
 #[test]
 fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
     let m = crate::gan::testing::untrained_pose_model("panda");
-    let robot = m.robot.clone();
+    let robot = &m.robot;
     let poses = [
         robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]),
         robot.fk(&[-0.5, 0.4, -0.3, -1.2, 0.4, 1.4, -0.3]),
@@ -235,7 +235,7 @@ fn self_motion_walk_gives_many_distinct_exact_panda_solutions() {
 #[test]
 fn self_motion_walk_packs_solutions_about_one_threshold_apart() {
     let m = crate::gan::testing::untrained_pose_model("panda");
-    let robot = m.robot.clone();
+    let robot = &m.robot;
     let pose = robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6]);
     for delta in [0.005, 0.05] {
         let cfg = SolveConfig {
@@ -265,7 +265,7 @@ fn self_motion_walk_packs_solutions_about_one_threshold_apart() {
 #[test]
 fn raw_pose_samples_are_returned_flagged_with_refine_none() {
     let m = crate::gan::testing::untrained_pose_model("panda");
-    let robot = m.robot.clone();
+    let robot = &m.robot;
     let poses = [robot.fk(&[0.2, -0.3, 0.1, -2.0, 0.2, 1.8, 0.6])];
     let k = 4;
     let cfg = SolveConfig { n_solutions: k, refine: Refine::None, ..Default::default() };
