@@ -124,6 +124,22 @@ pub struct PoseRaw {
     pub code0_median_mm: f64,
     #[serde(default)]
     pub code0_median_deg: f64,
+    /// Whether the model has the correction pass (`TrainConfig::correct_hidden`): then the
+    /// figures above are of the corrected samples (what `predict` returns, one FK and one
+    /// small network more per sample than the generator's first pass) and these of the first
+    /// pass alone (equal to the above without the pass). `outside_limits` is the first pass's.
+    #[serde(default)]
+    pub correction_pass: bool,
+    #[serde(default)]
+    pub first_pass_median_mm: f64,
+    #[serde(default)]
+    pub first_pass_mean_mm: f64,
+    #[serde(default)]
+    pub first_pass_median_deg: f64,
+    #[serde(default)]
+    pub first_pass_mean_deg: f64,
+    #[serde(default)]
+    pub first_pass_colliding: f64,
 }
 
 /// One seeding of the pose solver: success, diversity, time to the first solution.
@@ -202,26 +218,43 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
     // One generator pass: the unclamped rows, put into the limits here as `predict` does.
     let unclamped = model.predict_poses_unclamped(poses, k, seed)?;
     let lim = model.robot.limits();
-    let targets = poses.iter().flat_map(|t| std::iter::repeat_n(t, k));
     let rows = unclamped.len() / d;
-    let (mut ep, mut er) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
-    // Errors in mm and degrees; statistics by the project's one definition (`error_stats`).
-    let (mut outside, mut colliding) = (0usize, 0usize);
+    let mut first = Vec::with_capacity(unclamped.len());
+    let mut outside = 0usize;
     let mut qi = vec![0.0; d];
-    for (ui, t) in unclamped.chunks_exact(d).zip(targets) {
+    for ui in unclamped.chunks_exact(d) {
         for ((q, &u), l) in qi.iter_mut().zip(ui).zip(lim) {
             *q = crate::gan::angle_into(u, *l);
         }
-        let qi = &qi[..];
-        let (p, r) = pose_error(t, &model.robot.fk(qi));
-        ep.push(p * 1e3);
-        er.push(r.to_degrees());
-        outside += usize::from(qi != ui);
-        colliding += usize::from(model.robot.in_collision(qi));
+        outside += usize::from(qi[..] != ui[..]);
+        first.extend_from_slice(&qi);
     }
+    // With the correction pass: its samples (what `predict` returns), the first pass beside.
+    let corrected = match model.corrector {
+        Some(_) => Some(model.predict_poses(poses, k, seed)?),
+        None => None,
+    };
+    let errors = |q: &[f64]| {
+        let targets = poses.iter().flat_map(|t| std::iter::repeat_n(t, k));
+        let (mut ep, mut er, mut colliding) = (Vec::with_capacity(rows), Vec::with_capacity(rows), 0usize);
+        // Errors in mm and degrees; statistics by the project's one definition (`error_stats`).
+        for (qi, t) in q.chunks_exact(d).zip(targets) {
+            let (p, r) = pose_error(t, &model.robot.fk(qi));
+            ep.push(p * 1e3);
+            er.push(r.to_degrees());
+            colliding += usize::from(model.robot.in_collision(qi));
+        }
+        (ep, er, colliding)
+    };
+    let (fp, fr, fc) = errors(&first);
+    let (ep, er, colliding) = match &corrected {
+        Some(q) => errors(q),
+        None => (fp.clone(), fr.clone(), fc),
+    };
     let n = ep.len() as f64;
     let (sp, sr) = (error_stats(&ep), error_stats(&er));
-    let first = |v: &[f64]| error_stats(&v.iter().step_by(k).copied().collect::<Vec<f64>>()).median;
+    let (fsp, fsr) = (error_stats(&fp), error_stats(&fr));
+    let code0 = |v: &[f64]| error_stats(&v.iter().step_by(k).copied().collect::<Vec<f64>>()).median;
     Ok(PoseRaw {
         samples_per_pose: k,
         mean_mm: sp.mean,
@@ -230,8 +263,14 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         median_deg: sr.median,
         outside_limits: outside as f64 / n,
         colliding: colliding as f64 / n,
-        code0_median_mm: first(&ep),
-        code0_median_deg: first(&er),
+        code0_median_mm: code0(&ep),
+        code0_median_deg: code0(&er),
+        correction_pass: corrected.is_some(),
+        first_pass_median_mm: fsp.median,
+        first_pass_mean_mm: fsp.mean,
+        first_pass_median_deg: fsr.median,
+        first_pass_mean_deg: fsr.mean,
+        first_pass_colliding: fc as f64 / n,
     })
 }
 

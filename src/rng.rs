@@ -39,6 +39,8 @@ pub mod tag {
     /// Training's end with `order_codes`: the targets the codes are ranked on, dataset
     /// stream `(seed ^ CODE_ORDER, block, DATASET)`, and their samples' noise.
     pub const CODE_ORDER: u64 = 0xC0DE_0DE5;
+    /// The correction pass: its initialisation, the fit's samples, permutations.
+    pub const CORRECT: u64 = 0xC0_4EC7;
 
     /// Every tag, for the distinctness test.
     pub const ALL: [u64; 19] = [

@@ -226,6 +226,21 @@ class IkModel:
     @property
     def code_error_median(self) -> FloatArray:
         """With ``order_codes``: each code's median raw position error (m), ascending."""
+    def with_correction(
+        self,
+        dataset: Dataset,
+        hidden: Sequence[int] = (128, 128),
+        epochs: int = 25,
+        lr: float = 1e-3,
+        lr_decay: float = 0.9,
+    ) -> "IkModel":
+        """This pose model with a correction pass fitted to its generator on ``dataset``'s
+        training split (``predict`` and ``solve`` then use the corrected samples); the model
+        itself is unchanged."""
+    @property
+    def correct_val_error_median(self) -> FloatArray:
+        """With the correction pass: its fit's validation median position error (m), before
+        the fit (entry 0) and after each epoch; empty without the pass."""
     @property
     def robot(self) -> Robot:
         """A copy of the model's robot (each access makes one): changing it does not change

@@ -104,6 +104,9 @@ fn to_bytes_named(model: &IkModel, state: Option<&TrainState>, path: &Path) -> R
     let mut t: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     tensors_of("generator", model.generator.tensors(), &mut t);
     tensors_of("discriminator", model.discriminator.tensors(), &mut t);
+    if let Some(net) = &model.corrector {
+        tensors_of("corrector", net.tensors(), &mut t);
+    }
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT_NAME.to_string());
     meta.insert("version".to_string(), FORMAT_VERSION.to_string());
@@ -241,6 +244,31 @@ fn read_generator(
     })
 }
 
+/// The correction pass of a model file: `corrector.` tensors in the shapes its config gives
+/// (`correct_hidden`), or none when the file has none (a checkpoint, written before the
+/// pass is fitted at the run's end). Tensors of a pass the config has not are an error.
+fn read_corrector(
+    st: &SafeTensors<'_>,
+    robot: &Robot,
+    config: &TrainConfig,
+    path: &Path,
+) -> Result<Option<Mlp<Float>>> {
+    let tensors = read_tensors(st, "corrector", path)?;
+    if tensors.is_empty() {
+        return Ok(None);
+    }
+    if config.correct_hidden.is_empty() {
+        return Err(Error::file(
+            path,
+            "correction-pass tensors in a file whose config has no correct_hidden",
+        ));
+    }
+    let sizes = super::correct::new_net(robot, config)?.sizes().to_vec();
+    Mlp::from_tensors(&sizes, Activation::Tanh, Activation::Identity, &tensors)
+        .map(Some)
+        .map_err(|e| Error::file(path, format!("corrector: {e}")))
+}
+
 /// Loads a model file; also returns the training state when the file is a checkpoint.
 pub fn load(path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     parse(&crate::io::read(path)?, path)
@@ -286,7 +314,9 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
         &read_tensors(&st, "discriminator", path)?,
     )
     .map_err(wrap)?;
-    let model = IkModel { robot, config, generator, discriminator, history, canon: template.canon };
+    let corrector = read_corrector(&st, &robot, &config, path)?;
+    let model =
+        IkModel { robot, config, generator, discriminator, history, canon: template.canon, corrector };
     let state = match meta.get("epoch") {
         None => None,
         Some(e) => {

@@ -237,6 +237,16 @@ pub struct TrainConfig {
     /// finished run ends with the average as its generator. The average smooths out the
     /// wandering a nonzero step size keeps the weights in. In [0, 1); 0 = off (older models).
     pub ema_decay: f64,
+    /// Pose targets: hidden widths of the correction pass (`super::correct`), a network that
+    /// moves each decoded sample by a joint change computed from the target, the sample and
+    /// the sample's own FK residual; fitted at the end of a finished run for
+    /// `correct_epochs` epochs. Empty (no pass) for older models.
+    pub correct_hidden: Vec<usize>,
+    /// Epochs of the correction pass's fit (with `correct_hidden`; 0 without).
+    pub correct_epochs: usize,
+    /// The fit's Adam learning rate, decayed by `correct_lr_decay` per epoch.
+    pub correct_lr: f64,
+    pub correct_lr_decay: f64,
 }
 
 impl Default for TrainConfig {
@@ -291,6 +301,10 @@ impl Default for TrainConfig {
             wrist_input: false,
             lead_hidden: Vec::new(),
             ema_decay: 0.0,
+            correct_hidden: Vec::new(),
+            correct_epochs: 0,
+            correct_lr: 1e-3,
+            correct_lr_decay: 0.9,
         }
     }
 }
@@ -457,6 +471,38 @@ impl TrainConfig {
         l::check_bytes("model", net.zip(act).and_then(|(a, b)| a.checked_add(b)))
     }
 
+    /// The correction pass's fields: both or neither of `correct_hidden` and
+    /// `correct_epochs`, pose targets only.
+    fn check_correction(&self) -> Result<()> {
+        use crate::limits::{self as l, check_count};
+        let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
+        check_count("correct_hidden (layers)", self.correct_hidden.len(), l::MAX_HIDDEN_LAYERS)?;
+        for &w in &self.correct_hidden {
+            check_count("correct_hidden (width)", w, l::MAX_HIDDEN_WIDTH)?;
+        }
+        check_count("correct_epochs", self.correct_epochs, l::MAX_EPOCHS)?;
+        pos("correct_lr", self.correct_lr)?;
+        if !(self.correct_lr_decay > 0.0 && self.correct_lr_decay <= 1.0) {
+            return bad("correct_lr_decay", format!("must be in (0, 1], got {}", self.correct_lr_decay));
+        }
+        match (self.correct_hidden.is_empty(), self.correct_epochs == 0) {
+            (true, true) => return Ok(()),
+            (false, true) => return bad("correct_epochs", "correct_hidden needs correct_epochs >= 1".into()),
+            (true, false) => return bad("correct_hidden", "correct_epochs needs the pass's widths".into()),
+            (false, false) => {}
+        }
+        if self.correct_hidden.contains(&0) {
+            return bad("correct_hidden", format!("no width may be 0, got {:?}", self.correct_hidden));
+        }
+        if self.target != Target::Pose {
+            return bad(
+                "correct_hidden",
+                "the correction pass reads the pose residual: needs target = \"pose\"".into(),
+            );
+        }
+        Ok(())
+    }
+
     /// The fine-tuning and expert phases' fields.
     fn check_phases(&self) -> Result<()> {
         let bad = |key: &str, reason: String| Err(Error::Config { key: key.into(), reason });
@@ -599,6 +645,7 @@ impl TrainConfig {
                 return bad("lead_hidden", format!("no width may be 0, got {:?}", self.lead_hidden));
             }
         }
+        self.check_correction()?;
         if !(2..=3).contains(&self.rot_columns) {
             return bad("rot_columns", format!("must be 2 or 3, got {}", self.rot_columns));
         }

@@ -5,6 +5,7 @@ mod batch;
 mod canon;
 mod checkpoint;
 mod config;
+mod correct;
 mod generator;
 mod losses;
 mod model;
@@ -19,10 +20,12 @@ pub(crate) use model::{angle_into, decode_turned};
 pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{
-    order_codes, raw_errors, split_for_training, train, train_checkpointed, train_from, train_resumable,
-    Checkpointing, EpochReport, CODE_ORDER_TARGETS,
+    fit_correction, order_codes, raw_errors, split_for_training, train, train_checkpointed, train_from,
+    train_resumable, Checkpointing, EpochReport, CODE_ORDER_TARGETS,
 };
 
+#[cfg(test)]
+mod correct_tests;
 #[cfg(test)]
 pub(crate) mod testing;
 #[cfg(test)]

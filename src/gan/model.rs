@@ -41,6 +41,15 @@ pub struct History {
     /// not update it).
     #[serde(default, with = "nan_as_null")]
     pub code_error_median: Vec<f64>,
+    /// With the correction pass (`correct_hidden`): the median raw position error (m) of its
+    /// fit's validation samples (every code's sample of up to 2 000 validation targets)
+    /// before the fit (entry 0: the first pass alone) and after each of its epochs.
+    #[serde(default, with = "nan_as_null")]
+    pub correct_val_error_median: Vec<f64>,
+    /// With the correction pass: its fit's mean loss over the training rows in each epoch
+    /// (the FK term's pose error of the moved samples, reach units, plus the collision term).
+    #[serde(default, with = "nan_as_null")]
+    pub correct_loss: Vec<f64>,
 }
 
 /// JSON has no NaN: non-finite entries are written as null and read back as NaN.
@@ -247,6 +256,8 @@ pub struct IkModel {
     pub history: History,
     /// The turns of the generator's input and output (from the config and the robot).
     pub(crate) canon: Canon,
+    /// The correction pass (`TrainConfig::correct_hidden`), once fitted.
+    pub corrector: Option<Mlp<Float>>,
 }
 
 impl IkModel {
@@ -297,6 +308,7 @@ impl IkModel {
             discriminator: Mlp::new(&ds, act, Activation::Identity, Init::He, &mut rd)?,
             history: History::default(),
             canon,
+            corrector: None,
         })
     }
 
@@ -337,8 +349,16 @@ impl IkModel {
     }
 
     /// [`IkModel::predict`] for a pose model: `poses` are the targets.
+    /// With the correction pass (`TrainConfig::correct_hidden`) the samples are the corrected
+    /// ones; [`IkModel::predict_poses_first_pass`] gives them before it.
     pub fn predict_poses(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
-        self.predict_poses_decoded(poses, n_samples, seed, angle_into)
+        self.predict_poses_decoded(poses, n_samples, seed, angle_into, true)
+    }
+
+    /// [`IkModel::predict_poses`] without the correction pass: the generator's decoded samples
+    /// (the same as `predict_poses` for a model without the pass).
+    pub fn predict_poses_first_pass(&self, poses: &[Frame], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
+        self.predict_poses_decoded(poses, n_samples, seed, angle_into, false)
     }
 
     /// [`IkModel::predict_poses`] decoding by `into` ([`decode_with`]).
@@ -348,12 +368,13 @@ impl IkModel {
         n_samples: usize,
         seed: u64,
         into: fn(f64, [f64; 2]) -> f64,
+        pass: bool,
     ) -> Result<Vec<f64>> {
         self.expect_target(Target::Pose)?;
         let cd = self.config.cond_dim();
         let cond: Vec<f64> = poses.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
         crate::limits::check_coords("targets", &cond)?;
-        self.predict_decoded(&cond, n_samples, seed, into)
+        self.predict_decoded(&cond, n_samples, seed, into, pass)
     }
 
     /// The target kind this model was trained for.
@@ -406,7 +427,7 @@ impl IkModel {
 
     /// Samples for conditioning vectors `cond` (N × cond_dim, positions unscaled).
     pub(crate) fn predict_cond(&self, x: &[f64], n_samples: usize, seed: u64) -> Result<Vec<f64>> {
-        self.predict_decoded(x, n_samples, seed, angle_into)
+        self.predict_decoded(x, n_samples, seed, angle_into, true)
     }
 
     /// [`IkModel::predict_poses`] with the angles as the network gave them, only moved by a
@@ -420,16 +441,18 @@ impl IkModel {
         n_samples: usize,
         seed: u64,
     ) -> Result<Vec<f64>> {
-        self.predict_poses_decoded(poses, n_samples, seed, angle_turned_in)
+        self.predict_poses_decoded(poses, n_samples, seed, angle_turned_in, false)
     }
 
-    /// [`IkModel::predict_cond`] decoding by `into` ([`decode_with`]).
+    /// [`IkModel::predict_cond`] decoding by `into` ([`decode_with`]), then with `pass` the
+    /// correction pass (when the model has one).
     fn predict_decoded(
         &self,
         x: &[f64],
         n_samples: usize,
         seed: u64,
         into: fn(f64, [f64; 2]) -> f64,
+        pass: bool,
     ) -> Result<Vec<f64>> {
         let cd = self.config.cond_dim();
         let n = crate::kinematics::check_batch("x", x, cd)?;
@@ -439,7 +462,8 @@ impl IkModel {
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
         crate::limits::check_count("n_samples", n_samples, crate::limits::MAX_SAMPLES)?;
         crate::limits::check_count("predict targets", n, crate::limits::MAX_TARGETS)?;
-        let per_row = 4 * (din + dout) + 8 * d;
+        let pass_row = if self.corrector.is_some() { 4 * (super::correct::input_dim(d) + d) } else { 0 };
+        let per_row = 4 * (din + dout) + 8 * d + pass_row;
         crate::limits::check_bytes("predict", crate::limits::bytes_of(&[n, n_samples], per_row))?;
         // Blocks of whole targets, of about BLOCK_WORK multiply-adds: a bounded interval
         // (~50 ms) between cancellation checks, and bounded scratch memory.
@@ -450,7 +474,11 @@ impl IkModel {
             crate::cancel::check("predict")?;
             let i0 = bi * per_block;
             let nt = ob.len() / (n_samples * d);
-            self.predict_block(&x[cd * i0..cd * (i0 + nt)], i0, n_samples, seed, into, ob);
+            let xb = &x[cd * i0..cd * (i0 + nt)];
+            self.predict_block(xb, i0, n_samples, seed, into, ob);
+            if let (true, Some(net)) = (pass, &self.corrector) {
+                super::correct::apply_rows(net, &self.robot, xb, cd, n_samples, ob);
+            }
         }
         Ok(out)
     }

@@ -33,7 +33,7 @@ pub struct EpochReport {
     pub elapsed: f64,
 }
 
-fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
+pub(super) fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
     let mut p: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
         let j = r.random_range(0..=i);
@@ -95,7 +95,7 @@ pub fn train(
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
-    finish(&mut model, &state)?;
+    finish(&mut model, &state, data)?;
     Ok(model)
 }
 
@@ -109,16 +109,40 @@ pub const EMA_EVERY: u64 = 4;
 pub const CODE_ORDER_TARGETS: usize = 2000;
 
 /// What a run does last if it finished (trained all its epochs, not stopped): with
-/// `order_codes`, [`order_codes`].
-fn finish(model: &mut IkModel, state: &TrainState) -> Result<()> {
+/// `ema_decay` the average becomes the generator, with `order_codes` [`order_codes`], and
+/// with `correct_epochs` the correction pass is fitted on `data`'s training split
+/// ([`fit_correction`]).
+fn finish(model: &mut IkModel, state: &TrainState, data: &Dataset) -> Result<()> {
     let done = state.epoch == model.config.epochs;
+    model.corrector = None;
     if done && model.config.ema_decay > 0.0 {
         state.apply_average(model.generator.all_nets_mut())?;
     }
     if model.config.order_codes && done {
         order_codes(model)?;
     }
+    if done && model.config.correct_epochs > 0 {
+        fit_correction(model, data)?;
+    }
     Ok(())
+}
+
+/// Fits (or fits again) `model`'s correction pass (`TrainConfig::correct_hidden`,
+/// `correct_epochs`) to its generator on `data`'s training split (validated on its
+/// validation split, as training splits it): what a finished run does last, and a way to
+/// give a trained model the pass (set the config's fields first). The generator is not
+/// changed. Cancellable ([`crate::cancel`]); the model then has no pass.
+pub fn fit_correction(model: &mut IkModel, data: &Dataset) -> Result<()> {
+    model.config.validate()?;
+    data.check_robot(&model.robot)?;
+    if model.config.correct_epochs == 0 {
+        return Err(Error::Config {
+            key: "correct_epochs".into(),
+            reason: "the correction pass needs correct_hidden and correct_epochs >= 1".into(),
+        });
+    }
+    let (train, val) = split_for_training(data, &model.config)?;
+    super::correct::fit(model, &train, &val)
 }
 
 /// Renumbers `model`'s mode codes by accuracy (`TrainConfig::order_codes`): ranks them by
@@ -639,6 +663,6 @@ pub fn train_checkpointed(
         stopped = !keep_going;
         super::checkpoint::save(&model, Some(&state), checkpoint)?;
     }
-    finish(&mut model, &state)?;
+    finish(&mut model, &state, data)?;
     Ok((model, state))
 }

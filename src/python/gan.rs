@@ -397,6 +397,41 @@ impl PyIkModel {
         interruptible(py, false, || gan::order_codes(&mut m))??;
         Ok(PyIkModel { inner: m })
     }
+    /// This pose model with a correction pass fitted to its generator on `dataset` (its
+    /// training split, as `train` splits it): `hidden` widths, `epochs` epochs of Adam at `lr`
+    /// decayed by `lr_decay` per epoch (TrainConfig's correct_hidden, correct_epochs,
+    /// correct_lr, correct_lr_decay, which the returned model's config carries; training
+    /// with them set does this at the end of the run). The pass moves each decoded sample by
+    /// a joint change computed from the target, the sample and the sample's FK residual;
+    /// `predict` and `solve` then use the corrected samples. Ctrl-C raises KeyboardInterrupt.
+    /// The model itself is unchanged.
+    #[pyo3(signature = (dataset, hidden=vec![128, 128], epochs=25, lr=1e-3, lr_decay=0.9))]
+    fn with_correction(
+        &self,
+        py: Python<'_>,
+        dataset: &PyDataset,
+        hidden: Vec<usize>,
+        #[pyo3(from_py_with = super::conv::count)] epochs: usize,
+        lr: f64,
+        lr_decay: f64,
+    ) -> PyResult<PyIkModel> {
+        let mut m = self.inner.clone();
+        m.config.correct_hidden = hidden;
+        m.config.correct_epochs = epochs;
+        m.config.correct_lr = lr;
+        m.config.correct_lr_decay = lr_decay;
+        let d = &dataset.inner;
+        interruptible(py, false, || gan::fit_correction(&mut m, d))??;
+        Ok(PyIkModel { inner: m })
+    }
+    /// With the correction pass: the median raw position error (m) of its fit's validation
+    /// samples before the fit (entry 0: the first pass alone) and after each epoch; empty
+    /// without the pass.
+    #[getter]
+    fn correct_val_error_median<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = &self.inner.history.correct_val_error_median;
+        to_array(py, v.clone(), &[v.len()])
+    }
     /// "position" or "pose": what the model's targets are.
     #[getter]
     fn target(&self) -> &'static str {
