@@ -171,6 +171,9 @@ def main():
           f"{r['median_deg']:.2f} deg, outside the limits (clamped) {100 * r['outside_limits']:.1f} %, "
           f"colliding {100 * r['colliding']:.1f} %; code 0 alone (predict(pose, 1)) {r['code0_median_mm']:.1f} mm / "
           f"{r['code0_median_deg']:.2f} deg")
+    if r.get("correction_pass"):
+        print(f"  (after the correction pass; the first pass alone: median {r['first_pass_median_mm']:.1f} mm / "
+              f"{r['first_pass_median_deg']:.2f} deg, colliding {100 * r['first_pass_colliding']:.1f} %)")
     print("| solver | success | first median µs | first p99 µs | batch /s |")
     print("|---|---|---|---|---|")
     for k, v in res["ours"].items():

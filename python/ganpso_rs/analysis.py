@@ -283,6 +283,14 @@ def pose_table(report: Mapping[str, Any]) -> str:
         ("raw generator rotation error, median / mean", f"{raw['median_deg']:.1f} / {raw['mean_deg']:.1f}°",
          f"IKFlow {A['ikflow_raw']['rotation_deg']}°; PAIK {A['paik_raw']['rotation_deg']}°"),
         ("raw generator, code 0 alone (what predict(pose, 1) returns), median", f"{raw.get('code0_median_mm', float('nan')):.1f} mm / {raw.get('code0_median_deg', float('nan')):.1f}°", "—"),
+    ]
+    if raw.get("correction_pass"):
+        rows.append(("raw generator before its correction pass (the first pass alone), median / mean",
+                     f"{raw['first_pass_median_mm']:.1f} / {raw['first_pass_mean_mm']:.1f} mm, "
+                     f"{raw['first_pass_median_deg']:.1f} / {raw['first_pass_mean_deg']:.1f}°, "
+                     f"{_pct(raw['first_pass_colliding'])} colliding",
+                     "the rows above are after the pass: one FK and one small network more per sample"))
+    rows += [
         ("raw samples outside the joint limits after decoding's turn and Euler flip (clamped onto them)", _pct(raw["outside_limits"]), "—"),
         ("raw samples colliding (self, ground, obstacles)", _pct(raw["colliding"]), "IKFlow 3–6 % self-colliding"),
         (f"success, generator seeds ({n} poses; 1e-6 m, 1e-6 rad, in limits, collision-free)", _pct(g["success"]),
