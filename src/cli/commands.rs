@@ -170,6 +170,10 @@ pub(crate) fn train(out: Output, a: &TrainArgs, hooks: &Hooks) -> Result<bool> {
     let (model, state) = gan::train_resumable(&robot, &ds, &cfg.train, &plan, &mut |r| {
         bar.set_position(r.epoch as u64);
         bar.set_message(format!("D {:.3} G {:.3} val {:.2} mm", r.d_loss, r.g_loss, r.val_error * 1e3));
+        if r.epoch == total && cfg.train.correct_epochs > 0 {
+            // What a finished run does next takes minutes, with no epochs to count.
+            bar.set_message(format!("fitting the correction pass ({} epochs)", cfg.train.correct_epochs));
+        }
         !(hooks.stop)()
     })?;
     bar.finish_and_clear();
