@@ -233,6 +233,7 @@ class IkModel:
         epochs: int = 25,
         lr: float = 1e-3,
         lr_decay: float = 0.9,
+        margin: float = 0.005,
     ) -> "IkModel":
         """This pose model with a correction pass fitted to its generator on ``dataset``'s
         training split (``predict`` and ``solve`` then use the corrected samples); the model

@@ -247,6 +247,10 @@ pub struct TrainConfig {
     /// The fit's Adam learning rate, decayed by `correct_lr_decay` per epoch.
     pub correct_lr: f64,
     pub correct_lr_decay: f64,
+    /// The fit's self-collision term counts clearances below this (m; weighted as the
+    /// training's `collision_weight` relative to `fk_weight`). Smaller than the training's
+    /// `collision_margin`: a step of millimetres only needs to stay out of contact.
+    pub correct_margin: f64,
 }
 
 impl Default for TrainConfig {
@@ -305,6 +309,7 @@ impl Default for TrainConfig {
             correct_epochs: 0,
             correct_lr: 1e-3,
             correct_lr_decay: 0.9,
+            correct_margin: 0.005,
         }
     }
 }
@@ -482,6 +487,7 @@ impl TrainConfig {
         }
         check_count("correct_epochs", self.correct_epochs, l::MAX_EPOCHS)?;
         pos("correct_lr", self.correct_lr)?;
+        nonneg("correct_margin", self.correct_margin)?;
         if !(self.correct_lr_decay > 0.0 && self.correct_lr_decay <= 1.0) {
             return bad("correct_lr_decay", format!("must be in (0, 1], got {}", self.correct_lr_decay));
         }

@@ -33,9 +33,6 @@ pub const STEP: f64 = 0.02;
 /// The fit's loss is the FK term's pose error times this, so that its gradients (of
 /// millimetre residuals) sit well above Adam's ε.
 const LOSS_GAIN: f64 = 1e4;
-/// The fit's self-collision term counts clearances below this share of the config's
-/// `collision_margin`.
-const COLLISION_MARGIN_SHARE: f64 = 0.25;
 /// Minibatch rows of the fit.
 const BATCH: usize = 256;
 /// Validation targets of the fit (every code's sample of each).
@@ -221,7 +218,7 @@ fn val_median(net: &Mlp<Float>, robot: &Robot, cond: &[f64], q0: &[f64], k: usiz
 /// Fits the pass to `model`'s generator on the targets of `train` (validation on `val`):
 /// `correct_epochs` epochs of Adam (`correct_lr`, decayed by `correct_lr_decay` per epoch)
 /// on the mean pose error of the moved samples, with the training's self-collision term
-/// (`collision_weight` relative to `fk_weight`, below a quarter of `collision_margin`).
+/// (`collision_weight` relative to `fk_weight`, below `correct_margin`).
 /// Records the validation median position error before and after every epoch, and each
 /// epoch's mean loss, in the history (`correct_val_error_median`, `correct_loss`).
 /// Cancellable between minibatches (the model is then left without the pass).
@@ -258,11 +255,12 @@ pub(crate) fn fit(model: &mut IkModel, train: &Dataset, val: &Dataset) -> Result
         qb: vec![0.0; bs * d],
     };
     // The self-collision term beside the pose error, weighted as in training (relative to
-    // the FK term) at a quarter of its margin, so the pass does not move samples into contact
+    // the FK term) below `correct_margin`, so the pass does not move samples into contact
     // (without it 0.83 % of the Panda's corrected samples collided, against none of the first
-    // pass's; at the full margin it pushed true solutions away: 2.58 mm against 2.19 mm).
+    // pass's; at the training's 2 cm margin it pushed true solutions away: 2.58 mm against
+    // 2.19 mm at 5 mm).
     let collide = cfg.collision_weight / if cfg.fk_weight > 0.0 { cfg.fk_weight } else { 1.0 };
-    let margin = cfg.collision_margin * COLLISION_MARGIN_SHARE;
+    let margin = cfg.correct_margin;
     let batch = Rows {
         robot: &robot,
         cond: &cond,

@@ -171,6 +171,8 @@ fn pass_configs_are_checked_naming_the_key() {
         (TrainConfig { correct_lr: 0.0, ..pose.clone() }, "correct_lr"),
         (TrainConfig { correct_lr_decay: 0.0, ..pose.clone() }, "correct_lr_decay"),
         (TrainConfig { correct_lr_decay: 1.5, ..pose.clone() }, "correct_lr_decay"),
+        (TrainConfig { correct_margin: -0.001, ..pose.clone() }, "correct_margin"),
+        (TrainConfig { correct_margin: f64::INFINITY, ..pose.clone() }, "correct_margin"),
     ] {
         match bad.validate() {
             Err(Error::Config { key: k, .. }) => assert_eq!(k, key),

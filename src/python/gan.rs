@@ -402,10 +402,12 @@ impl PyIkModel {
     /// decayed by `lr_decay` per epoch (TrainConfig's correct_hidden, correct_epochs,
     /// correct_lr, correct_lr_decay, which the returned model's config carries; training
     /// with them set does this at the end of the run). The pass moves each decoded sample by
-    /// a joint change computed from the target, the sample and the sample's FK residual;
+    /// a joint change computed from the target, the sample and the sample's FK residual; the
+    /// fit's collision term counts clearances below `margin` (m, correct_margin);
     /// `predict` and `solve` then use the corrected samples. Ctrl-C raises KeyboardInterrupt.
     /// The model itself is unchanged.
-    #[pyo3(signature = (dataset, hidden=vec![128, 128], epochs=25, lr=1e-3, lr_decay=0.9))]
+    #[pyo3(signature = (dataset, hidden=vec![128, 128], epochs=25, lr=1e-3, lr_decay=0.9, margin=0.005))]
+    #[allow(clippy::too_many_arguments)] // the Python signature
     fn with_correction(
         &self,
         py: Python<'_>,
@@ -414,8 +416,10 @@ impl PyIkModel {
         #[pyo3(from_py_with = super::conv::count)] epochs: usize,
         lr: f64,
         lr_decay: f64,
+        margin: f64,
     ) -> PyResult<PyIkModel> {
         let mut m = self.inner.clone();
+        m.config.correct_margin = margin;
         m.config.correct_hidden = hidden;
         m.config.correct_epochs = epochs;
         m.config.correct_lr = lr;

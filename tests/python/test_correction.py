@@ -53,6 +53,8 @@ def test_with_correction_refuses_bad_settings(panda):
         panda.with_correction(data, hidden=[8], epochs=1, lr=float("nan"))
     with pytest.raises(gp.ConfigError, match="correct_lr_decay"):
         panda.with_correction(data, hidden=[8], epochs=1, lr_decay=0.0)
+    with pytest.raises(gp.ConfigError, match="correct_margin"):
+        panda.with_correction(data, hidden=[8], epochs=1, margin=-1.0)
     with pytest.raises(gp.GanpsoError):
         panda.with_correction(gp.generate_dataset(gp.Robot.preset("paper-arm"), 300, seed=1), hidden=[8], epochs=1)
     arm = gp.Robot.preset("paper-arm")
