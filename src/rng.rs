@@ -97,6 +97,16 @@ pub fn normal(rng: &mut Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// A uniformly random permutation of `0..n` drawn from `r` (Fisher–Yates).
+pub fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
+    let mut p: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = r.random_range(0..=i);
+        p.swap(i, j);
+    }
+    p
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

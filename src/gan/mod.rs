@@ -6,6 +6,7 @@ mod canon;
 mod checkpoint;
 mod config;
 mod correct;
+mod correct_fit;
 mod generator;
 mod losses;
 mod model;

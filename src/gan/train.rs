@@ -15,10 +15,9 @@ use crate::dataset::Dataset;
 use crate::kinematics::Frame;
 use crate::nn::{bce_with_logits_label, Adam, Cache, Float};
 use crate::refine::{Refined, Refiner};
-use crate::rng::{stream, tag, Rng};
+use crate::rng::{permutation, stream, tag};
 use crate::robot::Robot;
 use crate::{Error, Result};
-use rand::RngExt;
 use std::time::Instant;
 
 /// What the progress callback sees after each epoch.
@@ -31,15 +30,6 @@ pub struct EpochReport {
     /// Mean raw-generator position error on the validation targets (m).
     pub val_error: f64,
     pub elapsed: f64,
-}
-
-pub(super) fn permutation(n: usize, r: &mut Rng) -> Vec<usize> {
-    let mut p: Vec<usize> = (0..n).collect();
-    for i in (1..n).rev() {
-        let j = r.random_range(0..=i);
-        p.swap(i, j);
-    }
-    p
 }
 
 /// Raw-generator position errors (m) on `x` (N × cond_dim: positions, or pose conditioning
@@ -142,7 +132,7 @@ pub fn fit_correction(model: &mut IkModel, data: &Dataset) -> Result<()> {
         });
     }
     let (train, val) = split_for_training(data, &model.config)?;
-    super::correct::fit(model, &train, &val)
+    super::correct_fit::fit(model, &train, &val)
 }
 
 /// Renumbers `model`'s mode codes by accuracy (`TrainConfig::order_codes`): ranks them by
