@@ -246,14 +246,13 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         }
         (ep, er, colliding)
     };
-    let (fp, fr, fc) = errors(&first);
-    let (ep, er, colliding) = match &corrected {
-        Some(q) => errors(q),
-        None => (fp.clone(), fr.clone(), fc),
-    };
+    let first_errors = errors(&first);
+    let pass_errors = corrected.as_deref().map(errors);
+    let (fp, fr, fc) = &first_errors;
+    let (ep, er, colliding) = pass_errors.as_ref().unwrap_or(&first_errors);
     let n = ep.len() as f64;
-    let (sp, sr) = (error_stats(&ep), error_stats(&er));
-    let (fsp, fsr) = (error_stats(&fp), error_stats(&fr));
+    let (sp, sr) = (error_stats(ep), error_stats(er));
+    let (fsp, fsr) = (error_stats(fp), error_stats(fr));
     let code0 = |v: &[f64]| error_stats(&v.iter().step_by(k).copied().collect::<Vec<f64>>()).median;
     Ok(PoseRaw {
         samples_per_pose: k,
@@ -262,15 +261,15 @@ fn pose_raw(model: &IkModel, poses: &[Frame], seed: u64) -> Result<PoseRaw> {
         median_mm: sp.median,
         median_deg: sr.median,
         outside_limits: outside as f64 / n,
-        colliding: colliding as f64 / n,
-        code0_median_mm: code0(&ep),
-        code0_median_deg: code0(&er),
+        colliding: *colliding as f64 / n,
+        code0_median_mm: code0(ep),
+        code0_median_deg: code0(er),
         correction_pass: corrected.is_some(),
         first_pass_median_mm: fsp.median,
         first_pass_mean_mm: fsp.mean,
         first_pass_median_deg: fsr.median,
         first_pass_mean_deg: fsr.mean,
-        first_pass_colliding: fc as f64 / n,
+        first_pass_colliding: *fc as f64 / n,
     })
 }
 

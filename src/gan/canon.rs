@@ -25,6 +25,16 @@ use crate::robot::Robot;
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
+/// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
+#[inline]
+pub fn encode_q(q: &[f64], out: &mut [Float]) {
+    for (j, &v) in q.iter().enumerate() {
+        let (s, c) = v.sin_cos();
+        out[2 * j] = c as Float;
+        out[2 * j + 1] = s as Float;
+    }
+}
+
 /// The angles a generator row is turned by: joint 1 by `yaw`, the last joint by `roll`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Turn {

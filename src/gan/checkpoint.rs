@@ -263,10 +263,14 @@ fn read_corrector(
             "correction-pass tensors in a file whose config has no correct_hidden",
         ));
     }
-    let sizes = super::correct::new_net(robot, config)?.sizes().to_vec();
-    Mlp::from_tensors(&sizes, Activation::Tanh, Activation::Identity, &tensors)
-        .map(Some)
-        .map_err(|e| Error::file(path, format!("corrector: {e}")))
+    Mlp::from_tensors(
+        &super::correct::sizes(robot.dof(), config),
+        Activation::Tanh,
+        Activation::Identity,
+        &tensors,
+    )
+    .map(Some)
+    .map_err(|e| Error::file(path, format!("corrector: {e}")))
 }
 
 /// Loads a model file; also returns the training state when the file is a checkpoint.

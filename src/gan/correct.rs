@@ -7,8 +7,8 @@
 //!
 //! It is a learned refinement step of fixed cost (one FK and one small network per sample),
 //! not an iteration: `predict` returns the corrected samples, and the first pass alone is
-//! what a model without the pass gives (its fit: `correct_fit`); pose evaluations report both (`raw`'s figures and its
-//! `first_pass_*` ones). The solver seeds from the first pass: the pass costs more time per
+//! what a model without the pass gives (the fit is in `correct_fit`); pose evaluations report
+//! both (`raw`'s figures and its `first_pass_*` ones). The solver seeds from the first pass: the pass costs more time per
 //! sample (~3 µs on the Panda) than it saves the polish (time to the first solution 11.0 µs
 //! median with corrected seeds against 7.6 µs with the first pass's, in one evaluation).
 
@@ -35,9 +35,8 @@ pub fn input_dim(d: usize) -> usize {
 }
 
 /// The pass's input row of sample `q` for pose conditioning vector `c` (position in metres,
-/// then the first two rotation columns) into `out`; returns the residual's (position (m),
-/// rotation (rad)) norms.
-pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mut [Float]) -> (f64, f64) {
+/// then the first two rotation columns) into `out`.
+pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mut [Float]) {
     let t = super::canon::cond_frame(c);
     let p = robot.fk(q);
     let dp = (p.pos - t.pos) * scale;
@@ -50,11 +49,7 @@ pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mu
     for i in 3..9 {
         out[i] = c[i] as Float;
     }
-    for (j, &v) in q.iter().enumerate() {
-        let (sn, cs) = v.sin_cos();
-        (out[9 + 2 * j], out[10 + 2 * j]) = (cs as Float, sn as Float);
-    }
-    (dp.norm() / scale, w.norm())
+    super::canon::encode_q(q, &mut out[9..9 + 2 * q.len()]);
 }
 
 /// `q` moved by the pass's output `o` and clamped into the limits `lim`.
@@ -87,11 +82,15 @@ pub(crate) fn apply_rows(
     q.par_chunks_mut(d).zip(out.par_chunks(d)).with_min_len(64).for_each(|(qr, o)| moved(qr, o, lim));
 }
 
+/// The pass's layer sizes for a `d`-joint arm and `config` (`correct_hidden`).
+pub(crate) fn sizes(d: usize, config: &TrainConfig) -> Vec<usize> {
+    std::iter::once(input_dim(d)).chain(config.correct_hidden.iter().copied()).chain([d]).collect()
+}
+
 /// A new, untrained pass for `config` (Xavier tanh layers, a zero identity output layer).
 pub(crate) fn new_net(robot: &Robot, config: &TrainConfig) -> Result<Mlp<Float>> {
     let d = robot.dof();
-    let sizes: Vec<usize> =
-        std::iter::once(input_dim(d)).chain(config.correct_hidden.iter().copied()).chain([d]).collect();
+    let sizes = sizes(d, config);
     let mut rng = stream(config.seed ^ tag::CORRECT, 0, 0);
     let mut net =
         Mlp::new(&sizes, Activation::Tanh, Activation::Identity, crate::nn::Init::Xavier, &mut rng)?;

@@ -13,12 +13,13 @@ mod model;
 mod state;
 mod train;
 
+pub use canon::encode_q;
 pub use canon::LeadPoint;
 pub use checkpoint::{from_bytes, load, save, to_bytes, FORMAT_NAME, FORMAT_VERSION};
 pub use config::{GeneratorActivation, Mode, Target, TrainConfig};
 pub use generator::{GenCache, GenGrads, GenWorkspace, Generator};
 pub(crate) use model::{angle_into, decode_turned};
-pub use model::{decode_q, encode_q, pose_cond, History, IkModel};
+pub use model::{decode_q, pose_cond, History, IkModel};
 pub use state::TrainState;
 pub use train::{
     fit_correction, order_codes, raw_errors, split_for_training, train, train_checkpointed, train_from,

@@ -133,16 +133,6 @@ pub fn pose_cond(f: &Frame) -> [f64; 12] {
     ]
 }
 
-/// Unit (cos, sin) pairs of joint angles, the generator's output and the discriminator's input.
-#[inline]
-pub fn encode_q(q: &[f64], out: &mut [Float]) {
-    for (j, &v) in q.iter().enumerate() {
-        let (s, c) = v.sin_cos();
-        out[2 * j] = c as Float;
-        out[2 * j + 1] = s as Float;
-    }
-}
-
 /// An angle `a` in (−π, π] moved by a whole turn when that puts it inside the limits `l`
 /// (a joint whose range reaches past ±π, like the Panda's joint 6 up to 3.75 rad: its values
 /// above π come out of atan2 as a − 2π), else left as it is — inside or outside.

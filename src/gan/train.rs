@@ -4,12 +4,13 @@
 //! per-row independent.
 
 use super::batch::{Batch, Fake, Work};
+use super::canon::encode_q;
 use super::canon::{cond_frame, turn_output, Turn};
 use super::config::Target;
 use super::config::{Mode, TrainConfig};
 use super::generator::GenCache;
 use super::losses;
-use super::model::{encode_q, fill_row, pose_cond, write_cond, History, IkModel};
+use super::model::{fill_row, pose_cond, write_cond, History, IkModel};
 use super::state::TrainState;
 use crate::dataset::Dataset;
 use crate::kinematics::Frame;
@@ -104,7 +105,6 @@ pub const CODE_ORDER_TARGETS: usize = 2000;
 /// ([`fit_correction`]).
 fn finish(model: &mut IkModel, state: &TrainState, data: &Dataset) -> Result<()> {
     let done = state.epoch == model.config.epochs;
-    model.corrector = None;
     if done && model.config.ema_decay > 0.0 {
         state.apply_average(model.generator.all_nets_mut())?;
     }
