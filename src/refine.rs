@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 /// Metres per radian of the orientation residual in the training refinement of pose targets
 /// (the solver's default `length_scale`).
-const POSE_LENGTH: f64 = 0.2;
+pub(crate) const POSE_LENGTH: f64 = 0.2;
 
 /// Settings of the refinement W.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

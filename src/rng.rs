@@ -43,7 +43,8 @@ pub mod tag {
     pub const CORRECT: u64 = 0xC0_4EC7;
 
     /// Every tag, for the distinctness test.
-    pub const ALL: [u64; 19] = [
+    pub const ALL: [u64; 20] = [
+        CORRECT,
         SOLVE_SWARM,
         CODE_ORDER,
         NEVER_COLLIDING,

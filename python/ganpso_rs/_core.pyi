@@ -236,8 +236,10 @@ class IkModel:
         margin: float = 0.005,
     ) -> "IkModel":
         """This pose model with a correction pass fitted to its generator on ``dataset``'s
-        training split (``predict`` and ``solve`` then use the corrected samples); the model
-        itself is unchanged."""
+        training split. ``predict`` then returns the corrected samples (a sample keeps its
+        first-pass value where the pass would raise its pose error or bring it into
+        contact); the solver keeps seeding from the first pass. The model itself is
+        unchanged."""
     @property
     def correct_val_error_median(self) -> FloatArray:
         """With the correction pass: its fit's validation median position error (m), before

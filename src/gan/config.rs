@@ -65,6 +65,12 @@ pub(crate) const WRIST_FEATURES: usize = 7;
 pub(crate) const LEAD_FEATURES: usize = 15;
 
 /// Everything that defines a training run. Same config (incl. seed) → same model.
+/// Minibatch rows of the correction pass's fit (`correct_fit`).
+pub(crate) const CORRECT_BATCH: usize = 256;
+/// The correction pass's input width less its 2·d (cos, sin) columns: target position and
+/// two rotation columns (9), position and rotation residuals (6); see `correct::input_dim`.
+pub(crate) const CORRECT_INPUT_BASE: usize = 15;
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
@@ -486,8 +492,24 @@ impl TrainConfig {
             check_count("correct_hidden (width)", w, l::MAX_HIDDEN_WIDTH)?;
         }
         check_count("correct_epochs", self.correct_epochs, l::MAX_EPOCHS)?;
+        // The pass's weights with gradients and two Adam moments (f32), at the largest arm's
+        // input and output widths (`correct::input_dim`), and one minibatch's activations.
+        let dof = crate::kinematics::MAX_DOF;
+        let ins = std::iter::once(CORRECT_INPUT_BASE + 2 * dof).chain(self.correct_hidden.iter().copied());
+        let weights: usize =
+            ins.zip(self.correct_hidden.iter().copied().chain([dof])).map(|(a, b)| (a + 1) * b).sum();
+        let widest = self.correct_hidden.iter().copied().max().unwrap_or(0).max(CORRECT_INPUT_BASE + 2 * dof);
+        let net = l::bytes_of(&[weights], 16);
+        let act = l::bytes_of(&[CORRECT_BATCH, widest, 2 * (self.correct_hidden.len() + 2)], 4);
+        l::check_bytes("correction pass (correct_hidden)", net.zip(act).and_then(|(a, b)| a.checked_add(b)))?;
         pos("correct_lr", self.correct_lr)?;
         nonneg("correct_margin", self.correct_margin)?;
+        if self.correct_margin > l::MAX_LENGTH {
+            return bad(
+                "correct_margin",
+                format!("must be <= {:e} m, got {}", l::MAX_LENGTH, self.correct_margin),
+            );
+        }
         if !(self.correct_lr_decay > 0.0 && self.correct_lr_decay <= 1.0) {
             return bad("correct_lr_decay", format!("must be in (0, 1], got {}", self.correct_lr_decay));
         }

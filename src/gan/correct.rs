@@ -11,9 +11,14 @@
 //! both (`raw`'s figures and its `first_pass_*` ones). The solver seeds from the first pass: the pass costs more time per
 //! sample (~3 µs on the Panda) than it saves the polish (time to the first solution 11.0 µs
 //! median with corrected seeds against 7.6 µs with the first pass's, in one evaluation).
+//!
+//! A guard keeps a sample where the pass would make it worse: the moved sample replaces the
+//! first pass's only if its pose error (position and rotation at the polish's length scale)
+//! is no larger and it does not collide where the first pass's sample did not. The fit (and
+//! its validation curve) is of the network alone.
 
 use super::config::TrainConfig;
-use crate::kinematics::rotation_vector;
+use crate::kinematics::{pose_error, rotation_vector, Frame};
 use crate::nn::{Activation, Float, Mlp};
 use crate::rng::{stream, tag};
 use crate::robot::Robot;
@@ -31,12 +36,18 @@ pub const STEP: f64 = 0.02;
 /// Input width of the pass for a `d`-joint arm: target position (reach units) and the first
 /// two rotation columns (9), the sample's (cos, sin) pairs (2d), the two residuals (6).
 pub fn input_dim(d: usize) -> usize {
-    9 + 2 * d + 6
+    super::config::CORRECT_INPUT_BASE + 2 * d
+}
+
+/// The pose error the guard compares: |Δp|² + (L·θ)², metres, L the polish's length scale.
+pub(crate) fn guard_error(t: &Frame, p: &Frame) -> f64 {
+    let (e, r) = pose_error(t, p);
+    e * e + (crate::refine::POSE_LENGTH * r).powi(2)
 }
 
 /// The pass's input row of sample `q` for pose conditioning vector `c` (position in metres,
-/// then the first two rotation columns) into `out`.
-pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mut [Float]) {
+/// then the first two rotation columns) into `out`. Returns the sample's [`guard_error`].
+pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mut [Float]) -> f64 {
     let t = super::canon::cond_frame(c);
     let p = robot.fk(q);
     let dp = (p.pos - t.pos) * scale;
@@ -50,6 +61,7 @@ pub(crate) fn features(robot: &Robot, c: &[f64], q: &[f64], scale: f64, out: &mu
         out[i] = c[i] as Float;
     }
     super::canon::encode_q(q, &mut out[9..9 + 2 * q.len()]);
+    guard_error(&t, &p)
 }
 
 /// `q` moved by the pass's output `o` and clamped into the limits `lim`.
@@ -60,7 +72,9 @@ fn moved(q: &mut [f64], o: &[Float], lim: &[[f64; 2]]) {
 }
 
 /// The pass over `rows` decoded samples `q` (rows × d, in place), row r of target
-/// `cond[cd·(r / per)..]` (pose conditioning, `cd` wide). Thread-count independent.
+/// `cond[cd·(r / per)..]` (pose conditioning, `cd` wide). With `guard` a row keeps its
+/// first-pass value where the moved one has a larger pose error, or collides where the
+/// first pass's did not (see the module docs). Thread-count independent.
 pub(crate) fn apply_rows(
     net: &Mlp<Float>,
     robot: &Robot,
@@ -68,18 +82,39 @@ pub(crate) fn apply_rows(
     cd: usize,
     per: usize,
     q: &mut [f64],
+    guard: bool,
 ) {
     let d = robot.dof();
     let (nf, rows) = (input_dim(d), q.len() / d);
     let scale = 1.0 / robot.reach();
     let mut x = vec![0.0 as Float; rows * nf];
-    x.par_chunks_mut(nf).zip(q.par_chunks(d)).enumerate().with_min_len(64).for_each(|(r, (f, qr))| {
-        features(robot, &cond[cd * (r / per)..cd * (r / per) + 9], qr, scale, f);
-    });
+    let mut before = vec![0.0; rows];
+    x.par_chunks_mut(nf)
+        .zip(q.par_chunks(d))
+        .zip(before.par_iter_mut())
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(r, ((f, qr), e))| {
+            *e = features(robot, &cond[cd * (r / per)..cd * (r / per) + 9], qr, scale, f);
+        });
     let mut out = vec![0.0 as Float; rows * d];
     net.predict_batch(&x, rows, &mut out);
     let lim = robot.limits();
-    q.par_chunks_mut(d).zip(out.par_chunks(d)).with_min_len(64).for_each(|(qr, o)| moved(qr, o, lim));
+    q.par_chunks_mut(d).zip(out.par_chunks(d)).zip(&before).enumerate().with_min_len(64).for_each(
+        |(r, ((qr, o), &e0))| {
+            let mut qm = [0.0; crate::kinematics::MAX_DOF];
+            let qm = &mut qm[..d];
+            qm.copy_from_slice(qr);
+            moved(qm, o, lim);
+            let keep = guard && {
+                let t = super::canon::cond_frame(&cond[cd * (r / per)..cd * (r / per) + 9]);
+                guard_error(&t, &robot.fk(qm)) > e0 || (robot.in_collision(qm) && !robot.in_collision(qr))
+            };
+            if !keep {
+                qr.copy_from_slice(qm);
+            }
+        },
+    );
 }
 
 /// The pass's layer sizes for a `d`-joint arm and `config` (`correct_hidden`).

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 /// millimetre residuals) sit well above Adam's ε.
 const LOSS_GAIN: f64 = 1e4;
 /// Minibatch rows of the fit.
-const BATCH: usize = 256;
+const BATCH: usize = super::config::CORRECT_BATCH;
 /// Validation targets of the fit (every code's sample of each).
 const VAL_TARGETS: usize = 2000;
 
@@ -26,17 +26,18 @@ fn median(v: &mut [f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-/// Conditioning rows (9 per target) and every code's decoded first-pass sample of `data`'s
-/// targets (`n` of them at most).
+/// Conditioning rows (9 per target: the pass's) and every code's decoded first-pass sample
+/// of `data`'s targets (`n` of them at most; the generator is given its own `cond_dim`
+/// columns, 12 with `rot_columns = 3`).
 fn samples(model: &IkModel, data: &Dataset, n: usize, seed: u64) -> Result<(Vec<f64>, Vec<f64>)> {
     let n = n.min(data.len());
-    let cond: Vec<f64> = (0..n)
-        .flat_map(|i| {
-            super::pose_cond(&model.robot.fk(&data.q[i * data.dof..(i + 1) * data.dof])).into_iter().take(9)
-        })
+    let cd = model.config.cond_dim();
+    let full: Vec<[f64; 12]> = (0..n)
+        .map(|i| super::pose_cond(&model.robot.fk(&data.q[i * data.dof..(i + 1) * data.dof])))
         .collect();
-    let q = model.predict_cond(&cond, model.config.codes.max(1), seed)?;
-    Ok((cond, q))
+    let gen_cond: Vec<f64> = full.iter().flat_map(|c| c[..cd].iter().copied()).collect();
+    let q = model.predict_cond(&gen_cond, model.config.codes.max(1), seed)?;
+    Ok((full.iter().flat_map(|c| c[..9].iter().copied()).collect(), q))
 }
 
 /// What a minibatch of the fit reads: the rows' targets, first-pass samples and inputs, and
@@ -111,11 +112,25 @@ impl Rows<'_> {
     }
 }
 
+/// The fit's data in memory for `targets` training targets of a `d`-joint arm: per row
+/// (one per code) its inputs, sample and a permutation index, per target its conditioning
+/// row. Checked before training (`gan::train`) too, so that a run does not train for an
+/// hour and then fail here.
+pub(crate) fn check_memory(cfg: &super::TrainConfig, d: usize, targets: usize) -> Result<()> {
+    if cfg.correct_epochs == 0 {
+        return Ok(());
+    }
+    let per_row = input_dim(d) * 4 + d * 8 + 8;
+    let rows = crate::limits::bytes_of(&[targets, cfg.codes.max(1)], per_row);
+    let conds = crate::limits::bytes_of(&[targets], 9 * 8);
+    crate::limits::check_bytes("correction fit", rows.zip(conds).and_then(|(a, b)| a.checked_add(b)))
+}
+
 /// Median position error (m) of `net`'s pass over first-pass samples `q0` (`k` per target of
 /// the pose conditioning rows `cond`).
 fn val_median(net: &Mlp<Float>, robot: &Robot, cond: &[f64], q0: &[f64], k: usize) -> f64 {
     let mut q = q0.to_vec();
-    apply_rows(net, robot, cond, 9, k, &mut q);
+    apply_rows(net, robot, cond, 9, k, &mut q, false);
     let mut errs: Vec<f64> = q
         .chunks_exact(robot.dof())
         .enumerate()
@@ -140,12 +155,12 @@ pub(crate) fn fit(model: &mut IkModel, train: &Dataset, val: &Dataset) -> Result
     let nf = input_dim(d);
     let scale = 1.0 / robot.reach();
     let rows = train.len() * k;
-    crate::limits::check_bytes(
-        "correction fit",
-        crate::limits::bytes_of(&[rows], nf * 4 + d * 8 + 9 * 8 / k + 8),
-    )?;
+    check_memory(&cfg, d, train.len())?;
     let (cond, q0) = samples(model, train, train.len(), cfg.seed ^ tag::CORRECT)?;
-    let (vcond, vq0) = samples(model, val, VAL_TARGETS, cfg.seed ^ tag::CORRECT ^ 1)?;
+    // Without a validation split (val_fraction = 0) the curve is of training targets, as
+    // training's validation error is.
+    let vset = if val.is_empty() { train } else { val };
+    let (vcond, vq0) = samples(model, vset, VAL_TARGETS, cfg.seed ^ tag::CORRECT ^ 1)?;
     let mut x = vec![0.0 as Float; rows * nf];
     x.par_chunks_mut(nf).zip(q0.par_chunks(d)).enumerate().with_min_len(64).for_each(|(r, (f, q))| {
         features(&robot, &cond[9 * (r / k)..9 * (r / k) + 9], q, scale, f);

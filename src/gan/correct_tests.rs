@@ -55,6 +55,41 @@ fn the_shipped_panda_pass_lowers_the_raw_error_on_unseen_poses() {
 }
 
 #[test]
+fn the_guard_never_returns_a_sample_worse_than_its_first_pass() {
+    // The shipped UR5 pass alone moves some samples to a larger pose error and a few into
+    // contact; with the guard (what `predict` returns) no sample is worse than its first
+    // pass or collides where the first pass's did not, and the rest are the moved ones.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/python/ganpso_rs/models/ur5-pose.safetensors");
+    let (m, _) = load(std::path::Path::new(path)).unwrap();
+    let net = m.corrector.as_ref().expect("the shipped UR5 model has no correction pass");
+    let (p, k, d) = (poses(&m.robot, 400, 0x00C0_FFEE), m.config.codes, m.dof());
+    let cd = m.config.cond_dim();
+    let cond: Vec<f64> = p.iter().flat_map(|f| pose_cond(f).into_iter().take(cd)).collect();
+    let first = m.predict_poses_first_pass(&p, k, 5).unwrap();
+    let guarded = m.predict_poses(&p, k, 5).unwrap();
+    let mut moved = first.clone();
+    super::correct::apply_rows(net, &m.robot, &cond, cd, k, &mut moved, false);
+    let err = |q: &[f64], r: usize| super::correct::guard_error(&p[r / k], &m.robot.fk(q));
+    let (mut worse, mut kept) = (0, 0);
+    for (r, ((f, g), u)) in
+        first.chunks_exact(d).zip(guarded.chunks_exact(d)).zip(moved.chunks_exact(d)).enumerate()
+    {
+        let hurt = err(u, r) > err(f, r) || (m.robot.in_collision(u) && !m.robot.in_collision(f));
+        worse += usize::from(hurt);
+        assert!(err(g, r) <= err(f, r), "row {r}: the guard returned a larger error than the first pass's");
+        assert!(!m.robot.in_collision(g) || m.robot.in_collision(f), "row {r}: newly colliding");
+        if g == f {
+            kept += 1;
+        } else {
+            assert_eq!(g, u, "row {r}: neither the first pass's sample nor the moved one");
+        }
+    }
+    eprintln!("{worse} of {} moved rows worse than their first pass; {kept} kept", first.len() / d);
+    assert!(worse > 0, "the unguarded pass made no row worse: the test checks nothing");
+    assert!(kept >= worse && kept < first.len() / d / 4, "{kept} rows kept, {worse} worse");
+}
+
+#[test]
 fn a_fit_lowers_its_loss_and_leaves_the_first_pass_as_it_was() {
     let mut m = panda(64, 5);
     let plain = m.clone();
@@ -77,8 +112,6 @@ fn a_fit_lowers_its_loss_and_leaves_the_first_pass_as_it_was() {
     for q in corrected.chunks_exact(m.dof()) {
         assert!(m.robot.check_limits(q).is_ok(), "{q:?}");
     }
-    // Position models never have a pass.
-    assert!(crate::gan::testing::trained().corrector.is_none());
 }
 
 #[test]
@@ -183,4 +216,68 @@ fn pass_configs_are_checked_naming_the_key() {
         Err(e) => assert!(e.to_string().contains("correct_epochs"), "{e}"),
         Ok(()) => panic!("accepted usize::MAX epochs"),
     }
+}
+
+#[test]
+fn the_fit_works_with_three_rotation_columns_and_without_a_validation_split() {
+    // rot_columns = 3: the generator reads 12 conditioning columns, the pass its 9.
+    // val_fraction = 0: the fit's curve is of training targets (finite, not NaN).
+    let robot = preset("panda").unwrap();
+    let ds = Dataset::generate(&robot, 203, 45, true).unwrap();
+    let cfg = TrainConfig {
+        target: Target::Pose,
+        mode: Mode::Gan,
+        hidden: vec![8],
+        rot_columns: 3,
+        val_fraction: 0.0,
+        correct_hidden: vec![8],
+        correct_epochs: 2,
+        ..TrainConfig::default()
+    };
+    let mut m = IkModel::new(&robot, &cfg).unwrap();
+    fit_correction(&mut m, &ds).unwrap();
+    let curve = &m.history.correct_val_error_median;
+    assert_eq!(curve.len(), 3);
+    assert!(curve.iter().all(|v| v.is_finite()), "{curve:?}");
+    let p = poses(&robot, 5, 46);
+    assert_eq!(m.predict_poses(&p, cfg.codes, 1).unwrap().len(), 5 * cfg.codes * robot.dof());
+}
+
+#[test]
+fn a_pass_too_large_for_the_memory_budget_is_refused_by_the_config() {
+    let cfg = TrainConfig {
+        target: Target::Pose,
+        correct_hidden: vec![crate::limits::MAX_HIDDEN_WIDTH; 64],
+        correct_epochs: 1,
+        ..TrainConfig::default()
+    };
+    match cfg.validate() {
+        Err(e @ Error::Resource { .. }) => assert!(e.to_string().contains("correct_hidden"), "{e}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn training_on_drops_a_pass_fitted_to_the_generator_before() {
+    let robot = preset("panda").unwrap();
+    let ds = Dataset::generate(&robot, 300, 47, true).unwrap();
+    let cfg = TrainConfig {
+        target: Target::Pose,
+        mode: Mode::Gan,
+        hidden: vec![8],
+        epochs: 2,
+        correct_hidden: vec![8],
+        correct_epochs: 1,
+        ..TrainConfig::default()
+    };
+    let mut m = IkModel::new(&robot, &cfg).unwrap();
+    let mut state = TrainState::new(&cfg);
+    train_from(&mut m, &mut state, &ds, 1, &mut |_| true).unwrap();
+    fit_correction(&mut m, &ds).unwrap();
+    assert!(m.corrector.is_some());
+    // No epoch to run: the pass stays.
+    train_from(&mut m, &mut state, &ds, 1, &mut |_| true).unwrap();
+    assert!(m.corrector.is_some());
+    train_from(&mut m, &mut state, &ds, 2, &mut |_| true).unwrap();
+    assert!(m.corrector.is_none(), "a pass fitted to the old generator was kept");
 }

@@ -467,7 +467,7 @@ impl IkModel {
             let xb = &x[cd * i0..cd * (i0 + nt)];
             self.predict_block(xb, i0, n_samples, seed, into, ob);
             if let (true, Some(net)) = (pass, &self.corrector) {
-                super::correct::apply_rows(net, &self.robot, xb, cd, n_samples, ob);
+                super::correct::apply_rows(net, &self.robot, xb, cd, n_samples, ob, true);
             }
         }
         Ok(out)

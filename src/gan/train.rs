@@ -83,6 +83,7 @@ pub fn train(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<IkModel> {
+    super::correct_fit::check_memory(cfg, robot.dof(), data.len())?;
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
@@ -229,6 +230,11 @@ pub fn train_from(
         nout: 2 * d,
     };
     let nb = n.div_ceil(bs);
+    if state.epoch < until_epoch {
+        // The generator changes: a pass fitted to the one before no longer fits it (a
+        // finished run fits a new one, `finish`).
+        model.corrector = None;
+    }
     while state.epoch < until_epoch {
         let e = state.epoch;
         if cfg.in_experts(e) && model.generator.split(cfg.codes) {
@@ -620,6 +626,7 @@ pub fn train_checkpointed(
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<(IkModel, TrainState)> {
     cfg.validate()?;
+    super::correct_fit::check_memory(cfg, robot.dof(), data.len())?;
     let (mut model, mut state) = if checkpoint.exists() {
         let (m, s) = super::checkpoint::load(checkpoint)?;
         let s = s.ok_or_else(|| Error::file(checkpoint, "not a checkpoint (no training state)"))?;

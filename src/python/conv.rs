@@ -261,6 +261,15 @@ pub fn count(obj: &Bound<'_, PyAny>) -> PyResult<usize> {
     non_negative(obj)
 }
 
+/// A sequence of counts (`#[pyo3(from_py_with = counts)]`, e.g. layer widths): each as
+/// [`count`]; a string is a TypeError, not a sequence of characters.
+pub fn counts(obj: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(pyo3::exceptions::PyTypeError::new_err("expected a sequence of integers, got a str"));
+    }
+    obj.try_iter()?.map(|v| count(&v?)).collect()
+}
+
 /// A seed argument (`#[pyo3(from_py_with = seed)]`): see [`non_negative`].
 pub fn seed(obj: &Bound<'_, PyAny>) -> PyResult<u64> {
     non_negative(obj)

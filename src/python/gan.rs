@@ -404,7 +404,9 @@ impl PyIkModel {
     /// with them set does this at the end of the run). The pass moves each decoded sample by
     /// a joint change computed from the target, the sample and the sample's FK residual; the
     /// fit's collision term counts clearances below `margin` (m, correct_margin);
-    /// `predict` and `solve` then use the corrected samples. Ctrl-C raises KeyboardInterrupt.
+    /// `predict` then returns the corrected samples (a sample keeps its first-pass value
+    /// where the pass would raise its pose error or bring it into contact); the solver
+    /// keeps seeding from the first pass. Ctrl-C raises KeyboardInterrupt.
     /// The model itself is unchanged.
     #[pyo3(signature = (dataset, hidden=vec![128, 128], epochs=25, lr=1e-3, lr_decay=0.9, margin=0.005))]
     #[allow(clippy::too_many_arguments)] // the Python signature
@@ -412,7 +414,7 @@ impl PyIkModel {
         &self,
         py: Python<'_>,
         dataset: &PyDataset,
-        hidden: Vec<usize>,
+        #[pyo3(from_py_with = super::conv::counts)] hidden: Vec<usize>,
         #[pyo3(from_py_with = super::conv::count)] epochs: usize,
         lr: f64,
         lr_decay: f64,

@@ -49,12 +49,21 @@ def test_with_correction_refuses_bad_settings(panda):
         panda.with_correction(data, epochs=0)
     with pytest.raises(gp.ConfigError, match="correct_hidden"):
         panda.with_correction(data, hidden=[8, 0], epochs=1)
-    with pytest.raises(gp.ConfigError, match="correct_lr"):
+    with pytest.raises(gp.ConfigError, match=r"correct_lr\b"):
         panda.with_correction(data, hidden=[8], epochs=1, lr=float("nan"))
     with pytest.raises(gp.ConfigError, match="correct_lr_decay"):
         panda.with_correction(data, hidden=[8], epochs=1, lr_decay=0.0)
     with pytest.raises(gp.ConfigError, match="correct_margin"):
         panda.with_correction(data, hidden=[8], epochs=1, margin=-1.0)
+    with pytest.raises(gp.ConfigError, match="correct_margin"):
+        panda.with_correction(data, hidden=[8], epochs=1, margin=1e9)
+    with pytest.raises(gp.InvalidValueError, match=">= 0"):
+        panda.with_correction(data, hidden=[8, -4], epochs=1)
+    with pytest.raises(TypeError):
+        panda.with_correction(data, hidden="128", epochs=1)
+    # A pass too large for the memory budget is refused before anything is allocated.
+    with pytest.raises(gp.ResourceLimitError, match="correct_hidden"):
+        panda.with_correction(data, hidden=[16384] * 64, epochs=1)
     with pytest.raises(gp.GanpsoError):
         panda.with_correction(gp.generate_dataset(gp.Robot.preset("paper-arm"), 300, seed=1), hidden=[8], epochs=1)
     arm = gp.Robot.preset("paper-arm")
