@@ -319,6 +319,14 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     )
     .map_err(wrap)?;
     let corrector = read_corrector(&st, &robot, &config, path)?;
+    if corrector.is_none() && !meta.contains_key("epoch") && !history.correct_val_error_median.is_empty() {
+        // A model file (not a checkpoint) whose history records a fitted pass: its tensors
+        // were lost, and the model would silently predict without it.
+        return Err(Error::file(
+            path,
+            "the history records a correction pass, but the file has no corrector tensors",
+        ));
+    }
     let model =
         IkModel { robot, config, generator, discriminator, history, canon: template.canon, corrector };
     let state = match meta.get("epoch") {

@@ -148,7 +148,11 @@ fn val_median(net: &Mlp<Float>, robot: &Robot, cond: &[f64], q0: &[f64], k: usiz
 /// Cancellable between minibatches (the model is then left without the pass).
 pub(crate) fn fit(model: &mut IkModel, train: &Dataset, val: &Dataset) -> Result<()> {
     let cfg = model.config.clone();
+    // A pass fitted before goes, with its history rows (a model file whose history records
+    // a pass must hold it).
     model.corrector = None;
+    model.history.correct_val_error_median.clear();
+    model.history.correct_loss.clear();
     let robot = model.robot.clone();
     let d = robot.dof();
     let k = cfg.codes.max(1);

@@ -142,6 +142,17 @@ fn the_pass_is_saved_loaded_and_refused_where_the_config_has_none() {
         Err(Error::File { reason, .. }) => assert!(reason.contains("corrector"), "{reason}"),
         other => panic!("{other:?}"),
     }
+    // A model file whose history records a fitted pass but which lost its tensors.
+    let stripped = IkModel { corrector: None, ..m.clone() };
+    match from_bytes(&to_bytes(&stripped).unwrap()) {
+        Err(Error::File { reason, .. }) => assert!(reason.contains("no corrector tensors"), "{reason}"),
+        other => panic!("{other:?}"),
+    }
+    // A checkpoint holds no pass (one is fitted after the last checkpoint): not an error.
+    let state = TrainState::new(&stripped.config);
+    let path = crate::gan::testing::tmp("stripped_pass.ckpt");
+    save(&stripped, Some(&state), &path).unwrap();
+    assert!(load(&path).unwrap().0.corrector.is_none());
 }
 
 #[test]
@@ -280,4 +291,9 @@ fn training_on_drops_a_pass_fitted_to_the_generator_before() {
     assert!(m.corrector.is_some());
     train_from(&mut m, &mut state, &ds, 2, &mut |_| true).unwrap();
     assert!(m.corrector.is_none(), "a pass fitted to the old generator was kept");
+    assert!(m.history.correct_val_error_median.is_empty() && m.history.correct_loss.is_empty());
+    // Saved and loaded as a model file: no pass, and none claimed.
+    let path = crate::gan::testing::tmp("retrained_pass.safetensors");
+    save(&m, None, &path).unwrap();
+    assert!(load(&path).unwrap().0.corrector.is_none());
 }

@@ -232,8 +232,10 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     if state.epoch < until_epoch {
         // The generator changes: a pass fitted to the one before no longer fits it (a
-        // finished run fits a new one, `finish`).
+        // finished run fits a new one, `finish`), and its history rows go with it.
         model.corrector = None;
+        model.history.correct_val_error_median.clear();
+        model.history.correct_loss.clear();
     }
     while state.epoch < until_epoch {
         let e = state.epoch;
