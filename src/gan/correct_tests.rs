@@ -19,6 +19,19 @@ fn panda(hidden: usize, epochs: usize) -> IkModel {
     m
 }
 
+/// A two-epoch pose config of one 8-wide layer with an 8-wide pass fitted for `correct_epochs`.
+fn tiny_pose_cfg(correct_epochs: usize) -> TrainConfig {
+    TrainConfig {
+        target: Target::Pose,
+        mode: Mode::Gan,
+        hidden: vec![8],
+        epochs: 2,
+        correct_hidden: vec![8],
+        correct_epochs,
+        ..TrainConfig::default()
+    }
+}
+
 fn poses(robot: &crate::robot::Robot, n: usize, seed: u64) -> Vec<Frame> {
     let ds = Dataset::generate(robot, n, seed, true).unwrap();
     (0..n).map(|i| ds.pose(i).unwrap()).collect()
@@ -174,15 +187,7 @@ fn the_fit_is_the_same_on_one_and_two_threads() {
 fn a_finished_run_fits_the_pass_and_a_stopped_one_does_not() {
     let robot = preset("panda").unwrap();
     let ds = Dataset::generate(&robot, 400, 44, true).unwrap();
-    let cfg = TrainConfig {
-        target: Target::Pose,
-        mode: Mode::Gan,
-        hidden: vec![8],
-        epochs: 2,
-        correct_hidden: vec![8],
-        correct_epochs: 2,
-        ..TrainConfig::default()
-    };
+    let cfg = tiny_pose_cfg(2);
     let m = train(&robot, &ds, &cfg, &mut |_| true).unwrap();
     assert!(m.corrector.is_some());
     assert_eq!(m.history.correct_val_error_median.len(), 3);
@@ -235,16 +240,7 @@ fn the_fit_works_with_three_rotation_columns_and_without_a_validation_split() {
     // val_fraction = 0: the fit's curve is of training targets (finite, not NaN).
     let robot = preset("panda").unwrap();
     let ds = Dataset::generate(&robot, 203, 45, true).unwrap();
-    let cfg = TrainConfig {
-        target: Target::Pose,
-        mode: Mode::Gan,
-        hidden: vec![8],
-        rot_columns: 3,
-        val_fraction: 0.0,
-        correct_hidden: vec![8],
-        correct_epochs: 2,
-        ..TrainConfig::default()
-    };
+    let cfg = TrainConfig { rot_columns: 3, val_fraction: 0.0, ..tiny_pose_cfg(2) };
     let mut m = IkModel::new(&robot, &cfg).unwrap();
     fit_correction(&mut m, &ds).unwrap();
     let curve = &m.history.correct_val_error_median;
@@ -272,15 +268,7 @@ fn a_pass_too_large_for_the_memory_budget_is_refused_by_the_config() {
 fn training_on_drops_a_pass_fitted_to_the_generator_before() {
     let robot = preset("panda").unwrap();
     let ds = Dataset::generate(&robot, 300, 47, true).unwrap();
-    let cfg = TrainConfig {
-        target: Target::Pose,
-        mode: Mode::Gan,
-        hidden: vec![8],
-        epochs: 2,
-        correct_hidden: vec![8],
-        correct_epochs: 1,
-        ..TrainConfig::default()
-    };
+    let cfg = tiny_pose_cfg(1);
     let mut m = IkModel::new(&robot, &cfg).unwrap();
     let mut state = TrainState::new(&cfg);
     train_from(&mut m, &mut state, &ds, 1, &mut |_| true).unwrap();
