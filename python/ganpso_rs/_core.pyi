@@ -245,6 +245,9 @@ class IkModel:
         """With the correction pass: its fit's validation median position error (m), before
         the fit (entry 0) and after each epoch; empty without the pass."""
     @property
+    def correct_loss(self) -> FloatArray:
+        """With the correction pass: its fit's mean loss in each epoch; empty without it."""
+    @property
     def robot(self) -> Robot:
         """A copy of the model's robot (each access makes one): changing it does not change
         the model — pass it to ``with_robot`` for that."""

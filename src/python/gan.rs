@@ -438,6 +438,13 @@ impl PyIkModel {
         let v = &self.inner.history.correct_val_error_median;
         to_array(py, v.clone(), &[v.len()])
     }
+    /// With the correction pass: its fit's mean loss in each epoch (the pose error times the
+    /// fit's gain, plus the collision term); empty without the pass.
+    #[getter]
+    fn correct_loss<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = &self.inner.history.correct_loss;
+        to_array(py, v.clone(), &[v.len()])
+    }
     /// "position" or "pose": what the model's targets are.
     #[getter]
     fn target(&self) -> &'static str {

@@ -15,6 +15,8 @@ def test_the_shipped_panda_pass_is_reported_beside_the_first_pass(panda):
     assert cfg.correct_hidden == [128, 128] and cfg.correct_epochs == 25
     curve = panda.correct_val_error_median
     assert curve.shape == (26,) and curve[-1] < 0.8 * curve[0]
+    loss = panda.correct_loss
+    assert loss.shape == (25,) and np.all(np.isfinite(loss)) and loss[-1] < loss[0]
     ev = gp.evaluate(panda, n=60, seed=4242)
     raw = ev["raw"]
     assert raw["correction_pass"] is True
@@ -31,7 +33,7 @@ def test_with_correction_fits_a_new_pass_and_leaves_the_model_alone(panda, tmp_p
     m = panda.with_correction(data, hidden=[8], epochs=1, lr=2e-3, lr_decay=1.0)
     np.testing.assert_array_equal(panda.predict(poses, 8, seed=1), before)
     assert m.config.correct_hidden == [8] and m.config.correct_epochs == 1 and m.config.correct_lr == 2e-3
-    assert m.correct_val_error_median.shape == (2,)
+    assert m.correct_val_error_median.shape == (2,) and m.correct_loss.shape == (1,)
     after = m.predict(poses, 8, seed=1)
     assert after.shape == before.shape and not np.array_equal(after, before)
     robot.check_limits(after.reshape(-1, robot.dof))  # raises JointLimitError otherwise
