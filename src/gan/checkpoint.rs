@@ -321,7 +321,9 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(IkModel, Option<TrainState>)> {
     let corrector = read_corrector(&st, &robot, &config, path)?;
     if corrector.is_none() && !meta.contains_key("epoch") && !history.correct_val_error_median.is_empty() {
         // A model file (not a checkpoint) whose history records a fitted pass: its tensors
-        // were lost, and the model would silently predict without it.
+        // were lost, and the model would silently predict without it. (Checkpoints are
+        // exempt: they are written before a run's pass is fitted, and `train_from` drops a
+        // pass with its history rows, so none carries the rows without the tensors.)
         return Err(Error::file(
             path,
             "the history records a correction pass, but the file has no corrector tensors",

@@ -64,13 +64,13 @@ pub(crate) const WRIST_FEATURES: usize = 7;
 /// rotation at last joint angle 0).
 pub(crate) const LEAD_FEATURES: usize = 15;
 
-/// Everything that defines a training run. Same config (incl. seed) → same model.
 /// Minibatch rows of the correction pass's fit (`correct_fit`).
 pub(crate) const CORRECT_BATCH: usize = 256;
 /// The correction pass's input width less its 2·d (cos, sin) columns: target position and
 /// two rotation columns (9), position and rotation residuals (6); see `correct::input_dim`.
 pub(crate) const CORRECT_INPUT_BASE: usize = 15;
 
+/// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {

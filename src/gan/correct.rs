@@ -108,7 +108,9 @@ pub(crate) fn apply_rows(
             moved(qm, o, lim);
             let keep = guard && {
                 let t = super::canon::cond_frame(&cond[cd * (r / per)..cd * (r / per) + 9]);
-                guard_error(&t, &robot.fk(qm)) > e0 || (robot.in_collision(qm) && !robot.in_collision(qr))
+                // Not `>`: a NaN error is no improvement either.
+                let better = guard_error(&t, &robot.fk(qm)) <= e0;
+                !better || (robot.in_collision(qm) && !robot.in_collision(qr))
             };
             if !keep {
                 qr.copy_from_slice(qm);

@@ -122,7 +122,9 @@ pub(crate) fn check_memory(cfg: &super::TrainConfig, d: usize, targets: usize) -
     }
     let per_row = input_dim(d) * 4 + d * 8 + 8;
     let rows = crate::limits::bytes_of(&[targets, cfg.codes.max(1)], per_row);
-    let conds = crate::limits::bytes_of(&[targets], 9 * 8);
+    // The pass's conditioning rows (9), and while the samples are drawn the full pose
+    // conditioning (12) and the generator's copy (cond_dim).
+    let conds = crate::limits::bytes_of(&[targets], (9 + 12 + cfg.cond_dim()) * 8);
     crate::limits::check_bytes("correction fit", rows.zip(conds).and_then(|(a, b)| a.checked_add(b)))
 }
 

@@ -82,7 +82,9 @@ fn the_guard_never_returns_a_sample_worse_than_its_first_pass() {
     let guarded = m.predict_poses(&p, k, 5).unwrap();
     let mut moved = first.clone();
     super::correct::apply_rows(net, &m.robot, &cond, cd, k, &mut moved, false);
-    let err = |q: &[f64], r: usize| super::correct::guard_error(&p[r / k], &m.robot.fk(q));
+    // Scored against the frame the guard reads (the conditioning row's), not the pose itself.
+    let frame = |r: usize| super::canon::cond_frame(&cond[cd * (r / k)..cd * (r / k) + 9]);
+    let err = |q: &[f64], r: usize| super::correct::guard_error(&frame(r), &m.robot.fk(q));
     let (mut worse, mut kept) = (0, 0);
     for (r, ((f, g), u)) in
         first.chunks_exact(d).zip(guarded.chunks_exact(d)).zip(moved.chunks_exact(d)).enumerate()

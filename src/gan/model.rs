@@ -452,7 +452,8 @@ impl IkModel {
         let (din, dout, d) = (self.generator.input_dim(), self.generator.output_dim(), self.dof());
         crate::limits::check_count("n_samples", n_samples, crate::limits::MAX_SAMPLES)?;
         crate::limits::check_count("predict targets", n, crate::limits::MAX_TARGETS)?;
-        let pass_row = if self.corrector.is_some() { 4 * (super::correct::input_dim(d) + d) } else { 0 };
+        // The pass's inputs and outputs (f32) and the guard's first-pass error (f64).
+        let pass_row = if self.corrector.is_some() { 4 * (super::correct::input_dim(d) + d) + 8 } else { 0 };
         let per_row = 4 * (din + dout) + 8 * d + pass_row;
         crate::limits::check_bytes("predict", crate::limits::bytes_of(&[n, n_samples], per_row))?;
         // Blocks of whole targets, of about BLOCK_WORK multiply-adds: a bounded interval

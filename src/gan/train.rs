@@ -83,6 +83,7 @@ pub fn train(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<IkModel> {
+    cfg.validate()?;
     super::correct_fit::check_memory(cfg, robot.dof(), data.len())?;
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);

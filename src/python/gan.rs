@@ -438,8 +438,8 @@ impl PyIkModel {
         let v = &self.inner.history.correct_val_error_median;
         to_array(py, v.clone(), &[v.len()])
     }
-    /// With the correction pass: its fit's mean loss in each epoch (the pose error times the
-    /// fit's gain, plus the collision term); empty without the pass.
+    /// With the correction pass: its fit's mean loss in each epoch (the FK term's pose error
+    /// of the moved samples plus the collision term); empty without the pass.
     #[getter]
     fn correct_loss<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let v = &self.inner.history.correct_loss;
