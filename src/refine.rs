@@ -5,7 +5,7 @@
 //! on the pose error (position and L-weighted orientation, [`pose_cost`]), then the
 //! Levenberg–Marquardt polish on the 6-D residual ([`Refiner::refine_pose`]).
 
-use crate::kinematics::{dls_pose, dls_position, pose_error, Frame, PosePolish};
+use crate::kinematics::{dls_pose, dls_position, pose_error, weighted_sq, Frame, PosePolish};
 use crate::pso::{minimize_seq, Bounds, PerParticle, PsoConfig};
 use crate::rng::{normal, stream, tag};
 use crate::robot::Robot;
@@ -120,10 +120,7 @@ pub fn ik_cost(robot: &Robot, x: &Vector3<f64>, q: &[f64], cfg: &RefineConfig) -
 /// metres per radian) and the collision penalty, both over the reach.
 #[inline]
 pub fn pose_cost(robot: &Robot, target: &Frame, q: &[f64], length: f64, cfg: &RefineConfig) -> f64 {
-    let cost = |pose: &Frame| {
-        let (ep, er) = pose_error(target, pose);
-        (ep * ep + length * length * er * er).sqrt() / robot.reach()
-    };
+    let cost = |pose: &Frame| weighted_sq(pose_error(target, pose), length).sqrt() / robot.reach();
     if cfg.collision_weight == 0.0 {
         return cost(&robot.fk(q));
     }

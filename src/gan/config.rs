@@ -70,6 +70,12 @@ pub(crate) const CORRECT_BATCH: usize = 256;
 /// two rotation columns (9), position and rotation residuals (6); see `correct::input_dim`.
 pub(crate) const CORRECT_INPUT_BASE: usize = 15;
 
+/// Weights (and biases) of an MLP with these input, hidden and output widths.
+fn mlp(din: usize, hidden: &[usize], dout: usize) -> usize {
+    let ins = std::iter::once(din).chain(hidden.iter().copied());
+    ins.zip(hidden.iter().copied().chain([dout])).map(|(a, b)| (a + 1) * b).sum()
+}
+
 /// Everything that defines a training run. Same config (incl. seed) → same model.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -460,11 +466,6 @@ impl TrainConfig {
         check_count("epochs", self.epochs, l::MAX_EPOCHS)?;
         check_count("d_steps", self.d_steps, l::MAX_ITERATIONS)?;
         check_count("val_samples", self.val_samples, l::MAX_DATASET)?;
-        // Weights of an MLP with these input, hidden and output widths.
-        let mlp = |din: usize, hidden: &[usize], dout: usize| -> usize {
-            let ins = std::iter::once(din).chain(hidden.iter().copied());
-            ins.zip(hidden.iter().copied().chain([dout])).map(|(a, b)| (a + 1) * b).sum()
-        };
         let din = 3 + self.codes.min(64) + self.noise_dim;
         let lead = !self.lead_hidden.is_empty();
         let main_in = din + if lead { LEAD_FEATURES } else { 0 };
@@ -495,9 +496,7 @@ impl TrainConfig {
         // The pass's weights with gradients and two Adam moments (f32), at the largest arm's
         // input and output widths (`correct::input_dim`), and one minibatch's activations.
         let dof = crate::kinematics::MAX_DOF;
-        let ins = std::iter::once(CORRECT_INPUT_BASE + 2 * dof).chain(self.correct_hidden.iter().copied());
-        let weights: usize =
-            ins.zip(self.correct_hidden.iter().copied().chain([dof])).map(|(a, b)| (a + 1) * b).sum();
+        let weights = mlp(CORRECT_INPUT_BASE + 2 * dof, &self.correct_hidden, dof);
         let widest = self.correct_hidden.iter().copied().max().unwrap_or(0).max(CORRECT_INPUT_BASE + 2 * dof);
         let net = l::bytes_of(&[weights], 16);
         let act = l::bytes_of(&[CORRECT_BATCH, widest, 2 * (self.correct_hidden.len() + 2)], 4);

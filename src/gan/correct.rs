@@ -18,7 +18,7 @@
 //! its validation curve) is of the network alone.
 
 use super::config::TrainConfig;
-use crate::kinematics::{pose_error, rotation_vector, Frame};
+use crate::kinematics::{pose_error, rotation_vector, weighted_sq, Frame};
 use crate::nn::{Activation, Float, Mlp};
 use crate::rng::{stream, tag};
 use crate::robot::Robot;
@@ -41,8 +41,7 @@ pub fn input_dim(d: usize) -> usize {
 
 /// The pose error the guard compares: |Δp|² + (L·θ)², metres, L the polish's length scale.
 pub(crate) fn guard_error(t: &Frame, p: &Frame) -> f64 {
-    let (e, r) = pose_error(t, p);
-    e * e + (crate::refine::POSE_LENGTH * r).powi(2)
+    weighted_sq(pose_error(t, p), crate::refine::POSE_LENGTH)
 }
 
 /// The pass's input row of sample `q` for pose conditioning vector `c` (position in metres,

@@ -114,8 +114,8 @@ impl Rows<'_> {
 
 /// The fit's data in memory for `targets` training targets of a `d`-joint arm: per row
 /// (one per code) its inputs, sample and a permutation index, per target its conditioning
-/// row. Checked before training (`gan::train`) too, so that a run does not train for an
-/// hour and then fail here.
+/// row. Checked where training starts (`train_from`) too, so that a run does not train for
+/// an hour and then fail here.
 pub(crate) fn check_memory(cfg: &super::TrainConfig, d: usize, targets: usize) -> Result<()> {
     if cfg.correct_epochs == 0 {
         return Ok(());
@@ -150,11 +150,7 @@ fn val_median(net: &Mlp<Float>, robot: &Robot, cond: &[f64], q0: &[f64], k: usiz
 /// Cancellable between minibatches (the model is then left without the pass).
 pub(crate) fn fit(model: &mut IkModel, train: &Dataset, val: &Dataset) -> Result<()> {
     let cfg = model.config.clone();
-    // A pass fitted before goes, with its history rows (a model file whose history records
-    // a pass must hold it).
-    model.corrector = None;
-    model.history.correct_val_error_median.clear();
-    model.history.correct_loss.clear();
+    model.drop_correction();
     let robot = model.robot.clone();
     let d = robot.dof();
     let k = cfg.codes.max(1);

@@ -367,6 +367,14 @@ impl IkModel {
         self.predict_decoded(&cond, n_samples, seed, into, pass)
     }
 
+    /// Drops the correction pass and its history rows: the pass belongs to the generator it
+    /// was fitted to (a model file whose history records a pass must hold it).
+    pub(crate) fn drop_correction(&mut self) {
+        self.corrector = None;
+        self.history.correct_val_error_median.clear();
+        self.history.correct_loss.clear();
+    }
+
     /// The target kind this model was trained for.
     pub fn target(&self) -> Target {
         self.config.target

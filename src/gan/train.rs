@@ -83,8 +83,6 @@ pub fn train(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<IkModel> {
-    cfg.validate()?;
-    super::correct_fit::check_memory(cfg, robot.dof(), data.len())?;
     let mut model = IkModel::new(robot, cfg)?;
     let mut state = TrainState::new(cfg);
     train_from(&mut model, &mut state, data, cfg.epochs, progress)?;
@@ -188,6 +186,8 @@ pub fn train_from(
     let robot = model.robot.clone();
     let canon = model.canon.clone();
     let (train, val) = split_for_training(data, &cfg)?;
+    // The pass a finished run fits must fit in memory too: known now, not after the run.
+    super::correct_fit::check_memory(&cfg, robot.dof(), train.len())?;
     let d = robot.dof();
     let g = cfg.rows_per_sample();
     let cdim = cfg.cond_dim();
@@ -233,10 +233,8 @@ pub fn train_from(
     let nb = n.div_ceil(bs);
     if state.epoch < until_epoch {
         // The generator changes: a pass fitted to the one before no longer fits it (a
-        // finished run fits a new one, `finish`), and its history rows go with it.
-        model.corrector = None;
-        model.history.correct_val_error_median.clear();
-        model.history.correct_loss.clear();
+        // finished run fits a new one, `finish`).
+        model.drop_correction();
     }
     while state.epoch < until_epoch {
         let e = state.epoch;
@@ -629,7 +627,6 @@ pub fn train_checkpointed(
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<(IkModel, TrainState)> {
     cfg.validate()?;
-    super::correct_fit::check_memory(cfg, robot.dof(), data.len())?;
     let (mut model, mut state) = if checkpoint.exists() {
         let (m, s) = super::checkpoint::load(checkpoint)?;
         let s = s.ok_or_else(|| Error::file(checkpoint, "not a checkpoint (no training state)"))?;

@@ -22,7 +22,7 @@ pub use frame::Frame;
 pub use ik::{dls_position, into_limits, joint_velocities, paper_arm_ik, PAPER_ARM_BRANCHES};
 pub use pose::{
     dls_pose, frame_quaternion, interpolate_pose, pose_error, pose_from_matrix, pose_from_quaternion,
-    project_null_space, rotation_angle, rotation_vector, PosePolish, ROTATION_TOL,
+    project_null_space, rotation_angle, rotation_vector, weighted_sq, PosePolish, ROTATION_TOL,
 };
 pub use presets::{preset_chain, PRESETS};
 pub use ur::{is_ur_structure, ur_ik};

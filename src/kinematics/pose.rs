@@ -56,6 +56,13 @@ pub fn pose_error(target: &Frame, pose: &Frame) -> (f64, f64) {
     ((target.pos - pose.pos).norm(), rotation_angle(&(target.rot.transpose() * pose.rot)))
 }
 
+/// The squared pose error `e` (position m, orientation rad, as [`pose_error`] gives it) with
+/// the orientation weighted by the length scale `length` (m per rad): e.p² + (length·e.θ)².
+#[inline]
+pub fn weighted_sq((ep, er): (f64, f64), length: f64) -> f64 {
+    ep * ep + length * length * er * er
+}
+
 /// A target pose from a row-major 4×4 matrix (`what` names it in errors): finite, bottom row
 /// (0, 0, 0, 1) and rotation orthonormal within [`ROTATION_TOL`], determinant +1.
 pub fn pose_from_matrix(what: &str, m: &[f64]) -> Result<Frame> {
@@ -128,7 +135,7 @@ pub fn dls_pose(robot: &Chain, target: &Frame, q: &mut [f64], p: &PosePolish) ->
     let mut lambda2 = 1e-6 * robot.reach() * robot.reach();
     let mut pose = robot.jacobian(q, &mut jbuf[..6 * n]);
     let mut err = pose_error(target, &pose);
-    let cost = |e: (f64, f64)| e.0 * e.0 + p.length * p.length * e.1 * e.1;
+    let cost = |e: (f64, f64)| weighted_sq(e, p.length);
     for _ in 0..p.iters {
         if err.0 < p.tol_pos && err.1 < p.tol_rot {
             break;
